@@ -1,0 +1,30 @@
+"""ament_python build of origami_arm_vs (colcon on a ROS install, or `pip install -e .` in a venv)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "origami_arm_vs"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/msg_defs", glob("msg_defs/*")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="origami_arm_vs maintainers",
+    maintainer_email="maintainers@users.noreply.origamiarmvs.example",
+    description="Grow-to-shape adaptive visual servoing of a variable-length continuum arm",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            f"origami_arm_vs_scenario = {PACKAGE}.scenario_cli:main",
+        ],
+    },
+)
