@@ -35,6 +35,25 @@ def broyden_update(J: np.ndarray, fdot: np.ndarray, v: np.ndarray, eta: float, m
     return J + eta * np.outer(residual, v) / (mu + float(v @ v))
 
 
+def project_to_bounds(J: np.ndarray, J0: np.ndarray, low: float, high: float) -> np.ndarray:
+    """The "projection" of the modified projection algorithm: keep every entry of ``J`` on the
+    side of zero its initial guess ``J0`` is on, and within ``[low, high]`` times its magnitude.
+
+    The signs are rig facts that hold over the whole workspace (lengthening any tendon lengthens
+    the module; lengthening tendon 1 bends away from it), but a few noisy updates at a short,
+    barely observable module can flip an estimate — after which the servo drives the arm the wrong
+    way at full speed. Entries whose guess is exactly 0 are left free.
+    """
+    J = np.asarray(J, dtype=float)
+    J0 = np.asarray(J0, dtype=float)
+    if not 0.0 < low <= 1.0 <= high:
+        raise InvalidInputError(f"Jacobian bounds need 0 < low <= 1 <= high, got {low}, {high}")
+    mag = np.abs(J0)
+    sign = np.sign(J0)
+    clipped = sign * np.clip(sign * J, low * mag, high * mag)
+    return np.where(J0 == 0.0, J, clipped)
+
+
 def damped_pinv(J: np.ndarray, rho: float) -> np.ndarray:
     """Damped pseudo-inverse ``J^T (J J^T + rho^2 I)^-1`` (DESIGN §3).
 

@@ -32,7 +32,9 @@ from .errors import ConfigurationError, InvalidInputError
 
 @dataclass(frozen=True)
 class ReferenceConfig:
-    speed_px_s: float = 15.0     #: arc-length growth speed of the reference (px/s)
+    #: Arc-length growth speed of the reference (px/s). With 8 mm/s tendon speed saturation and
+    #: ~1.2 px/mm the arm grows at most ~10 px/s; the reference must leave room for corrections.
+    speed_px_s: float = 6.0
     tol_s: float = 0.004         #: switch when mean |e_s| / s* is below this (fraction)
     tol_theta_rad: float = 0.008  #: ... and mean |e_kappa| s* below this (rad)
     window: int = 10             #: number of fresh measurements averaged for the switch rule
@@ -108,6 +110,22 @@ class GrowingReference:
             return (np.array([self._s0 + direction * travelled, k_star]),
                     np.array([direction * self.config.speed_px_s, 0.0]), True)
         return np.array([s_star, k_star]), np.zeros(2), False
+
+    def retarget(self, t: float, targets: Sequence[Sequence[float]], s_start_px: float) -> None:
+        """A re-plan: new final targets for the active module and the ones after it. The active
+        module's reference restarts from its measured length ``s_start_px`` at time ``t``."""
+        if not self.started:
+            raise InvalidInputError("the reference has not been started")
+        new = [np.array([float(s), float(k)]) for s, k in targets]
+        if len(new) != len(self.targets) - self.active or not all(np.all(np.isfinite(x)) and x[0] > 0 for x in new):
+            raise InvalidInputError(
+                f"a re-plan needs {len(self.targets) - self.active} finite targets, got {targets!r}")
+        if not (math.isfinite(s_start_px) and s_start_px > 0):
+            raise InvalidInputError(f"start length must be > 0 px, got {s_start_px}")
+        self.targets[self.active:] = new
+        self._t0 = float(t)
+        self._s0 = float(s_start_px)
+        self._errors.clear()
 
     def advance(self, t: float, s_start_px: float) -> None:
         """Make the next module active, growing from its measured length ``s_start_px``."""

@@ -14,10 +14,18 @@ module's length scale (its final reference length). Then ``e~ = [e_s / L, e_kapp
 relative length error and a bending angle (rad) — both O(0.01..1), and the same units the metrics
 report — so the Broyden step and the damped inverse are well conditioned.
 
-Latency: a frame shows the arm as it was ``age`` seconds ago. Each measured feature change is paired
-with the mean of the commands actually applied between the two frames' capture stamps (not the last
-command), and the error fed back is predicted forward to now with ``J`` and the commands applied
-since the frame was captured (a model-free Smith predictor).
+Latency and noise: a frame shows the arm as it was ``age`` seconds ago, and the tip of module 1 —
+a marker pose plus a 100 mm lever — carries pixels of noise, which at the start of growth is tens
+of milliradians of bending. So:
+
+* each measured feature change used for the Broyden update is paired with the mean of the
+  commands actually applied between the two frames' capture stamps (not the last command), over a
+  baseline that is stretched until the change stands out of the estimated noise;
+* the features fed back are a filtered estimate: predicted from frame to frame with ``J`` and the
+  applied commands, corrected towards each new frame by ``observer_gain``, then predicted forward
+  from the last frame's capture stamp to now (a model-free Smith predictor). At rest the
+  prediction is zero and the estimate converges to the mean measurement, so the filter adds no
+  steady-state bias, whatever ``J``'s error.
 
 Safety: no fresh valid measurement within ``max_measurement_age_s`` → zero command; missing tendon
 state when limits are to be enforced → zero command; every channel is clipped so that one control
@@ -34,7 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ConfigurationError, InvalidInputError
-from .jacobian import broyden_update, damped_pinv
+from .jacobian import broyden_update, damped_pinv, project_to_bounds
 
 
 @dataclass(frozen=True)
@@ -47,12 +55,15 @@ class ServoConfig:
     eta: float = 0.3                     #: Broyden step, eq. (5), in [0, 1]
     mu: float = 2.0                      #: Broyden weight, (mm/s)^2; typical |v|^2 here is 4–100
     damping: float = 0.05                #: rho as a fraction of the largest singular value of J0
+    jacobian_bounds: tuple[float, float] = (0.1, 10.0)  #: each |J_ij| kept in [lo, hi] x |J0_ij|, sign of J0
     v_max_mm_s: float = 8.0              #: speed saturation of each channel, mm/s
     min_update_speed_mm_s: float = 0.5   #: skip Broyden updates below this mean |v| (mm/s)
-    noise_s_px: float = 1.0              #: feature noise of s (px); updates inside noise are skipped
-    noise_theta_rad: float = 0.01        #: feature noise of kappa*L (rad)
+    noise_s_px: float = 1.0              #: floor of the feature noise of s (px)
+    noise_theta_rad: float = 0.01        #: floor of the feature noise of kappa*L (rad)
+    noise_factor: float = 3.0            #: a change below this many noise σ is "inside the noise"
+    observer_gain: float = 0.35          #: weight of a new frame in the feature estimate (1 = raw)
     max_measurement_age_s: float = 0.5   #: older newest frame → stop
-    max_update_interval_s: float = 1.0   #: longest baseline between two frames paired for an update (s)
+    max_update_interval_s: float = 2.0   #: longest baseline between two frames paired for an update (s)
     tendon_min_mm: float = 80.0          #: software limits enforced on the command (mm)
     tendon_max_mm: float = 200.0
     limit_margin_mm: float = 0.5         #: stay this far inside the limits (mm)
@@ -61,15 +72,21 @@ class ServoConfig:
 
     def __post_init__(self):
         for name in ("gain", "integral_gain", "integral_limit", "mu", "damping", "v_max_mm_s",
-                     "min_update_speed_mm_s", "noise_s_px", "noise_theta_rad",
+                     "min_update_speed_mm_s", "noise_s_px", "noise_theta_rad", "noise_factor",
                      "max_measurement_age_s", "max_update_interval_s", "limit_margin_mm"):
             x = getattr(self, name)
             if not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0):
                 raise ConfigurationError(f"servo parameter {name} must be a finite number >= 0, got {x!r}")
+        if not 0.0 < self.observer_gain <= 1.0:
+            raise ConfigurationError(f"servo parameter observer_gain must be in (0, 1], got {self.observer_gain}")
         if not 0.0 <= self.eta <= 1.0:
             raise ConfigurationError(f"servo parameter eta must be in [0, 1], got {self.eta}")
         if self.mu <= 0 or self.v_max_mm_s <= 0 or self.damping <= 0:
             raise ConfigurationError("servo parameters mu, v_max_mm_s and damping must be > 0")
+        lo_hi = tuple(float(x) for x in self.jacobian_bounds)
+        if len(lo_hi) != 2 or not 0.0 < lo_hi[0] <= 1.0 <= lo_hi[1] < math.inf:
+            raise ConfigurationError(f"jacobian_bounds must be (low, high) with 0 < low <= 1 <= high, got {self.jacobian_bounds!r}")
+        object.__setattr__(self, "jacobian_bounds", lo_hi)
         if not self.tendon_min_mm + 2 * self.limit_margin_mm < self.tendon_max_mm:
             raise ConfigurationError("tendon limits leave no room inside the margin")
 
@@ -85,6 +102,19 @@ class Measurement:
     def valid(self) -> bool:
         return math.isfinite(self.stamp) and all(math.isfinite(x) for x in self.f) and self.f[0] > 0
 
+    @staticmethod
+    def mean(items: "list[Measurement]") -> "Measurement | None":
+        """One measurement from the valid frames of one control period (mean stamp and features).
+
+        The camera runs faster than the control loop; averaging the frames of a period lowers the
+        feature noise by sqrt(frames) at the cost of half a frame period of extra latency.
+        """
+        ok = [m for m in items if m.valid]
+        if not ok:
+            return None
+        return Measurement(float(np.mean([m.stamp for m in ok])),
+                           tuple(float(x) for x in np.mean([m.f for m in ok], axis=0)))
+
 
 @dataclass(frozen=True)
 class ServoOutput:
@@ -96,7 +126,8 @@ class ServoOutput:
     jacobian: np.ndarray        #: current J in unscaled units ((px/s, 1/px/s) per mm/s)
     updated: bool               #: the Jacobian was updated in this step
     saturated: np.ndarray       #: per channel: speed-saturated or clipped at a tendon limit
-    status: str                 #: "ok", "stale", "invalid", "no_tendon_state", "inactive"
+    status: str                 #: "ok", "stale", "invalid", "no_tendon_state", "inactive", "hold"…
+    at_limit: np.ndarray = field(default_factory=lambda: np.zeros(2, dtype=bool))  #: clipped at a tendon limit
 
 
 @dataclass
@@ -134,9 +165,13 @@ class AdaptiveServo:
         self._rho = 1.0
         self._integral = np.zeros(2)
         self._history = _History()
-        self._last_pair: Measurement | None = None   # previous frame used for an update
+        self._last_pair: Measurement | None = None   # baseline frame of the next update
         self._last_stamp = -math.inf                 # newest frame seen
         self._last_meas: Measurement | None = None
+        self._x: np.ndarray | None = None            # observer estimate (scaled) at _x_stamp
+        self._x_stamp = -math.inf
+        self._raw: deque = deque(maxlen=3)           # last raw frames, for the noise estimate
+        self._noise_var = np.zeros(2)                # running noise variance (scaled units²)
         self.reset_count = 0
 
     # -- scaling ------------------------------------------------------------------------------
@@ -175,6 +210,10 @@ class AdaptiveServo:
         self._last_pair = None
         self._last_meas = None
         self._last_stamp = -math.inf
+        self._x = None
+        self._x_stamp = -math.inf
+        self._raw.clear()
+        self._noise_var = np.zeros(2)
         self._active = True
         self.reset_count += 1
 
@@ -189,6 +228,39 @@ class AdaptiveServo:
         return ServoOutput(np.zeros(2), nan_free, nan_free.copy(), self.jacobian, False,
                            np.zeros(2, dtype=bool), status)
 
+    def noise(self) -> np.ndarray:
+        """Feature noise σ (scaled units): the running estimate, never below the configured floor."""
+        floor = np.array([self.config.noise_s_px * self._scale[0], self.config.noise_theta_rad])
+        return np.maximum(floor, np.sqrt(self._noise_var))
+
+    def _track_noise(self, f_scaled: np.ndarray) -> None:
+        # Second differences of successive frames: a smooth motion nearly cancels, white noise of
+        # variance σ² gives 6σ². An exponential average forgets old lengths (noise grows as the
+        # module shortens the chord).
+        self._raw.append(f_scaled)
+        if len(self._raw) == 3:
+            d2 = self._raw[2] - 2.0 * self._raw[1] + self._raw[0]
+            sample = d2 * d2 / 6.0
+            if not np.any(self._noise_var):
+                self._noise_var = sample
+            else:
+                self._noise_var = 0.95 * self._noise_var + 0.05 * sample
+
+    def _observe(self, m: Measurement) -> None:
+        """Fold a frame into the feature estimate: predict with J and the applied commands from the
+        previous frame's stamp, then correct towards the frame (a complementary filter)."""
+        f = self._to_scaled(m.f)
+        if self._x is None:
+            self._x = f
+        else:
+            pred = self._x + self._J @ self._history.integral(self._x_stamp, m.stamp)
+            self._x = pred + self.config.observer_gain * (f - pred)
+        self._x_stamp = m.stamp
+
+    def hold(self, t: float, status: str = "hold") -> ServoOutput:
+        """Command zero at ``t`` (e.g. while a module switch measures the arm at rest)."""
+        return self._stop(t, status, None)
+
     def _maybe_update(self, m: Measurement) -> bool:
         """Broyden update from the previous paired frame to ``m`` (eqs. 5–6)."""
         cfg = self.config
@@ -199,7 +271,7 @@ class AdaptiveServo:
         dt = m.stamp - prev.stamp
         v_mean = self._history.integral(prev.stamp, m.stamp) / dt
         df = self._to_scaled(m.f) - self._to_scaled(prev.f)
-        noise = np.array([cfg.noise_s_px * self._scale[0], cfg.noise_theta_rad])
+        noise = cfg.noise_factor * math.sqrt(2.0) * self.noise()  # two frames' noise in a difference
         predicted = self._J @ v_mean * dt
         # Both the measured and the expected change still inside the noise: keep the older frame
         # as the baseline so that a slow motion is learnt over a longer interval, not skipped.
@@ -208,7 +280,8 @@ class AdaptiveServo:
         self._last_pair = m
         if float(np.linalg.norm(v_mean)) < cfg.min_update_speed_mm_s:
             return False
-        self._J = broyden_update(self._J, df / dt, v_mean, cfg.eta, cfg.mu)
+        J = broyden_update(self._J, df / dt, v_mean, cfg.eta, cfg.mu)
+        self._J = project_to_bounds(J, self._J0, *cfg.jacobian_bounds)
         return True
 
     def step(self, t: float, measurement: Measurement | None, f_ref, fdot_ref,
@@ -233,7 +306,9 @@ class AdaptiveServo:
                 return self._stop(t, "invalid", f_ref)
             self._last_stamp = measurement.stamp
             self._last_meas = measurement
+            self._track_noise(self._to_scaled(measurement.f))
             updated = self._maybe_update(measurement)
+            self._observe(measurement)
             fresh = True
         else:
             fresh = False
@@ -249,9 +324,9 @@ class AdaptiveServo:
         elif cfg.require_tendon_state:
             return self._stop(t, "no_tendon_state", f_ref)
 
-        f_now = self._to_scaled(m.f)
+        f_now = self._x.copy()
         if cfg.predict_latency:
-            f_now = f_now + self._J @ self._history.integral(m.stamp, t)
+            f_now = f_now + self._J @ self._history.integral(self._x_stamp, t)
         e = f_now - self._to_scaled(f_ref)
 
         u = -cfg.gain * e - cfg.integral_gain * self._integral + self._to_scaled(fdot_ref)
@@ -266,14 +341,19 @@ class AdaptiveServo:
             lo = (cfg.tendon_min_mm + cfg.limit_margin_mm - lengths) / dt_s
             hi = (cfg.tendon_max_mm - cfg.limit_margin_mm - lengths) / dt_s
             clipped = np.clip(v, np.minimum(lo, 0.0), np.maximum(hi, 0.0))
-            saturated |= clipped != v
+            at_limit = clipped != v
+            saturated |= at_limit
             v = clipped
+        else:
+            at_limit = np.zeros(2, dtype=bool)
 
-        # Integrate only on fresh frames and while unsaturated, so the integral cannot wind up
-        # against a limit or while the arm is blind.
-        if fresh and not saturated.any():
+        # The integral is there for the dead band at the end, not for tracking: it runs only
+        # while the reference holds still (fdot* = 0), on fresh frames and unsaturated — so it
+        # cannot wind up during growth (that is an overshoot of kappa when the module arrives),
+        # against a limit, or while the arm is blind.
+        if fresh and not saturated.any() and not np.any(fdot_ref):
             self._integral = np.clip(self._integral + e * dt_s, -cfg.integral_limit, cfg.integral_limit)
 
         self._history.push(t, v)
         error = e / self._scale
-        return ServoOutput(v, error, e, self.jacobian, updated, saturated, "ok")
+        return ServoOutput(v, error, e, self.jacobian, updated, saturated, "ok", at_limit)

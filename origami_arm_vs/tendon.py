@@ -74,15 +74,24 @@ def shape_from_lengths(l1_mm: float, l23_mm: float, offset_mm: float) -> tuple[f
     return s, kappa
 
 
-def nominal_jacobian(px_per_mm: float, offset_mm: float, s_mm: float) -> np.ndarray:
+def nominal_jacobian(px_per_mm: float, offset_mm: float, s_mm: float, kappa_per_mm: float = 0.0) -> np.ndarray:
     """An intuitive initial guess of the combined Jacobian (paper §V-A) from nominal geometry.
 
-    Rows ``[ds/dt (px/s), dkappa/dt (1/px/s)]`` per mm/s of ``[l1, l23]``, at a straight module of
-    length ``s_mm`` seen at ``px_per_mm``: ``ds = (dl1 + 2 dl23)/3``, ``dkappa = 2 (dl23 - dl1) / (3 d s)``.
-    The adaptive servo corrects it online; it only has to have the right signs and rough size.
+    Rows ``[ds/dt (px/s), dkappa/dt (1/px/s)]`` per mm/s of ``[l1, l23]``, for a module of length
+    ``s_mm`` and curvature ``kappa_per_mm`` seen at ``px_per_mm``. From ``s = (l1 + 2 l23)/3`` and
+    ``kappa = 2 (l23 - l1) / (3 d s)``::
+
+        dkappa/dl1  = -2/(3 d s) - kappa/(3 s)      dkappa/dl23 = 2/(3 d s) - 2 kappa/(3 s)
+
+    The ``kappa/s`` terms are the coupling a growing reference at constant curvature exercises:
+    lengthening both tendons alike straightens a bent module. The adaptive servo corrects the
+    guess online; it only has to have the right signs and rough size.
     """
-    if not all(math.isfinite(x) and x > 0 for x in (px_per_mm, offset_mm, s_mm)):
+    if not all(math.isfinite(x) and x > 0 for x in (px_per_mm, offset_mm, s_mm)) or not math.isfinite(kappa_per_mm):
         raise InvalidInputError(
-            f"need finite px_per_mm, offset_mm, s_mm > 0, got {px_per_mm}, {offset_mm}, {s_mm}")
-    dk = 2.0 / (3.0 * offset_mm * s_mm) / px_per_mm
-    return np.array([[px_per_mm / 3.0, 2.0 * px_per_mm / 3.0], [-dk, dk]])
+            f"need finite px_per_mm, offset_mm, s_mm > 0 and a finite kappa, got "
+            f"{px_per_mm}, {offset_mm}, {s_mm}, {kappa_per_mm}")
+    dk = 2.0 / (3.0 * offset_mm * s_mm)
+    c = kappa_per_mm / (3.0 * s_mm)
+    return np.array([[px_per_mm / 3.0, 2.0 * px_per_mm / 3.0],
+                     [(-dk - c) / px_per_mm, (dk - 2.0 * c) / px_per_mm]])

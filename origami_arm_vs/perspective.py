@@ -1,0 +1,173 @@
+"""Planar perspective from the markers alone: points at an offset from a marker, exactly.
+
+Why: the tip of module 1 is estimated as a fixed offset (~100 mm) from the end-effector marker
+(paper §III-A). Treating that offset as a similarity (marker centre + heading + mean px/mm) ignores
+foreshortening; with a camera tilted 15° the estimate then drifts by 5–8 px as the marker turns,
+i.e. 2–5 % of the module length — more than the whole steady-state error budget.
+
+How, without a camera model: the markers and the arm lie in one plane, so the map from any
+marker's own frame (mm) to the image is a plane homography ``p = H X``. Write its inverse as
+``X = (M p + m0) / w(p)``. Two facts make it cheap and low-noise to estimate:
+
+* ``w(p)`` is the same affine function of the image point ``p`` for every marker in the plane
+  (marker frames differ by rigid motions, which leave it alone), and the local area scale of the
+  homography is ``det(dp/dX) ∝ w(p)^3``. So the cube root of a marker's area scale
+  (quad area / side²) samples ``w`` at its centre: :class:`PlaneScale` fits ``w = a + b·p`` to all
+  markers seen so far (the static base marker every frame, the moving end effector wherever it
+  goes). This replaces the poorly determined projective row one 30 mm marker would give (its
+  extrapolation 100 mm out has σ ≈ 8 px at 0.5 px corner noise) by a quantity averaged over many
+  frames and a long baseline.
+* Given ``w``, ``X_i w(p_i) = M p_i + m0`` is linear in ``(M, m0)``: four corners give eight
+  equations for six unknowns (:class:`MarkerView`). A marker-frame point then maps to the image by
+  one 2×2 solve.
+
+Exact for a pinhole camera without lens distortion; with distortion, undistort corners first.
+Until ``w`` has samples with spread in some direction its gradient there is taken as zero (the
+ridge term), which is the locally-affine model — never worse than the similarity one.
+
+Units: image px; marker frames mm, origin at the marker centre, x = corner 0 → corner 1,
+y = corner 0 → corner 3 (:mod:`origami_arm_vs.marker`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .arc import Pose
+from .errors import DegenerateGeometryError, InvalidInputError
+from .marker import marker_corners
+
+
+def quad_area(corners) -> float:
+    """Signed area (px²) of a quad, positive for ArUco corner order in an unmirrored image."""
+    q = np.asarray(corners, dtype=float)
+    x, y = q[:, 0], q[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+class PlaneScale:
+    """Running least-squares fit of ``w(p) = a + b·p`` from marker area scales (see module doc).
+
+    ``spread_px``: the ridge on ``b`` acts like a spread of this many px in every direction, so a
+    gradient is only believed along directions in which the samples actually spread.
+    """
+
+    def __init__(self, spread_px: float = 20.0):
+        if not (math.isfinite(spread_px) and spread_px > 0):
+            raise InvalidInputError(f"spread_px must be > 0, got {spread_px}")
+        self.spread_px = spread_px
+        self._n = 0.0
+        self._sp = np.zeros(2)
+        self._spp = np.zeros((2, 2))
+        self._sy = 0.0
+        self._spy = np.zeros(2)
+        self._coef: tuple[float, np.ndarray] | None = None
+
+    @property
+    def samples(self) -> int:
+        return int(self._n)
+
+    def add(self, corners, side_mm: float) -> None:
+        """Add one marker observation (4 corners, px) of a marker of side ``side_mm``."""
+        q = np.asarray(corners, dtype=float)
+        if q.shape != (4, 2) or not np.all(np.isfinite(q)):
+            raise InvalidInputError("marker corners must be a finite (4, 2) array")
+        area = quad_area(q)
+        if not area > 0:
+            raise DegenerateGeometryError("marker quad has no positive area")
+        y = (area / (side_mm * side_mm)) ** (1.0 / 3.0)
+        p = _diagonal_centre(q)
+        self._n += 1.0
+        self._sp += p
+        self._spp += np.outer(p, p)
+        self._sy += y
+        self._spy += p * y
+        self._coef = None
+
+    def coefficients(self) -> tuple[float, np.ndarray]:
+        """``(a, b)`` with ``w(p) = a + b·p`` (arbitrary overall scale); ``(1, 0)`` without samples."""
+        if self._coef is None:
+            if self._n == 0:
+                self._coef = (1.0, np.zeros(2))
+            else:
+                mp, my = self._sp / self._n, self._sy / self._n
+                S = self._spp - self._n * np.outer(mp, mp) + self._n * self.spread_px ** 2 * np.eye(2)
+                b = np.linalg.solve(S, self._spy - self._n * mp * my)
+                self._coef = (float(my - b @ mp), b)
+        return self._coef
+
+    def __call__(self, p) -> np.ndarray:
+        a, b = self.coefficients()
+        return a + np.asarray(p, dtype=float) @ b
+
+    def relative_scale(self, p, p_ref) -> float:
+        """Linear image scale (px/mm) at ``p`` relative to that at ``p_ref``: ``(w(p)/w(p_ref))^1.5``,
+        since the area scale goes as ``w^3``."""
+        ratio = float(self(p)) / float(self(p_ref))
+        if not ratio > 0:
+            raise DegenerateGeometryError("the plane scale is not positive there: point beyond the horizon")
+        return ratio ** 1.5
+
+
+def _diagonal_centre(q: np.ndarray) -> np.ndarray:
+    d1, d2 = q[2] - q[0], q[3] - q[1]
+    den = d1[0] * d2[1] - d1[1] * d2[0]
+    if abs(den) < 1e-12:
+        raise DegenerateGeometryError("marker quad diagonals are parallel")
+    w = q[1] - q[0]
+    s = (w[0] * d2[1] - w[1] * d2[0]) / den
+    return q[0] + s * d1
+
+
+class MarkerView:
+    """One detected marker, as a map between its own plane frame (mm) and the image (px)."""
+
+    def __init__(self, corners, side_mm: float, scale: PlaneScale | None = None):
+        q = np.asarray(corners, dtype=float)
+        if q.shape != (4, 2) or not np.all(np.isfinite(q)):
+            raise InvalidInputError("marker corners must be a finite (4, 2) array")
+        if not (math.isfinite(side_mm) and side_mm > 0):
+            raise InvalidInputError(f"marker side must be > 0 mm, got {side_mm}")
+        self.corners = q
+        self.side_mm = float(side_mm)
+        self._a, self._b = (scale or PlaneScale()).coefficients()
+        X = marker_corners((0.0, 0.0), 0.0, self.side_mm)
+        w = self._a + q @ self._b
+        # X_i w_i = M p_i + m0: rows for the x and the y equation of each corner.
+        A = np.zeros((8, 6))
+        A[0::2, 0:2] = q
+        A[0::2, 4] = 1.0
+        A[1::2, 2:4] = q
+        A[1::2, 5] = 1.0
+        rhs = (X * w[:, None]).reshape(-1)
+        sol, *_ = np.linalg.lstsq(A, rhs, rcond=None)
+        self._M = sol[:4].reshape(2, 2)
+        self._m0 = sol[4:]
+        if abs(np.linalg.det(self._M)) < 1e-12 * max(1.0, float(np.max(np.abs(self._M)))) ** 2:
+            raise DegenerateGeometryError("marker corners do not define a plane map")
+
+    def to_marker(self, p) -> np.ndarray:
+        """Image point (px) → marker frame (mm)."""
+        p = np.asarray(p, dtype=float)
+        return (self._M @ p + self._m0) / (self._a + self._b @ p)
+
+    def to_image(self, X) -> np.ndarray:
+        """Marker-frame point (mm) → image (px)."""
+        X = np.asarray(X, dtype=float).reshape(2)
+        A = np.outer(X, self._b) - self._M
+        try:
+            return np.linalg.solve(A, self._m0 - X * self._a)
+        except np.linalg.LinAlgError:
+            raise DegenerateGeometryError(f"marker-frame point {X} maps to infinity") from None
+
+    def pose_at(self, offset_mm, angle_rad: float = 0.0) -> Pose:
+        """Image pose of the marker-frame point ``offset_mm`` with a tangent at ``-angle_rad`` from
+        the marker x-axis (the :class:`~origami_arm_vs.marker.MarkerMount` convention)."""
+        X = np.asarray(offset_mm, dtype=float).reshape(2)
+        d = np.array([math.cos(-angle_rad), math.sin(-angle_rad)])
+        p0 = self.to_image(X)
+        p1 = self.to_image(X + d)
+        t = p1 - p0
+        return Pose(float(p0[0]), float(p0[1]), math.atan2(t[1], t[0]))
