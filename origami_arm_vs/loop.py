@@ -39,7 +39,7 @@ class LoopConfig:
     settle_time_s: float = 2.0           #: zero command at start, frames averaged for calibration
     switch_settle_s: float = 2.0         #: at a switch, stop this long and measure the module at rest
     coast_s: float = 0.4                 #: frames captured this soon after the stop are not "at rest"
-    ik_margin: float = 0.05              #: shrink the px length limits by this fraction (perspective)
+    ik_margin: float = 0.08              #: shrink the tendon range by this fraction at both ends (perspective, model error)
     jacobian_gain_error: float = 0.0     #: J0 = (1 + this) x the nominal guess (experiments)
     tip_click_noise_px: float = 0.0      #: σ of the simulated user's tip click (px)
     freeze_jacobian: bool = False        #: baseline: no adaptation (eta forced to 0)
@@ -80,6 +80,7 @@ class RunRecord:
     snapshots: list = field(default_factory=list)     #: [(t, body_px (k, 2), module index per point)]
     failure: str | None = None           #: why the run could not start or finish, if it did not
     replans: list = field(default_factory=list)       #: [(t, module, new targets)] after stalls
+    initial_jacobians: list = field(default_factory=list)  #: J0 each module was (re)started with
     wall_time_s: float = 0.0
 
 
@@ -187,7 +188,8 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
     ref = GrowingReference(record.targets, cfg.reference)
     t0 = sim.t
     ref.start(t0, first.s)
-    ctl.servo.activate(ctl.initial_jacobian(0, first.s, record.targets[0, 1]), record.targets[0, 0], t0)
+    record.initial_jacobians.append(ctl.initial_jacobian(0, first.s, record.targets[0, 1]))
+    ctl.servo.activate(record.initial_jacobians[-1], record.targets[0, 0], t0)
     record.switch_times.append(t0)
 
     rows = []
@@ -224,7 +226,8 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
             nxt = ctl.estimator.fit_active(*views)
             ref.advance(t, nxt.s)
             i = ref.active
-            ctl.servo.activate(ctl.initial_jacobian(i, nxt.s, record.targets[i, 1]), record.targets[i, 0], t)
+            record.initial_jacobians.append(ctl.initial_jacobian(i, nxt.s, record.targets[i, 1]))
+            ctl.servo.activate(record.initial_jacobians[-1], record.targets[i, 0], t)
             record.switch_times.append(t)
             last_arc = nxt
             meas = Measurement(fresh[-1].stamp, (nxt.s, nxt.kappa))

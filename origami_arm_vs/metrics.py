@@ -157,3 +157,28 @@ def compute_metrics(record: RunRecord, cfg: MetricConfig | None = None) -> dict:
     out["wall_time_s"] = float(record.wall_time_s)
     out["converged"] = bool(record.done_time is not None and all_in_band and record.failure is None)
     return out
+
+
+#: Per-module metrics summarised over runs, and whether "worst" means largest magnitude.
+SUMMARY_KEYS = ("steady_state_error_s_pct", "steady_state_error_theta_rad", "overshoot_s_pct",
+                "overshoot_kappa_pct", "settling_time_s", "deviation_max_pct", "deviation_mean_pct",
+                "deviation_max_px")
+
+
+def summarize(results: list[dict]) -> dict:
+    """Median and worst (largest magnitude) of each per-module metric over many runs.
+
+    Undefined values (``None``: skipped overshoots, never-settled modules) are left out of the
+    statistics and counted under ``"undefined"``, so a reader can see what was not judged.
+    """
+    out: dict = {"goals": len(results), "converged": sum(bool(r.get("converged")) for r in results)}
+    for key in SUMMARY_KEYS:
+        vals = [mm.get(key) for r in results for mm in r.get("modules", []) if mm.get("reached")]
+        defined = np.abs(np.array([v for v in vals if v is not None], dtype=float))
+        out[key] = {
+            "median": float(np.median(defined)) if defined.size else None,
+            "worst": float(np.max(defined)) if defined.size else None,
+            "count": int(defined.size),
+            "undefined": int(sum(v is None for v in vals)),
+        }
+    return out

@@ -21,7 +21,10 @@ marker's own frame (mm) to the image is a plane homography ``p = H X``. Write it
   equations for six unknowns (:class:`MarkerView`). A marker-frame point then maps to the image by
   one 2×2 solve.
 
-Exact for a pinhole camera without lens distortion; with distortion, undistort corners first.
+For a pinhole camera without lens distortion this is exact up to two small approximations — a
+marker's area samples ``w`` over its square, not at its centre, and the fit of ``w`` is ridged —
+which together stay below ~0.1 px for points up to 170 mm from a 30 mm marker (test_perspective). With
+lens distortion, undistort the corners first.
 Until ``w`` has samples with spread in some direction its gradient there is taken as zero (the
 ridge term), which is the locally-affine model — never worse than the similarity one.
 
@@ -54,7 +57,7 @@ class PlaneScale:
     gradient is only believed along directions in which the samples actually spread.
     """
 
-    def __init__(self, spread_px: float = 20.0):
+    def __init__(self, spread_px: float = 5.0):
         if not (math.isfinite(spread_px) and spread_px > 0):
             raise InvalidInputError(f"spread_px must be > 0, got {spread_px}")
         self.spread_px = spread_px
