@@ -20,9 +20,10 @@ import numpy as np
 
 from .arc import Arc, Pose, distance_to_chain
 from .errors import OrigamiArmError, UnreachableGoalError
-from .ik import ModuleLimits, solve_ik
 from .perspective import MarkerView
-from .reference import GrowingReference, ReferenceConfig
+from .planner import plan_shape
+from .reference import ReferenceConfig
+from .sequencer import GrowSequencer, Phase, SequencerConfig
 from .servo import AdaptiveServo, Measurement, ServoConfig
 from .shape import ShapeEstimator, calibrate_tip_offset
 from .simulator import ArmSimulator
@@ -104,28 +105,10 @@ class GrowToShape:
         self.margins = [config.ik_margin] * self.n
 
     def plan(self, start: Pose, goal: Pose, base_view, obstacles=(), clearance_px: float = 0.0,
-             first: int = 0, iterations: int = 2):
-        """Image-space IK for modules ``first..n-1`` from ``start``, with per-module px limits.
-
-        The mm limits become px through the image scale *where each module will lie*: the base
-        marker's px/mm carried along the plane's perspective (:class:`PlaneScale`) to the module's
-        midpoint in the previous solution. Under a tilted camera one scale for the whole arm would
-        misjudge the far module by the tilt's scale change (~10 % at 15°). Each module has its own
-        margin, widened by a re-plan when the real module could not reach its target.
-        """
-        mods = range(first, self.n)
-        p_ref = base_view.pose_at((0.0, 0.0)).position
-        # First guess: the modules' midpoints evenly along the straight line to the goal.
-        m = len(mods)
-        mids = [start.position + (goal.position - start.position) * (2 * k + 1) / (2 * m) for k in range(m)]
-        scales = [self.px_per_mm * self.estimator.plane.relative_scale(p, p_ref) for p in mids]
-        ik = None
-        for _ in range(iterations + 1):
-            limits = [ModuleLimits.from_tendon_geometry(self.geometry, k, self.margins[j])
-                      for k, j in zip(scales, mods)]
-            ik = solve_ik(start, goal, limits, obstacles=obstacles, clearance_px=clearance_px)
-            scales = [self.px_per_mm * self.estimator.plane.relative_scale(a.point(0.5 * a.s), p_ref)
-                      for a in ik.best.arcs]
+             first: int = 0):
+        """Desired shape of modules ``first..n-1`` from ``start`` (:func:`plan_shape`)."""
+        ik, scales = plan_shape(start, goal, self.geometry, self.margins[first:], self.estimator.plane,
+                                base_view.pose_at((0.0, 0.0)).position, self.px_per_mm, obstacles, clearance_px)
         if not self.module_px_per_mm:
             self.module_px_per_mm = [self.px_per_mm] * self.n
         self.module_px_per_mm[first:] = scales
@@ -185,20 +168,17 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
 
     # 2. Grow.
     first = ctl.estimator.fit_active(base_v, ee_v)
-    ref = GrowingReference(record.targets, cfg.reference)
+    seq = GrowSequencer(SequencerConfig(cfg.reference, cfg.switch_settle_s))
+    seq.set_targets(record.targets)
     t0 = sim.t
-    ref.start(t0, first.s)
-    record.initial_jacobians.append(ctl.initial_jacobian(0, first.s, record.targets[0, 1]))
-    ctl.servo.activate(record.initial_jacobians[-1], record.targets[0, 0], t0)
-    record.switch_times.append(t0)
+    seq.start(t0, first.s)
 
     rows = []
     last_arc = first
     next_snapshot = t0
-    stopped_at = None  # when the switch rule fired: the module is stopped and measured at rest
     stalled_for = 0.0
     replans_done = [0] * n
-    state = ref.update(t0, None)
+    active_servo = -1
     while sim.t < cfg.max_time_s:
         t = sim.t
         frames = [f for f in sim.poll_frames() if f.base is not None and f.ee is not None]
@@ -210,38 +190,36 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
                 arc = ctl.estimator.fit_active(*v_now)
             except OrigamiArmError:
                 continue  # a degenerate fit is a missing measurement, never a guess
-            if stopped_at is not None and frame.stamp < stopped_at + cfg.coast_s:
+            if seq.stopped_at is not None and frame.stamp < seq.stopped_at + cfg.coast_s:
                 # Captured while the module was still coasting: its tip pose must not become the
                 # next module's base.
                 ctl.estimator.forget_recent_tips()
             views, last_arc = v_now, arc
             fresh.append(Measurement(frame.stamp, (arc.s, arc.kappa)))
         meas = Measurement.mean(fresh)
-        if stopped_at is None:
-            state = ref.update(t, None if meas is None else meas.f)
-            if state.switch_due:
-                stopped_at = t
-        if stopped_at is not None and t - stopped_at >= cfg.switch_settle_s - 1e-9 and views is not None:
+        state = seq.update(t, len(ctl.estimator.frozen), None if meas is None else meas.f)
+        if state.froze:
             ctl.estimator.freeze(last_arc)
-            nxt = ctl.estimator.fit_active(*views)
-            ref.advance(t, nxt.s)
-            i = ref.active
-            record.initial_jacobians.append(ctl.initial_jacobian(i, nxt.s, record.targets[i, 1]))
+            meas = None
+            if views is not None:
+                last_arc = ctl.estimator.fit_active(*views)
+                meas = Measurement(fresh[-1].stamp, (last_arc.s, last_arc.kappa))
+                state = seq.update(t, len(ctl.estimator.frozen), meas.f)
+        if state.phase == Phase.HOLDING and record.done_time is None:
+            record.done_time = t
+        i = state.active
+        if state.phase in (Phase.GROWING, Phase.SETTLING, Phase.HOLDING) and i != active_servo:
+            # A module starts growing: the Jacobian restarts from its guess (paper §III-D).
+            record.initial_jacobians.append(ctl.initial_jacobian(i, last_arc.s, record.targets[i, 1]))
             ctl.servo.activate(record.initial_jacobians[-1], record.targets[i, 0], t)
             record.switch_times.append(t)
-            last_arc = nxt
-            meas = Measurement(fresh[-1].stamp, (nxt.s, nxt.kappa))
-            state = ref.update(t, None)
-            stopped_at = None
-        if state.done and record.done_time is None:
-            record.done_time = t
-        i = ref.active
+            active_servo = i
         lengths = sim.tendon_lengths()
-        if stopped_at is None:
+        if state.phase in (Phase.GROWING, Phase.SETTLING, Phase.HOLDING):
             out = ctl.servo.step(t, meas, state.f_ref, state.fdot_ref, lengths[i], dt)
         else:
             out = ctl.servo.hold(t, "switching")
-        stalled_for = stalled_for + dt if (not state.growing and not state.done and out.at_limit.any()) else 0.0
+        stalled_for = stalled_for + dt if (state.phase == Phase.SETTLING and out.at_limit.any()) else 0.0
         if stalled_for >= cfg.stall_time_s - 1e-9:
             # The real module sits at a tendon limit short of its target: the px limits the IK
             # used were optimistic (perspective, tendon offset). Re-plan with a wider margin for it.
@@ -261,7 +239,7 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
                 break
             record.targets[i:] = np.array(ik.best.shapes, dtype=float)
             record.desired = tuple(ctl.estimator.frozen) + ik.best.arcs if i else ik.best.arcs
-            ref.retarget(t, record.targets[i:], last_arc.s)
+            seq.retarget(t, record.targets[i:], last_arc.s)
             record.replans.append((t, i, record.targets[i:].tolist()))
         cmd = np.zeros(2 * n)
         cmd[2 * i:2 * i + 2] = out.v
@@ -271,7 +249,7 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
         dev = float(np.max(distance_to_chain(np.vstack(grown), record.desired)))
         rows.append((t, i, meas.f if meas is not None else (np.nan, np.nan), state.f_ref, state.fdot_ref,
                      out.error, cmd, out.jacobian, out.updated, out.saturated, out.status,
-                     state.growing, gt.features_px, dev, gt.tendon_lengths_mm, ctl.servo.noise()))
+                     state.phase == Phase.GROWING, gt.features_px, dev, gt.tendon_lengths_mm, ctl.servo.noise()))
         if t >= next_snapshot - 1e-9:
             record.snapshots.append((t, [g.tolist() for g in _all_modules_px(sim, gt)]))
             next_snapshot += snapshot_every_s
@@ -281,7 +259,7 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
     gt = sim.ground_truth()
     record.snapshots.append((sim.t, [g.tolist() for g in _all_modules_px(sim, gt)]))
     if record.done_time is None and record.failure is None:
-        record.failure = f"did not converge within {cfg.max_time_s} s (module {ref.active + 1} active)"
+        record.failure = f"did not converge within {cfg.max_time_s} s (module {seq.active + 1} active)"
     return _finish(record, rows, wall0)
 
 

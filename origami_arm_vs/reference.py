@@ -111,6 +111,10 @@ class GrowingReference:
                     np.array([direction * self.config.speed_px_s, 0.0]), True)
         return np.array([s_star, k_star]), np.zeros(2), False
 
+    def shift(self, dt: float) -> None:
+        """Delay the active module's reference by ``dt`` seconds (a pause)."""
+        self._t0 += float(dt)
+
     def retarget(self, t: float, targets: Sequence[Sequence[float]], s_start_px: float) -> None:
         """A re-plan: new final targets for the active module and the ones after it. The active
         module's reference restarts from its measured length ``s_start_px`` at time ``t``."""
