@@ -1,0 +1,21 @@
+# GoalStatus: whether the last goal pose was accepted, and if not, why.
+# Topic: goal_status (reliable QoS), one message per received goal_pose, from reference_generator.
+# Carrier: std_msgs/Float64MultiArray, laid out by origami_arm_vs.codec (see README.md here).
+# Frame: image pixels (u right, v down); heading psi = atan2(dv, du), rad. Time: ROS time, s.
+# The human-readable reason goes to the log; here it is numeric. REASON_TOO_FAR..REASON_INVALID_GOAL
+# match origami_arm_vs.errors.UnreachableGoalError.REASONS.
+
+uint8 REASON_NONE=0                 # accepted
+uint8 REASON_TOO_FAR=1              # the goal is beyond the arm's reach
+uint8 REASON_TOO_CLOSE=2            # the goal is inside the shortest reachable shape
+uint8 REASON_BENDING_LIMIT=3        # reaching the goal's heading needs more bending than allowed
+uint8 REASON_BLOCKED_BY_OBSTACLE=4  # every shape reaching the goal hits an obstacle
+uint8 REASON_INVALID_GOAL=5         # the goal message itself is unusable (non-finite, wrong frame)
+uint8 REASON_NOT_CALIBRATED=6       # a needed calibration (tip offset) is missing
+
+float64 stamp     # s, time the goal was judged
+uint8 accepted    # 1 = accepted (growing towards it), 0 = rejected
+uint8 reason      # one of the REASON_* constants above (REASON_NONE when accepted)
+float64 goal_u    # px, goal end-effector position u as received
+float64 goal_v    # px, goal end-effector position v as received
+float64 goal_psi  # rad, goal end-effector heading as received
