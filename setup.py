@@ -4,6 +4,8 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "origami_arm_vs"
+# The `ros2 run origami_arm_vs <node>` executables; each is origami_arm_vs/nodes/<node>.py.
+NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller")
 
 setup(
     name=PACKAGE,
@@ -25,6 +27,7 @@ setup(
     entry_points={
         "console_scripts": [
             f"origami_arm_vs_scenario = {PACKAGE}.scenario_cli:main",
-        ],
+            f"origami_arm_vs_launch = {PACKAGE}.launch:main",
+        ] + [f"{node} = {PACKAGE}.nodes.{node}:main" for node in NODES],
     },
 )

@@ -1,0 +1,77 @@
+# Parameters of the node graph, in the standard ros__parameters form. Units are in the names;
+# each parameter's descriptor (ros2 param describe) says what it does. "/**" applies to all nodes.
+/**:
+  ros__parameters:
+    n_modules: 2
+    # Marker → backbone point, in each marker's own frame (DESIGN §5).
+    base_mount_offset_mm: [0.0, 0.0]
+    base_mount_angle_rad: 0.0
+    ee_mount_offset_mm: [-20.0, 0.0]
+    ee_mount_angle_rad: 0.0
+
+arm_simulator:
+  ros__parameters:
+    step_rate_hz: 100.0
+    state_rate_hz: 20.0
+    command_timeout_s: 0.5
+    auto_tip_click: true
+    tip_click_delay_s: 1.5
+    frame_id: camera_color_optical_frame
+    camera_tilt_deg: 15.0
+    camera_distance_mm: 650.0
+    pixel_noise_px: 0.5
+    drop_probability: 0.0
+    latency_min_s: 0.1
+    latency_max_s: 0.1
+    camera_rate_hz: 30.0
+    dead_band_mm_s: 0.2
+    offset_error: [0.2, -0.2]
+    actuator_gain_error: [0.0, 0.0]
+    actuator_tau_s: 0.08
+    actuator_vmax_mm_s: 12.0
+    marker_side_mm: 30.0
+    seed: 1
+
+arc_fitter:
+  ros__parameters:
+    coast_s: 0.4
+    calibration_frames: 30
+
+reference_generator:
+  ros__parameters:
+    control_rate_hz: 10.0
+    auto_start: true
+    growth_speed_px_s: 6.0
+    switch_tol_s: 0.004
+    switch_tol_theta_rad: 0.008
+    switch_window: 10
+    switch_settle_s: 2.0
+    ik_margin: 0.08
+    clearance_px: 0.0
+    tendon_offset_mm: 40.0
+    tendon_length_min_mm: 80.0
+    tendon_length_max_mm: 200.0
+    image_width_px: 1280.0
+    image_height_px: 720.0
+    stall_time_s: 3.0
+    replan_margin_step: 0.05
+    max_replans: 3
+
+servo_controller:
+  ros__parameters:
+    control_rate_hz: 10.0
+    gain: 1.0
+    integral_gain: 0.4
+    integral_limit: 0.02
+    eta: 0.3
+    mu: 2.0
+    damping: 0.05
+    v_max_mm_s: 8.0
+    tendon_min_mm: 80.0
+    tendon_max_mm: 200.0
+    limit_margin_mm: 0.5
+    max_measurement_age_s: 0.5
+    observer_gain: 0.35
+    tendon_offset_mm: 40.0
+    initial_jacobian_gain: 1.0
+    tendon_state_timeout_s: 0.5

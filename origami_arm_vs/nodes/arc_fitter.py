@@ -1,0 +1,151 @@
+"""arc_fitter — fits one constant-curvature arc per module from the two markers (paper §III-A).
+
+Subscribes
+  ``markers``    MarkerPoses (msg_defs), sensor-data QoS: base and end-effector marker corners.
+  ``tip_click``  geometry_msgs/PointStamped, reliable: module 1's tip clicked while the arm is
+                 fully shrunk (x, y = pixel u, v) — the tip-offset calibration.
+  ``reference``  Reference (msg_defs), reliable: which module is active and the phase, so the
+                 finished module is frozen at the switch (measured at rest, DESIGN §4).
+Publishes
+  ``arcs``       ModuleArcs, sensor-data QoS: frozen arcs and the active one, per frame.
+  ``features``   Features, sensor-data QoS: [s, kappa] of the active module, per frame, stamped
+                 with the frame's capture time.
+Parameters
+  n_modules, base_mount_offset_mm, base_mount_angle_rad, ee_mount_offset_mm, ee_mount_angle_rad
+  (marker → backbone point, in the marker's frame), coast_s (frames this soon after a switch stop
+  are not "at rest"), calibration_frames (frames averaged for the tip-offset click).
+Frames
+  image pixels (u right, v down); marker frames in mm.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+
+from ..errors import OrigamiArmError
+from ..marker import MarkerMount
+from ..perspective import MarkerView
+from ..sequencer import Phase
+from ..shape import ShapeEstimator, calibrate_tip_offset
+from .common import RELIABLE_QOS, SENSOR_QOS, declare, decode, encode, spin
+
+
+class ArcFitterNode(Node):
+    def __init__(self):
+        super().__init__("arc_fitter")
+        p = lambda name, default, doc: declare(self, name, default, doc)  # noqa: E731
+        self.n = int(p("n_modules", 2, "number of modules"))
+        self.base_mount = MarkerMount(tuple(p("base_mount_offset_mm", [0.0, 0.0], "backbone point in the base marker frame (mm)")),
+                                      p("base_mount_angle_rad", 0.0, "base marker x-axis minus backbone tangent (rad)"))
+        self.ee_mount = MarkerMount(tuple(p("ee_mount_offset_mm", [-20.0, 0.0], "backbone tip in the EE marker frame (mm)")),
+                                    p("ee_mount_angle_rad", 0.0, "EE marker x-axis minus backbone tangent (rad)"))
+        self.coast_s = p("coast_s", 0.4, "frames captured this soon after a switch stop are ignored for the freeze (s)")
+        self.calib_frames = int(p("calibration_frames", 30, "frames averaged for the tip-offset click"))
+        self.estimator: ShapeEstimator | None = None
+        self.recent_ee: deque = deque(maxlen=self.calib_frames)
+        self.ref_active, self.ref_phase = 0, Phase.IDLE
+        self.switch_seen_at: float | None = None
+        self.last_arc = None
+        self.arcs_pub = self.create_publisher(Float64MultiArray, "arcs", SENSOR_QOS)
+        self.features_pub = self.create_publisher(Float64MultiArray, "features", SENSOR_QOS)
+        self.create_subscription(Float64MultiArray, "markers", self.on_markers, SENSOR_QOS)
+        self.create_subscription(PointStamped, "tip_click", self.on_click, RELIABLE_QOS)
+        self.create_subscription(Float64MultiArray, "reference", self.on_reference, RELIABLE_QOS)
+
+    def _estimator(self, side_mm: float) -> ShapeEstimator:
+        if self.estimator is None:
+            self.estimator = ShapeEstimator(self.n, self.base_mount, self.ee_mount, side_mm)
+        return self.estimator
+
+    def on_markers(self, msg: Float64MultiArray) -> None:
+        try:
+            m = decode("MarkerPoses", msg)
+        except OrigamiArmError as exc:
+            self.get_logger().warn(f"ignored a markers message: {exc}", throttle_duration_sec=2.0)
+            return
+        if not (m["base_detected"] and m["ee_detected"]):
+            return  # a lost marker is a missing measurement: publish nothing rather than guess
+        if not m["marker_side_mm"] > 0:
+            self.get_logger().warn("ignored markers with a non-positive marker side", throttle_duration_sec=2.0)
+            return
+        est = self._estimator(m["marker_side_mm"])
+        base_c = np.reshape(m["base_corners"], (4, 2))
+        ee_c = np.reshape(m["ee_corners"], (4, 2))
+        try:
+            views = est.observe(base_c, ee_c)
+        except OrigamiArmError as exc:
+            self.get_logger().warn(f"ignored a frame: {exc}", throttle_duration_sec=2.0)
+            return
+        self.recent_ee.append(ee_c)
+        if len(est.frozen) < self.n - 1 and len(est.frozen) not in est.tip_offsets:
+            self.get_logger().info("waiting for the tip-offset click (tip_click) on module 1's tip",
+                                   throttle_duration_sec=5.0)
+            return
+        if (self.switch_seen_at is not None and self.ref_active == len(est.frozen)
+                and m["stamp"] < self.switch_seen_at + self.coast_s):
+            est.forget_recent_tips()  # the module still coasts: not the pose to freeze
+        try:
+            arc = est.fit_active(*views)
+        except OrigamiArmError as exc:
+            self.get_logger().warn(f"no arc from this frame: {exc}", throttle_duration_sec=2.0)
+            return
+        self.last_arc = arc
+        arcs = est.arcs(arc)
+        active = len(est.frozen)
+        self.features_pub.publish(encode("Features", {
+            "stamp": m["stamp"], "active": active, "s": arc.s, "kappa": arc.kappa, "frames": 1}))
+        self.arcs_pub.publish(encode("ModuleArcs", {
+            "stamp": m["stamp"], "n_modules": len(arcs), "active": active,
+            "base_u": tuple(a.base.u for a in arcs), "base_v": tuple(a.base.v for a in arcs),
+            "base_psi": tuple(a.base.psi for a in arcs), "s": tuple(a.s for a in arcs),
+            "kappa": tuple(a.kappa for a in arcs), "frozen": tuple(int(k < active) for k in range(len(arcs)))}))
+
+    def on_click(self, msg: PointStamped) -> None:
+        if not self.recent_ee or self.estimator is None:
+            self.get_logger().warn("tip click ignored: no end-effector marker seen yet")
+            return
+        if self.estimator.frozen:
+            self.get_logger().warn("tip click ignored: module 1 has already grown (click while fully shrunk)")
+            return
+        ee = MarkerView(np.mean(list(self.recent_ee), axis=0), self.estimator.marker_side_mm, self.estimator.plane)
+        try:
+            off = calibrate_tip_offset(0, ee, (msg.point.x, msg.point.y))
+        except OrigamiArmError as exc:
+            self.get_logger().error(f"tip click rejected: {exc}")
+            return
+        self.estimator.set_tip_offset(off)
+        self.get_logger().info(f"tip offset of module 1: {off.offset_mm[0]:.1f}, {off.offset_mm[1]:.1f} mm "
+                               f"in the end-effector marker frame")
+
+    def on_reference(self, msg: Float64MultiArray) -> None:
+        try:
+            r = decode("Reference", msg)
+        except OrigamiArmError as exc:
+            self.get_logger().warn(f"ignored a reference message: {exc}", throttle_duration_sec=2.0)
+            return
+        phase, active = Phase(r["phase"]) if r["phase"] <= 5 else Phase.IDLE, int(r["active"])
+        est = self.estimator
+        if phase == Phase.SWITCHING and self.switch_seen_at is None and est is not None and active == len(est.frozen):
+            self.switch_seen_at = r["stamp"]
+        if phase == Phase.IDLE and est is not None and est.frozen and active <= 0:
+            est.reset()  # a reset of the growth: module 1 is active again
+            self.switch_seen_at = None
+        if est is not None and active == len(est.frozen) + 1 and self.last_arc is not None:
+            est.freeze(self.last_arc)
+            self.get_logger().info(f"module {active} frozen: s = {self.last_arc.s:.1f} px, "
+                                   f"kappa = {self.last_arc.kappa:.5f} /px; module {active + 1} is active")
+            self.switch_seen_at = None
+        self.ref_active, self.ref_phase = active, phase
+
+
+def main(args=None) -> int:
+    return spin(ArcFitterNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

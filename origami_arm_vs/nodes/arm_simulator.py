@@ -1,0 +1,156 @@
+"""arm_simulator — stands in for camera + arm: the core simulator run against ROS time.
+
+Subscribes
+  ``tendons/command``  std_msgs/Float64MultiArray, reliable: 4 tendon-length velocities (mm/s),
+                       [m1 tendon 1, m1 tendons 2+3, m2 tendon 1, m2 tendons 2+3]; + = lengthen.
+Publishes
+  ``markers``          MarkerPoses (msg_defs), sensor-data QoS: each simulated camera frame's base
+                       and end-effector marker corners and poses (px), stamped with its capture
+                       time, delivered after the simulated latency; drops as configured.
+  ``tendons/state``    sensor_msgs/JointState, reliable: tendon lengths (mm) and velocities (mm/s),
+                       joint names ``m<i>_tendon1``, ``m<i>_tendons23``.
+  ``sim/ground_truth`` ModuleArcs (msg_defs), reliable: the true image arcs of all modules (for
+                       tests and plots only — nothing in the loop may use them).
+  ``tip_click``        geometry_msgs/PointStamped, reliable: once, the simulated user's click on
+                       module 1's tip in the shrunk state (``auto_tip_click``).
+Parameters (units in the names; defaults in config/params.yaml)
+  step_rate_hz, state_rate_hz, command_timeout_s, auto_tip_click, tip_click_delay_s,
+  camera_tilt_deg, camera_distance_mm, pixel_noise_px, drop_probability, latency_min_s,
+  latency_max_s, camera_rate_hz, dead_band_mm_s, offset_error, actuator_gain_error,
+  actuator_tau_s, actuator_vmax_mm_s, marker_side_mm, seed, frame_id.
+Frames
+  image pixels of ``frame_id`` (u right, v down); tendon space in mm.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from ..camera import CameraPose
+from ..errors import OrigamiArmError
+from ..simulator import ArmSimulator, SimConfig
+from .common import RELIABLE_QOS, SENSOR_QOS, declare, encode, now_s, s_to_stamp, spin
+
+
+def marker_values(frame, side_mm: float, stamp: float) -> dict:
+    """MarkerPoses fields for one simulated frame (undetected marker → flag 0, zeros)."""
+    vals = {"stamp": stamp, "marker_side_mm": side_mm}
+    for key, pose, corners in (("base", frame.base, frame.base_corners_px), ("ee", frame.ee, frame.ee_corners_px)):
+        seen = pose is not None and corners is not None
+        vals[f"{key}_detected"] = int(seen)
+        vals[f"{key}_corners"] = tuple(np.asarray(corners, dtype=float).ravel()) if seen else (0.0,) * 8
+        vals[f"{key}_u"] = pose.u if seen else 0.0
+        vals[f"{key}_v"] = pose.v if seen else 0.0
+        vals[f"{key}_psi"] = pose.psi if seen else 0.0
+        vals[f"{key}_px_per_mm"] = pose.px_per_mm if seen else 0.0
+    return vals
+
+
+class ArmSimulatorNode(Node):
+    def __init__(self):
+        super().__init__("arm_simulator")
+        p = lambda name, default, doc: declare(self, name, default, doc)  # noqa: E731
+        self.step_rate = p("step_rate_hz", 100.0, "how often the plant is advanced (Hz)")
+        self.command_timeout = p("command_timeout_s", 0.5, "no command for this long → channels stop (s)")
+        state_rate = p("state_rate_hz", 20.0, "tendons/state and ground-truth rate (Hz)")
+        self.auto_click = p("auto_tip_click", True, "publish the simulated tip click once")
+        self.click_delay = p("tip_click_delay_s", 1.5, "delay of the simulated tip click after start (s)")
+        self.frame_id = p("frame_id", "camera_color_optical_frame", "frame id of the image")
+        n = 2
+        try:
+            cfg = SimConfig(
+                n_modules=n,
+                camera_pose=CameraPose(tilt_deg=p("camera_tilt_deg", 15.0, "camera tilt about the image x axis (deg)"),
+                                       distance_mm=p("camera_distance_mm", 650.0, "camera distance to the robot plane (mm)")),
+                pixel_noise_px=p("pixel_noise_px", 0.5, "σ of the marker corner noise (px)"),
+                drop_probability=p("drop_probability", 0.0, "probability a marker is missed in a frame"),
+                latency_s=(p("latency_min_s", 0.1, "camera latency, min (s)"), p("latency_max_s", 0.1, "camera latency, max (s)")),
+                camera_rate_hz=p("camera_rate_hz", 30.0, "camera frame rate (Hz)"),
+                dead_band_mm_s=p("dead_band_mm_s", 0.2, "actuator dead band (mm/s)"),
+                offset_error=tuple(p("offset_error", [0.2, -0.2], "true tendon offset error per module (fraction)")),
+                actuator_gain_error=tuple(p("actuator_gain_error", [0.0, 0.0], "actuator gain error per module (fraction)")),
+                actuator_tau_s=p("actuator_tau_s", 0.08, "actuator lag time constant (s)"),
+                actuator_vmax_mm_s=p("actuator_vmax_mm_s", 12.0, "actuator speed limit (mm/s)"),
+                marker_side_mm=p("marker_side_mm", 30.0, "printed marker side (mm)"),
+                seed=p("seed", 1, "random seed of noise, drops and latency"),
+            )
+        except OrigamiArmError as exc:
+            self.get_logger().fatal(f"bad simulator parameters: {exc}")
+            raise SystemExit(2)
+        self.sim = ArmSimulator(cfg)
+        self.n = n
+        self.cmd = np.zeros(2 * n)
+        self.cmd_time = -math.inf
+        self.t0 = now_s(self)
+        self.markers_pub = self.create_publisher(Float64MultiArray, "markers", SENSOR_QOS)
+        self.state_pub = self.create_publisher(JointState, "tendons/state", RELIABLE_QOS)
+        self.truth_pub = self.create_publisher(Float64MultiArray, "sim/ground_truth", RELIABLE_QOS)
+        self.click_pub = self.create_publisher(PointStamped, "tip_click", RELIABLE_QOS)
+        self.create_subscription(Float64MultiArray, "tendons/command", self.on_command, RELIABLE_QOS)
+        self.create_timer(1.0 / self.step_rate, self.on_step)
+        self.create_timer(1.0 / state_rate, self.on_state)
+        self.clicked = not self.auto_click
+        self.get_logger().info(
+            f"simulating {n} modules, camera tilt {cfg.camera_pose.tilt_deg}°, noise {cfg.pixel_noise_px} px, "
+            f"latency {cfg.latency_s} s, tendon offset error {cfg.offset_error}")
+
+    def on_command(self, msg: Float64MultiArray) -> None:
+        v = np.asarray(msg.data, dtype=float)
+        if v.shape != (2 * self.n,) or not np.all(np.isfinite(v)):
+            self.get_logger().warn(
+                f"ignored a tendon command with {v.size} values (need {2 * self.n} finite mm/s)",
+                throttle_duration_sec=2.0)
+            return
+        self.cmd, self.cmd_time = v, now_s(self)
+
+    def on_step(self) -> None:
+        t = now_s(self) - self.t0
+        dt = t - self.sim.t
+        if dt <= 0:
+            return
+        # A stale command stream stops the motors, as the firmware watchdog would.
+        cmd = self.cmd if now_s(self) - self.cmd_time <= self.command_timeout else np.zeros(2 * self.n)
+        self.sim.step(cmd, min(dt, 0.2))
+        side = self.sim.config.marker_side_mm
+        for frame in self.sim.poll_frames():
+            self.markers_pub.publish(encode("MarkerPoses", marker_values(frame, side, self.t0 + frame.stamp)))
+        if not self.clicked and t >= self.click_delay:
+            click = PointStamped()
+            s_to_stamp(now_s(self), click.header.stamp)
+            click.header.frame_id = self.frame_id
+            click.point.x, click.point.y = (float(x) for x in self.sim.shrunk_tip_click_px())
+            self.click_pub.publish(click)
+            self.clicked = True
+            self.get_logger().info(f"simulated tip click at ({click.point.x:.1f}, {click.point.y:.1f}) px")
+
+    def on_state(self) -> None:
+        stamp = self.t0 + self.sim.t
+        js = JointState()
+        s_to_stamp(stamp, js.header.stamp)
+        js.name = [f"m{i + 1}_{c}" for i in range(self.n) for c in ("tendon1", "tendons23")]
+        js.position = [float(x) for x in self.sim.tendon_lengths().ravel()]
+        js.velocity = [float(x) for x in self.sim.tendon_velocities().ravel()]
+        self.state_pub.publish(js)
+        gt = self.sim.ground_truth()
+        self.truth_pub.publish(encode("ModuleArcs", {
+            "stamp": stamp, "n_modules": self.n, "active": 0,
+            "base_u": tuple(p.u for p in gt.module_bases_pose_px),
+            "base_v": tuple(p.v for p in gt.module_bases_pose_px),
+            "base_psi": tuple(p.psi for p in gt.module_bases_pose_px),
+            "s": tuple(float(x) for x in gt.features_px[:, 0]),
+            "kappa": tuple(float(x) for x in gt.features_px[:, 1]),
+            "frozen": (0,) * self.n}))
+
+
+def main(args=None) -> int:
+    return spin(ArmSimulatorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

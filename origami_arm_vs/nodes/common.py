@@ -1,0 +1,80 @@
+"""What every node shares: QoS profiles, the codec on Float64MultiArray, time, the run loop.
+
+QoS (README "Topics"): sensor streams (markers, arcs, features, images) use sensor-data QoS —
+best effort, keep the newest few; commands and state use reliable QoS; the desired shape is
+reliable + transient local so a late subscriber still gets it.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.parameter import Parameter
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from ..codec import codec_for
+
+SENSOR_QOS = qos_profile_sensor_data
+RELIABLE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
+LATCHED_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def encode(name: str, values: dict) -> Float64MultiArray:
+    """A package message (msg_defs/<name>.msg) as a labelled Float64MultiArray."""
+    dims, data = codec_for(name).encode(values)
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=l, size=int(s), stride=int(st)) for l, s, st in dims]
+    msg.data = [float(x) for x in data]
+    return msg
+
+
+def decode(name: str, msg: Float64MultiArray) -> dict:
+    """Inverse of :func:`encode`; raises ProtocolError (nothing half-decoded) on a bad message."""
+    return codec_for(name).decode(msg.layout.dim, msg.data, data_offset=msg.layout.data_offset)
+
+
+def now_s(node) -> float:
+    """ROS time of ``node`` in seconds (float64: sub-µs resolution at epoch times)."""
+    return node.get_clock().now().nanoseconds * 1e-9
+
+
+def stamp_to_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def s_to_stamp(t: float, stamp) -> None:
+    sec = math.floor(t)
+    stamp.sec, stamp.nanosec = int(sec), int(round((t - sec) * 1e9)) % 1_000_000_000
+
+
+def declare(node, name: str, default, description: str):
+    """Declare a parameter with a descriptor (unit in the description) and return its value."""
+    node.declare_parameter(name, default, ParameterDescriptor(description=description))
+    return node.get_parameter(name).value
+
+
+def spin(node_factory, args=None) -> int:
+    """Run one node until Ctrl-C or shutdown; clean teardown on every path (Jazzy idiom)."""
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = None
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+        return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+__all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "encode", "decode", "now_s", "stamp_to_s",
+           "s_to_stamp", "declare", "spin", "Parameter"]

@@ -1,0 +1,282 @@
+"""reference_generator — goal → desired shape (image-space IK) → growing reference, module by module.
+
+Subscribes
+  ``goal_pose``         geometry_msgs/PoseStamped, reliable: goal end-effector pose in the image
+                        (position.x, .y = pixel u, v; orientation = rotation about z by the tip
+                        heading psi = atan2(dv, du)); see msg_defs/GoalPose.msg.
+  ``markers``           MarkerPoses, sensor-data: base pose and the plane's scale for the IK.
+  ``features``          Features, sensor-data: the active module's measured [s, kappa].
+  ``controller_state``  ControllerState, reliable: tendon-limit flags (re-plan on a stall).
+Publishes
+  ``reference``         Reference, reliable, every control period: f*, fdot*, active, phase.
+  ``desired_shape``     DesiredShape, reliable + transient local: the accepted goal's shape.
+  ``goal_status``       GoalStatus, reliable: accepted / rejected with a reason, per goal.
+Services (std_srvs/Trigger)
+  ``grow/start`` (start, or resume after a pause), ``grow/pause``, ``grow/reset``.
+Parameters
+  n_modules, control_rate_hz, auto_start, growth_speed_px_s, switch_tol_s, switch_tol_theta_rad,
+  switch_window, switch_settle_s, ik_margin, clearance_px, tendon_offset_mm,
+  tendon_length_min_mm, tendon_length_max_mm, image_width_px, image_height_px, stall_time_s,
+  replan_margin_step, max_replans, base_mount_offset_mm, base_mount_angle_rad,
+  ee_mount_offset_mm, ee_mount_angle_rad.
+Frames
+  image pixels (u right, v down); headings rad.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from ..arc import Pose
+from ..codec import codec_for
+from ..errors import OrigamiArmError, UnreachableGoalError
+from ..marker import MarkerMount
+from ..planner import plan_shape
+from ..reference import ReferenceConfig
+from ..sequencer import GrowSequencer, Phase, SequencerConfig
+from ..shape import ShapeEstimator
+from ..tendon import TendonGeometry
+from .common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, decode, encode, now_s, spin
+
+REASONS = {"too_far": "REASON_TOO_FAR", "too_close": "REASON_TOO_CLOSE", "bending_limit": "REASON_BENDING_LIMIT",
+           "blocked_by_obstacle": "REASON_BLOCKED_BY_OBSTACLE", "invalid_goal": "REASON_INVALID_GOAL"}
+
+
+def goal_from_pose_msg(msg: PoseStamped, width: float, height: float) -> Pose:
+    """The image goal of a PoseStamped; raises UnreachableGoalError('invalid_goal') with the why."""
+    p, q = msg.pose.position, msg.pose.orientation
+    vals = (p.x, p.y, q.x, q.y, q.z, q.w)
+    if not all(math.isfinite(x) for x in vals):
+        raise UnreachableGoalError("invalid_goal", f"goal has non-finite numbers: {vals}")
+    if not (0.0 <= p.x < width and 0.0 <= p.y < height):
+        raise UnreachableGoalError("invalid_goal", f"goal ({p.x:.1f}, {p.y:.1f}) px is outside the "
+                                   f"{width:.0f}x{height:.0f} image")
+    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+    if norm < 1e-6 or math.hypot(q.x, q.y) > 1e-3 * norm:
+        raise UnreachableGoalError("invalid_goal", "goal orientation must be a rotation about the image z axis "
+                                   f"(got quaternion {q.x:.3f}, {q.y:.3f}, {q.z:.3f}, {q.w:.3f})")
+    return Pose(float(p.x), float(p.y), 2.0 * math.atan2(q.z, q.w))
+
+
+class ReferenceGeneratorNode(Node):
+    def __init__(self):
+        super().__init__("reference_generator")
+        p = lambda name, default, doc: declare(self, name, default, doc)  # noqa: E731
+        self.n = int(p("n_modules", 2, "number of modules"))
+        rate = p("control_rate_hz", 10.0, "reference rate (Hz)")
+        self.auto_start = p("auto_start", True, "start growing as soon as a goal is accepted")
+        ref_cfg = ReferenceConfig(speed_px_s=p("growth_speed_px_s", 6.0, "arc-length growth speed (px/s)"),
+                                  tol_s=p("switch_tol_s", 0.004, "switch when mean |e_s|/s* is below this"),
+                                  tol_theta_rad=p("switch_tol_theta_rad", 0.008, "… and mean |e_kappa| s* below this (rad)"),
+                                  window=int(p("switch_window", 10, "fresh measurements averaged by the switch rule")))
+        self.seq = GrowSequencer(SequencerConfig(ref_cfg, p("switch_settle_s", 2.0, "stop and measure at a switch (s)")))
+        self.margin = p("ik_margin", 0.08, "fraction of the tendon range kept free at each end by the IK")
+        self.clearance = p("clearance_px", 0.0, "obstacle clearance (px)")
+        self.geometry = TendonGeometry(p("tendon_offset_mm", 40.0, "nominal tendon offset (mm)"),
+                                       p("tendon_length_min_mm", 80.0, "shortest tendon (mm)"),
+                                       p("tendon_length_max_mm", 200.0, "longest tendon (mm)"))
+        self.width = p("image_width_px", 1280.0, "image width (px)")
+        self.height = p("image_height_px", 720.0, "image height (px)")
+        self.stall_time = p("stall_time_s", 3.0, "held at a tendon limit this long while settling → re-plan (s)")
+        self.replan_step = p("replan_margin_step", 0.05, "margin added to a stalled module per re-plan")
+        self.max_replans = int(p("max_replans", 3, "re-plans per module"))
+        self.base_mount = MarkerMount(tuple(p("base_mount_offset_mm", [0.0, 0.0], "backbone point in the base marker frame (mm)")),
+                                      p("base_mount_angle_rad", 0.0, "base marker x-axis minus backbone tangent (rad)"))
+        self.ee_mount = MarkerMount(tuple(p("ee_mount_offset_mm", [-20.0, 0.0], "backbone tip in the EE marker frame (mm)")),
+                                    p("ee_mount_angle_rad", 0.0, "EE marker x-axis minus backbone tangent (rad)"))
+        self.estimator: ShapeEstimator | None = None
+        self.base_view = None
+        self.px_per_mm: list[float] = []
+        self.base_scale: list[float] = []
+        self.goal: Pose | None = None
+        self.margins = [self.margin] * self.n
+        self.replans = [0] * self.n
+        self.pending_start = False
+        self.last_s = 0.0
+        self.fresh: list = []
+        self.stalled_for = 0.0
+        self.at_limit = False
+        self.dt = 1.0 / rate
+        self.ref_pub = self.create_publisher(Float64MultiArray, "reference", RELIABLE_QOS)
+        self.shape_pub = self.create_publisher(Float64MultiArray, "desired_shape", LATCHED_QOS)
+        self.status_pub = self.create_publisher(Float64MultiArray, "goal_status", RELIABLE_QOS)
+        self.create_subscription(PoseStamped, "goal_pose", self.on_goal, RELIABLE_QOS)
+        self.create_subscription(Float64MultiArray, "markers", self.on_markers, SENSOR_QOS)
+        self.create_subscription(Float64MultiArray, "features", self.on_features, SENSOR_QOS)
+        self.create_subscription(Float64MultiArray, "controller_state", self.on_controller_state, RELIABLE_QOS)
+        self.create_service(Trigger, "grow/start", self.on_start)
+        self.create_service(Trigger, "grow/pause", self.on_pause)
+        self.create_service(Trigger, "grow/reset", self.on_reset)
+        self.create_timer(self.dt, self.on_tick)
+
+    # -- inputs ------------------------------------------------------------------------
+    def on_markers(self, msg: Float64MultiArray) -> None:
+        try:
+            m = decode("MarkerPoses", msg)
+        except OrigamiArmError as exc:
+            self.get_logger().warn(f"ignored a markers message: {exc}", throttle_duration_sec=2.0)
+            return
+        if not (m["base_detected"] and m["ee_detected"]) or not m["marker_side_mm"] > 0:
+            return
+        if self.estimator is None:
+            self.estimator = ShapeEstimator(self.n, self.base_mount, self.ee_mount, m["marker_side_mm"])
+        try:
+            self.base_view, _ = self.estimator.observe(np.reshape(m["base_corners"], (4, 2)),
+                                                       np.reshape(m["ee_corners"], (4, 2)))
+        except OrigamiArmError as exc:
+            self.get_logger().warn(f"ignored a frame: {exc}", throttle_duration_sec=2.0)
+            return
+        self.base_scale.append(m["base_px_per_mm"])
+        self.base_scale = self.base_scale[-300:]
+
+    def on_features(self, msg: Float64MultiArray) -> None:
+        try:
+            f = decode("Features", msg)
+        except OrigamiArmError as exc:
+            self.get_logger().warn(f"ignored a features message: {exc}", throttle_duration_sec=2.0)
+            return
+        if not f["s"] > 0:
+            self.get_logger().warn("ignored features with s <= 0", throttle_duration_sec=2.0)
+            return
+        self.fresh.append((int(f["active"]), f["s"], f["kappa"]))
+
+    def on_controller_state(self, msg: Float64MultiArray) -> None:
+        try:
+            c = decode("ControllerState", msg)
+        except OrigamiArmError as exc:
+            self.get_logger().warn(f"ignored a controller_state message: {exc}", throttle_duration_sec=2.0)
+            return
+        self.at_limit = any(c["at_limit"])
+
+    def _status(self, accepted: bool, reason: str, goal) -> None:
+        consts = codec_for("GoalStatus").constants
+        self.status_pub.publish(encode("GoalStatus", {
+            "stamp": now_s(self), "accepted": int(accepted), "reason": consts[reason],
+            "goal_u": goal[0], "goal_v": goal[1], "goal_psi": goal[2]}))
+
+    def _plan(self, goal: Pose, first: int = 0):
+        start = self.estimator.base_pose(self.base_view)
+        p_ref = self.base_view.pose_at((0.0, 0.0)).position
+        ik, scales = plan_shape(start, goal, self.geometry, self.margins[first:], self.estimator.plane, p_ref,
+                                float(np.mean(self.base_scale)), clearance_px=self.clearance)
+        return ik, scales
+
+    def on_goal(self, msg: PoseStamped) -> None:
+        raw = (msg.pose.position.x, msg.pose.position.y, 0.0)
+        try:
+            goal = goal_from_pose_msg(msg, self.width, self.height)
+            raw = (goal.u, goal.v, goal.psi)
+            if self.base_view is None:
+                self.get_logger().error("goal rejected: no frame with both markers yet")
+                self._status(False, "REASON_NOT_CALIBRATED", raw)
+                return
+            self.margins = [self.margin] * self.n
+            ik, scales = self._plan(goal)
+        except UnreachableGoalError as exc:
+            self.get_logger().error(f"goal rejected ({exc.reason}): {exc}; the previous goal stays")
+            self._status(False, REASONS[exc.reason], tuple(x if math.isfinite(x) else 0.0 for x in raw))
+            return
+        except OrigamiArmError as exc:
+            self.get_logger().error(f"goal rejected: {exc}; the previous goal stays")
+            self._status(False, "REASON_INVALID_GOAL", tuple(x if math.isfinite(x) else 0.0 for x in raw))
+            return
+        self.goal, self.px_per_mm, self.replans = goal, scales, [0] * self.n
+        self.seq.set_targets(ik.best.shapes)
+        self._publish_shape(ik)
+        self._status(True, "REASON_NONE", raw)
+        self.get_logger().info("goal accepted: " + ", ".join(
+            f"module {k + 1} s*={s:.1f} px kappa*={kk:.5f} /px" for k, (s, kk) in enumerate(ik.best.shapes)))
+        self.pending_start = bool(self.auto_start)
+
+    def _publish_shape(self, ik) -> None:
+        arcs = ik.best.arcs
+        self.shape_pub.publish(encode("DesiredShape", {
+            "stamp": now_s(self), "n_modules": len(arcs), "goal_u": self.goal.u, "goal_v": self.goal.v,
+            "goal_psi": self.goal.psi, "base_u": tuple(a.base.u for a in arcs), "base_v": tuple(a.base.v for a in arcs),
+            "base_psi": tuple(a.base.psi for a in arcs), "s_star": tuple(a.s for a in arcs),
+            "kappa_star": tuple(a.kappa for a in arcs), "px_per_mm": tuple(self.px_per_mm), "cost": ik.best.cost}))
+
+    # -- services ------------------------------------------------------------------------
+    def on_start(self, _req, res):
+        if self.seq.ref is None:
+            res.success, res.message = False, "no accepted goal yet: send one on goal_pose"
+        elif self.seq.phase == Phase.PAUSED:
+            self.seq.resume(now_s(self))
+            res.success, res.message = True, "resumed"
+        elif self.seq.phase == Phase.IDLE:
+            self.pending_start = True
+            res.success, res.message = True, "starting with the next features of module 1"
+        else:
+            res.success, res.message = False, f"already {self.seq.phase.name.lower()}"
+        return res
+
+    def on_pause(self, _req, res):
+        ok = self.seq.phase in (Phase.GROWING, Phase.SETTLING)
+        self.seq.pause(now_s(self))
+        res.success, res.message = ok, "paused" if ok else f"nothing to pause ({self.seq.phase.name.lower()})"
+        return res
+
+    def on_reset(self, _req, res):
+        self.seq.reset()
+        self.pending_start = False
+        res.success, res.message = True, "reset: module 1 next; call grow/start (or send a goal) to grow"
+        return res
+
+    # -- the control period ----------------------------------------------------------------
+    def on_tick(self) -> None:
+        t = now_s(self)
+        fresh, self.fresh = self.fresh, []
+        want = self.seq.active if self.seq.active >= 0 else 0
+        mine = [x for x in fresh if x[0] == want]
+        f = (float(np.mean([x[1] for x in mine])), float(np.mean([x[2] for x in mine]))) if mine else None
+        if self.pending_start and self.seq.phase == Phase.IDLE and f is not None and want == 0:
+            self.seq.start(t, f[0])
+            self.pending_start = False
+            self.get_logger().info(f"growing module 1 from s = {f[0]:.1f} px")
+        if f is not None:
+            self.last_s = f[0]
+        state = self.seq.update(t, want if f is not None else None, f)
+        if state.froze:
+            self.get_logger().info(f"module {state.active} done; module {state.active + 1} next")
+        self._stall_check(t, state)
+        self.ref_pub.publish(encode("Reference", {
+            "stamp": t, "active": max(state.active, 0), "s_ref": float(state.f_ref[0]),
+            "kappa_ref": float(state.f_ref[1]), "s_dot_ref": float(state.fdot_ref[0]),
+            "kappa_dot_ref": float(state.fdot_ref[1]), "phase": int(state.phase),
+            "n_modules": self.n}))
+
+    def _stall_check(self, t: float, state) -> None:
+        self.stalled_for = self.stalled_for + self.dt if (state.phase == Phase.SETTLING and self.at_limit) else 0.0
+        if self.stalled_for < self.stall_time:
+            return
+        self.stalled_for = 0.0
+        i = state.active
+        if i != 0 or self.n != 2 or self.replans[i] >= self.max_replans:
+            self.get_logger().error(f"module {i + 1} is held at a tendon limit short of its target; "
+                                    "the goal is outside what the real arm reaches", throttle_duration_sec=10.0)
+            return
+        self.replans[i] += 1
+        self.margins[i] += self.replan_step
+        try:
+            ik, self.px_per_mm = self._plan(self.goal)
+        except UnreachableGoalError as exc:
+            self.get_logger().error(f"module {i + 1} stalled and no re-plan reaches the goal: {exc}")
+            return
+        self.seq.retarget(t, ik.best.shapes, self.last_s)
+        self._publish_shape(ik)
+        self.get_logger().warn(f"module {i + 1} stalled at a tendon limit: re-planned with margin "
+                               f"{self.margins[i]:.2f}")
+
+
+def main(args=None) -> int:
+    return spin(ReferenceGeneratorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

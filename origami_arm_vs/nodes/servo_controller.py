@@ -1,0 +1,188 @@
+"""servo_controller — the adaptive Jacobian shape servo of the active module (paper eqs. 4–6).
+
+Subscribes
+  ``features``        Features, sensor-data: measured [s, kappa] of the active module, stamped
+                      with the frames' capture time (latency is compensated from that stamp).
+  ``reference``       Reference, reliable: f*, fdot*, active module, phase.
+  ``desired_shape``   DesiredShape, reliable + transient local: s*, kappa* and the image scale
+                      per module (length scale and initial Jacobian guess).
+  ``tendons/state``   sensor_msgs/JointState: tendon lengths (mm), for the limit clip.
+Publishes
+  ``tendons/command``   std_msgs/Float64MultiArray, reliable: 4 tendon velocities (mm/s), order
+                        [m1 tendon 1, m1 tendons 2+3, m2 tendon 1, m2 tendons 2+3]; the channels of
+                        modules other than the active one are held at 0.
+  ``controller_state``  ControllerState, reliable: error, J, saturation, status, both stamps.
+Services (std_srvs/Trigger)
+  ``stop``: zero the command at once and keep it zero until ``resume``; ``resume``.
+Parameters
+  control_rate_hz, gain, integral_gain, integral_limit, eta, mu, damping, v_max_mm_s,
+  tendon_min_mm, tendon_max_mm, limit_margin_mm, max_measurement_age_s, observer_gain,
+  tendon_offset_mm, initial_jacobian_gain, tendon_state_timeout_s.
+Frames
+  image pixels; tendon space mm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from ..codec import codec_for
+from ..errors import OrigamiArmError
+from ..sequencer import Phase
+from ..servo import AdaptiveServo, Measurement, ServoConfig
+from ..tendon import nominal_jacobian
+from .common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, decode, encode, now_s, spin
+
+STATUS = {"ok": "STATUS_OK", "stale": "STATUS_STALE", "invalid": "STATUS_INVALID",
+          "no_tendon_state": "STATUS_NO_TENDON_STATE", "inactive": "STATUS_INACTIVE", "hold": "STATUS_HOLD",
+          "switching": "STATUS_SWITCHING", "stopped": "STATUS_STOPPED"}
+SERVOING = (Phase.GROWING, Phase.SETTLING, Phase.HOLDING)
+
+
+class ServoControllerNode(Node):
+    def __init__(self):
+        super().__init__("servo_controller")
+        p = lambda name, default, doc: declare(self, name, default, doc)  # noqa: E731
+        rate = p("control_rate_hz", 10.0, "control rate (Hz)")
+        try:
+            self.cfg = ServoConfig(
+                gain=p("gain", 1.0, "lambda of eq. 4 (1/s)"),
+                integral_gain=p("integral_gain", 0.4, "integral gain on the scaled error (1/s^2)"),
+                integral_limit=p("integral_limit", 0.02, "clamp of the integral (scaled units s)"),
+                eta=p("eta", 0.3, "Broyden step of eq. 5, in [0, 1]"),
+                mu=p("mu", 2.0, "Broyden weight of eq. 5 ((mm/s)^2)"),
+                damping=p("damping", 0.05, "damping of the pseudo-inverse, fraction of J0's largest singular value"),
+                v_max_mm_s=p("v_max_mm_s", 8.0, "speed limit per tendon channel (mm/s)"),
+                tendon_min_mm=p("tendon_min_mm", 80.0, "software lower tendon limit (mm)"),
+                tendon_max_mm=p("tendon_max_mm", 200.0, "software upper tendon limit (mm)"),
+                limit_margin_mm=p("limit_margin_mm", 0.5, "stay this far inside the limits (mm)"),
+                max_measurement_age_s=p("max_measurement_age_s", 0.5, "older features → stop (s)"),
+                observer_gain=p("observer_gain", 0.35, "weight of a new frame in the feature estimate"))
+        except OrigamiArmError as exc:
+            self.get_logger().fatal(f"bad servo parameters: {exc}")
+            raise SystemExit(2)
+        self.offset_mm = p("tendon_offset_mm", 40.0, "nominal tendon offset for the initial Jacobian guess (mm)")
+        self.j0_gain = p("initial_jacobian_gain", 1.0, "scale of the initial Jacobian guess (experiments)")
+        self.state_timeout = p("tendon_state_timeout_s", 0.5, "tendon state older than this is missing (s)")
+        self.servo = AdaptiveServo(self.cfg)
+        self.dt = 1.0 / rate
+        self.n = 2
+        self.shape = None
+        self.ref = None
+        self.active = -1
+        self.features: list[Measurement] = []
+        self.feature_module = -1
+        self.lengths = None
+        self.lengths_time = -1e9
+        self.stopped = False
+        self.cmd_pub = self.create_publisher(Float64MultiArray, "tendons/command", RELIABLE_QOS)
+        self.state_pub = self.create_publisher(Float64MultiArray, "controller_state", RELIABLE_QOS)
+        self.create_subscription(Float64MultiArray, "features", self.on_features, SENSOR_QOS)
+        self.create_subscription(Float64MultiArray, "reference", self.on_reference, RELIABLE_QOS)
+        self.create_subscription(Float64MultiArray, "desired_shape", self.on_shape, LATCHED_QOS)
+        self.create_subscription(JointState, "tendons/state", self.on_tendons, RELIABLE_QOS)
+        self.create_service(Trigger, "stop", self.on_stop)
+        self.create_service(Trigger, "resume", self.on_resume)
+        self.create_timer(self.dt, self.on_tick)
+
+    def _decode(self, name, msg):
+        try:
+            return decode(name, msg)
+        except OrigamiArmError as exc:
+            self.get_logger().warn(f"ignored a {name} message: {exc}", throttle_duration_sec=2.0)
+            return None
+
+    def on_features(self, msg) -> None:
+        f = self._decode("Features", msg)
+        if f is not None:
+            self.features.append((int(f["active"]), Measurement(f["stamp"], (f["s"], f["kappa"]))))
+
+    def on_reference(self, msg) -> None:
+        self.ref = self._decode("Reference", msg) or self.ref
+
+    def on_shape(self, msg) -> None:
+        s = self._decode("DesiredShape", msg)
+        if s is None:
+            return
+        if not (len(s["s_star"]) == len(s["px_per_mm"]) == s["n_modules"] and all(x > 0 for x in s["px_per_mm"])):
+            self.get_logger().warn("ignored a desired shape with inconsistent arrays or scales")
+            return
+        self.shape = s
+        self.active = -1  # a new shape restarts the Jacobian of whatever module grows next
+
+    def on_tendons(self, msg: JointState) -> None:
+        pos = np.asarray(msg.position, dtype=float)
+        if pos.shape != (2 * self.n,) or not np.all(np.isfinite(pos)):
+            self.get_logger().warn(f"ignored tendon state with {pos.size} positions", throttle_duration_sec=2.0)
+            return
+        self.lengths, self.lengths_time = pos.reshape(self.n, 2), now_s(self)
+
+    def on_stop(self, _req, res):
+        self.stopped = True
+        self._publish(np.zeros(2 * self.n), None, now_s(self), "stopped")
+        self.get_logger().warn("STOP: command zeroed until resume")
+        res.success, res.message = True, "stopped: commands are zero until the resume service is called"
+        return res
+
+    def on_resume(self, _req, res):
+        was, self.stopped = self.stopped, False
+        res.success, res.message = True, "resumed" if was else "was not stopped"
+        return res
+
+    def _publish(self, cmd, out, t, status, meas_stamp=0.0, active=0) -> None:
+        self.cmd_pub.publish(Float64MultiArray(data=[float(x) for x in cmd]))
+        J = out.jacobian.ravel() if out is not None else np.zeros(4)
+        err = out.error if out is not None else np.zeros(2)
+        sat = out.saturated if out is not None else np.zeros(2, dtype=bool)
+        lim = out.at_limit if out is not None else np.zeros(2, dtype=bool)
+        self.state_pub.publish(encode("ControllerState", {
+            "stamp": t, "measurement_stamp": float(meas_stamp), "active": int(active),
+            "error_s": float(err[0]), "error_kappa": float(err[1]), "jacobian": tuple(float(x) for x in J),
+            "saturated": tuple(int(x) for x in sat), "at_limit": tuple(int(x) for x in lim),
+            "updated": int(out.updated) if out is not None else 0,
+            "status": codec_for("ControllerState").constants[STATUS.get(status, "STATUS_HOLD")]}))
+
+    def on_tick(self) -> None:
+        t = now_s(self)
+        feats, self.features = self.features, []
+        ref = self.ref
+        if self.stopped or ref is None or self.shape is None:
+            self._publish(np.zeros(2 * self.n), None, t, "stopped" if self.stopped else "inactive")
+            return
+        phase, i = Phase(ref["phase"]) if ref["phase"] <= 5 else Phase.IDLE, int(ref["active"])
+        meas = Measurement.mean([m for k, m in feats if k == i])
+        if phase in SERVOING and i != self.active and meas is not None and i < self.shape["n_modules"]:
+            k = self.shape["px_per_mm"][i]
+            J0 = self.j0_gain * nominal_jacobian(k, self.offset_mm, meas.f[0] / k, self.shape["kappa_star"][i] * k)
+            self.servo.activate(J0, self.shape["s_star"][i], t)  # reset at the switch (§III-D)
+            self.active = i
+            self.get_logger().info(f"servoing module {i + 1}; Jacobian reset to its initial guess")
+        if phase not in SERVOING or i != self.active:
+            self.servo.hold(t, "switching" if phase == Phase.SWITCHING else "hold")
+            self._publish(np.zeros(2 * self.n), None, t, "switching" if phase == Phase.SWITCHING else "hold", active=i)
+            return
+        lengths = self.lengths[i] if self.lengths is not None and t - self.lengths_time <= self.state_timeout else None
+        try:
+            out = self.servo.step(t, meas, (ref["s_ref"], ref["kappa_ref"]), (ref["s_dot_ref"], ref["kappa_dot_ref"]),
+                                  lengths, self.dt)
+        except OrigamiArmError as exc:
+            self.get_logger().error(f"servo step refused: {exc}", throttle_duration_sec=2.0)
+            self._publish(np.zeros(2 * self.n), None, t, "invalid", active=i)
+            return
+        if out.status != "ok":
+            self.get_logger().warn(f"command zeroed: {out.status}", throttle_duration_sec=2.0)
+        cmd = np.zeros(2 * self.n)
+        cmd[2 * i:2 * i + 2] = out.v
+        self._publish(cmd, out, t, out.status, meas.stamp if meas is not None else 0.0, i)
+
+
+def main(args=None) -> int:
+    return spin(ServoControllerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
