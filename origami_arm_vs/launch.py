@@ -1,0 +1,522 @@
+"""The launcher: start a profile's node set, one process per node, like ``ros2 launch`` would.
+
+The pip ROS wheels have no ``ros2 launch`` (DESIGN §6). This console script
+(``origami_arm_vs_launch``, or ``python -m origami_arm_vs.launch``) runs each node as
+``<python> -m origami_arm_vs.nodes.<name> --ros-args --params-file <params>`` under
+:class:`origami_arm_vs.supervisor.Supervisor`, which prefixes each output line with ``[name]``.
+
+Exit codes: 0 converged (``--until-converged``) or every node ended by itself; 1 a required node
+died; 2 a usage or set-up error (unknown node name, node module not available, no params file,
+no rclpy); 124 timeout; 130 Ctrl-C (SIGINT); 143 SIGTERM.
+
+Two helper modes run as extra child processes of a launch (and work on their own against a
+running graph): ``--send-goal u,v,yaw_deg`` publishes one goal on ``goal_pose`` (again while the reference
+generator answers "not ready yet") and exits once it is accepted;
+``--watch`` waits until the reference generator has held its final reference (phase
+``PHASE_HOLDING``) for 2 s, prints a one-line summary and exits 0. They are the only code here
+that touches ROS, and they import rclpy inside their functions: importing this module, and every
+launcher option, needs no ROS.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Mapping, Optional, Sequence
+
+from .supervisor import NodeSpec, Supervisor
+
+PACKAGE = "origami_arm_vs"
+PROG = "origami_arm_vs_launch"
+#: The package that holds one module (with a ``main()``) per node executable.
+NODE_PACKAGE = f"{PACKAGE}.nodes"
+
+ALL_NODES = ("camera_capture", "marker_tracker", "arc_fitter", "reference_generator",
+             "servo_controller", "tendon_driver", "arm_simulator", "reference_tool")
+
+PROFILES = {
+    # Simulated camera + arm on this machine.
+    "sim": ["arm_simulator", "arc_fitter", "reference_generator", "servo_controller"],
+    # The real rig: camera and actuators attached to this machine.
+    "rig": ["camera_capture", "marker_tracker", "arc_fitter", "reference_generator",
+            "servo_controller", "tendon_driver"],
+    # Images come from elsewhere (another machine's camera node, a bag): no camera, no driver.
+    "external": ["marker_tracker", "arc_fitter", "reference_generator", "servo_controller"],
+    # Hardware in the loop: simulated camera, real actuators.
+    "hil": ["arm_simulator", "arc_fitter", "reference_generator", "servo_controller",
+            "tendon_driver"],
+}
+#: Profiles that must keep DDS on loopback unless told otherwise (DESIGN §6).
+LOCALHOST_PROFILES = ("sim", "hil")
+
+#: Names of the helper children; kept apart from the node names.
+GOAL_CHILD = "send_goal"
+WATCH_CHILD = "converge_watch"
+
+DEFAULT_CONVERGE_TIMEOUT_S = 300.0
+HOLD_S = 2.0                 #: how long PHASE_HOLDING must last to count as converged
+GOAL_WAIT_S = 60.0           #: how long --send-goal waits for a goal_pose subscriber
+GOAL_ACK_S = 5.0             #: ... and for the reliable delivery to be acknowledged
+DOMAIN_ID_MAX = 232          #: largest ROS_DOMAIN_ID valid with the default DDS port mapping
+
+EXIT_USAGE = 2
+EXIT_NO_ROS = 3
+
+
+class LaunchError(Exception):
+    """A usage or set-up problem: reported as one line, exit code 2."""
+
+
+# --------------------------------------------------------------------------- pure helpers
+def parse_goal(text: str) -> tuple[float, float, float]:
+    """``"u,v,yaw_deg"`` → three finite floats."""
+    parts = [p.strip() for p in str(text).split(",")]
+    if len(parts) != 3:
+        raise ValueError(f"goal must be u,v,yaw_deg (three numbers), got {text!r}")
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"goal must be u,v,yaw_deg (three numbers), got {text!r}") from None
+    if not all(math.isfinite(v) for v in vals):
+        raise ValueError(f"goal values must be finite, got {text!r}")
+    return vals  # type: ignore[return-value]
+
+
+def yaw_quaternion(yaw_deg: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of the rotation about z by ``yaw_deg`` degrees."""
+    half = math.radians(yaw_deg) / 2.0
+    return (0.0, 0.0, math.sin(half), math.cos(half))
+
+
+def _name_list(text: Optional[str]) -> list[str]:
+    if text is None:
+        return []
+    return [n.strip() for n in text.split(",") if n.strip()]
+
+
+def select_nodes(profile: str, only: Optional[str] = None, skip: Optional[str] = None) -> list[str]:
+    """The nodes to start. ``only`` (comma list) replaces the profile's list and may name any
+    node, also one outside the profile (e.g. reference_tool); ``skip`` removes nodes. Unknown
+    names raise :class:`LaunchError` listing the valid ones."""
+    if profile not in PROFILES:
+        raise LaunchError(f"unknown profile {profile!r}; valid: {', '.join(PROFILES)}")
+    only_names, skip_names = _name_list(only), _name_list(skip)
+    for option, names in (("--only", only_names), ("--skip", skip_names)):
+        unknown = [n for n in names if n not in ALL_NODES]
+        if unknown:
+            raise LaunchError(f"{option}: unknown node name(s) {', '.join(unknown)}; "
+                              f"valid: {', '.join(ALL_NODES)}")
+    if only is not None and not only_names:
+        raise LaunchError(f"--only: no node names given; valid: {', '.join(ALL_NODES)}")
+    nodes = list(dict.fromkeys(only_names)) if only is not None else list(PROFILES[profile])
+    nodes = [n for n in nodes if n not in skip_names]
+    if not nodes:
+        raise LaunchError("no nodes left to start after --only/--skip")
+    return nodes
+
+
+def node_module(name: str) -> str:
+    return f"{NODE_PACKAGE}.{name}"
+
+
+def module_available(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):  # a missing parent package raises instead of None
+        return False
+
+
+def missing_nodes(nodes: Sequence[str]) -> list[str]:
+    return [n for n in nodes if not module_available(node_module(n))]
+
+
+def build_env(profile: str, base_env: Mapping[str, str],
+              domain_id: Optional[int] = None) -> tuple[dict, list[str]]:
+    """The children's environment and the notes to print about it.
+
+    ``sim`` and ``hil`` get ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless it is already set
+    (kept as it is); ``domain_id`` becomes ``ROS_DOMAIN_ID``. Python output is unbuffered, so
+    node lines arrive as they are written."""
+    env = dict(base_env)
+    notes = []
+    key = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+    current = env.get(key, "")
+    if profile in LOCALHOST_PROFILES:
+        if current:
+            notes.append(f"{key}={current} (set by you; kept)")
+        else:
+            env[key] = "LOCALHOST"
+            notes.append(f"{key}=LOCALHOST (default for the {profile} profile; "
+                         "set it to override)")
+    elif current:
+        notes.append(f"{key}={current}")
+    else:
+        notes.append(f"{key} not set: DDS discovery uses its default range (SUBNET)")
+    if domain_id is not None:
+        if not 0 <= int(domain_id) <= DOMAIN_ID_MAX:
+            raise LaunchError(f"--domain-id must be 0..{DOMAIN_ID_MAX}, got {domain_id}")
+        env["ROS_DOMAIN_ID"] = str(int(domain_id))
+        notes.append(f"ROS_DOMAIN_ID={int(domain_id)}")
+    elif env.get("ROS_DOMAIN_ID"):
+        notes.append(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (from your environment)")
+    else:
+        notes.append("ROS_DOMAIN_ID not set (domain 0)")
+    env["PYTHONUNBUFFERED"] = "1"
+    # A source checkout run as `python -m origami_arm_vs.launch` from its top directory: let the
+    # children find the package wherever their working directory is.
+    root = str(Path(__file__).resolve().parents[1])
+    if (Path(root) / "setup.py").is_file():
+        paths = [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+        if root not in paths:
+            env["PYTHONPATH"] = os.pathsep.join([root] + paths)
+    return env, notes
+
+
+def default_params() -> Path:
+    """config/params.yaml of a source checkout, else of the installed share directory."""
+    source = Path(__file__).resolve().parents[1] / "config" / "params.yaml"
+    if source.is_file():
+        return source
+    tried = [str(source)]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        share = Path(get_package_share_directory(PACKAGE)) / "config" / "params.yaml"
+        if share.is_file():
+            return share
+        tried.append(str(share))
+    except Exception:  # not importable, or the package is not in the ament index
+        tried.append("ament_index share directory (not found)")
+    raise LaunchError("no params file found (tried " + "; ".join(tried) + "); pass --params FILE")
+
+
+def resolve_params(path: Optional[str]) -> Path:
+    if path is None:
+        return default_params()
+    p = Path(path).expanduser()
+    if not p.is_file():
+        raise LaunchError(f"--params: no such file: {path}")
+    return p.resolve()
+
+
+def build_specs(nodes: Sequence[str], params: Path, goal: Optional[tuple] = None,
+                watch: bool = False, python: str = sys.executable) -> list[NodeSpec]:
+    specs = [NodeSpec(name=n, argv=(python, "-m", node_module(n), "--ros-args",
+                                    "--params-file", str(params)))
+             for n in nodes]
+    if goal is not None:
+        u, v, yaw = goal
+        # "=" form: a negative first number must not look like an option.
+        specs.append(NodeSpec(name=GOAL_CHILD, oneshot=True,
+                              argv=(python, "-m", f"{PACKAGE}.launch",
+                                    f"--send-goal={u!r},{v!r},{yaw!r}")))
+    if watch:
+        specs.append(NodeSpec(name=WATCH_CHILD, oneshot=True,
+                              argv=(python, "-m", f"{PACKAGE}.launch", "--watch")))
+    return specs
+
+
+class HoldDetector:
+    """Converged once the phase has been 'holding' for ``hold_s`` without a contrary sample."""
+
+    def __init__(self, hold_s: float = HOLD_S):
+        self.hold_s = float(hold_s)
+        self.since: Optional[float] = None
+
+    def update(self, now: float, holding: bool) -> None:
+        if not holding:
+            self.since = None
+        elif self.since is None:
+            self.since = now
+
+    def converged(self, now: float) -> bool:
+        return self.since is not None and now - self.since >= self.hold_s
+
+
+# --------------------------------------------------------------------------- CLI
+def _goal_arg(text):
+    try:
+        return parse_goal(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog=PROG,
+        description="Start the origami_arm_vs nodes of a profile, one process per node "
+                    "(the pip ROS wheels have no `ros2 launch`).",
+        epilog="Exit codes: 0 converged / all nodes ended; 1 a required node died; 2 usage or "
+               "set-up error; 124 timeout; 130 Ctrl-C; 143 SIGTERM. Profiles: "
+               + "; ".join(f"{k}: {', '.join(v)}" for k, v in PROFILES.items()) + ".")
+    ap.add_argument("--profile", choices=sorted(PROFILES), default="sim",
+                    help="node set to start (default: sim)")
+    ap.add_argument("--params", metavar="FILE",
+                    help="ROS parameter file for every node (default: the package's "
+                         "config/params.yaml)")
+    ap.add_argument("--goal", metavar="U,V,YAW_DEG", type=_goal_arg,
+                    help="publish this goal pose (pixels, degrees) once the graph is up; "
+                         "use --goal=-1,... when u is negative")
+    ap.add_argument("--until-converged", action="store_true",
+                    help="exit 0 with a summary once the arm holds its final shape for "
+                         f"{HOLD_S:g} s")
+    ap.add_argument("--timeout", metavar="S", type=float,
+                    help=f"stop with a non-zero exit after S seconds (default "
+                         f"{DEFAULT_CONVERGE_TIMEOUT_S:g} with --until-converged, else none)")
+    ap.add_argument("--only", metavar="A,B", help="start only these nodes (any node name)")
+    ap.add_argument("--skip", metavar="A,B", help="do not start these nodes")
+    ap.add_argument("--log-dir", metavar="DIR", help="also write each node's output to DIR/<name>.log")
+    ap.add_argument("--domain-id", metavar="N", type=int, help="ROS_DOMAIN_ID for the nodes")
+    helpers = ap.add_argument_group("helpers (run as children of a launch; usable on their own)")
+    helpers.add_argument("--send-goal", metavar="U,V,YAW_DEG", type=_goal_arg,
+                         help="publish a goal on goal_pose once the reference generator "
+                              f"accepts it (at most {GOAL_WAIT_S:g} s), exit")
+    helpers.add_argument("--watch", action="store_true",
+                         help="exit 0 once the reference has been holding for "
+                              f"{HOLD_S:g} s (honours --timeout)")
+    return ap
+
+
+def _error(msg: str) -> int:
+    print(f"{PROG}: error: {msg}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2)
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    if args.timeout is not None and not args.timeout > 0:
+        return _error(f"--timeout must be > 0, got {args.timeout}")
+    if args.send_goal is not None:
+        return send_goal_main(args.send_goal)
+    if args.watch:
+        return watch_main(timeout_s=args.timeout)
+
+    try:
+        nodes = select_nodes(args.profile, args.only, args.skip)
+        missing = missing_nodes(nodes)
+        if missing:
+            raise LaunchError(
+                f"profile {args.profile}: node(s) not available yet: {', '.join(missing)} "
+                f"(no module {', '.join(node_module(n) for n in missing)}); "
+                "leave them out with --skip")
+        if not module_available("rclpy"):
+            raise LaunchError(f"rclpy is not importable by {sys.executable}; install the ROS "
+                              "wheels (DESIGN §6) or run with the Python that has them")
+        params = resolve_params(args.params)
+        env, notes = build_env(args.profile, os.environ, args.domain_id)
+    except LaunchError as exc:
+        return _error(str(exc))
+
+    timeout = args.timeout
+    if timeout is None and args.until_converged:
+        timeout = DEFAULT_CONVERGE_TIMEOUT_S
+    specs = build_specs(nodes, params, goal=args.goal, watch=args.until_converged)
+    sup = Supervisor(specs, env=env, log_dir=args.log_dir)
+    sup.note(f"profile {args.profile}: {', '.join(nodes)}")
+    sup.note(f"params: {params}")
+    for line in notes:
+        sup.note(line)
+    if args.goal is not None:
+        sup.note("goal (u, v, yaw_deg) = ({:g}, {:g}, {:g})".format(*args.goal))
+    if timeout is not None:
+        sup.note(f"timeout: {timeout:g} s")
+    if args.log_dir:
+        sup.note(f"node logs: {Path(args.log_dir).resolve()}/<name>.log")
+
+    until = None
+    if args.until_converged:
+        def until():
+            if sup.state(WATCH_CHILD) == "done":
+                sup.note("converged")
+                return 0
+            return None
+    return sup.run(until=until, timeout_s=timeout)
+
+
+# --------------------------------------------------------------------------- ROS helpers
+def send_goal_main(goal: tuple[float, float, float], wait_s: float = GOAL_WAIT_S) -> int:
+    """Publish one goal on ``goal_pose`` once the reference generator can take it.
+
+    Waits (at most ``wait_s`` in all) for a subscriber, publishes, and reads the verdict on
+    ``goal_status``: accepted → exit 0; rejected because the generator has not seen both markers
+    yet (REASON_NOT_CALIBRATED) → publish again every 0.5 s; rejected for any other reason
+    (unreachable, invalid) → exit 1 naming the reason. Without a ``goal_status`` publisher the
+    acknowledged reliable delivery counts as success."""
+    try:
+        import rclpy
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.duration import Duration
+        from rclpy.executors import ExternalShutdownException
+        from std_msgs.msg import Float64MultiArray
+
+        from .codec import codec_for
+        from .errors import ProtocolError
+        from .nodes.common import RELIABLE_QOS, decode
+    except ImportError as exc:
+        print(f"{PROG} --send-goal: ROS or the node helpers are not importable: {exc}",
+              file=sys.stderr)
+        return EXIT_NO_ROS
+    consts = codec_for("GoalStatus").constants
+    reason_names = {v: k for k, v in consts.items() if k.startswith("REASON_")}
+    not_ready = consts["REASON_NOT_CALIBRATED"]
+    u, v, yaw = goal
+    said = f"goal (u={u:g}, v={v:g}, yaw={yaw:g} deg)"
+    statuses = []
+
+    def on_status(m):
+        try:
+            statuses.append(decode("GoalStatus", m))
+        except ProtocolError:
+            pass
+
+    def spin_for(seconds, until=lambda: False):
+        end = time.monotonic() + seconds
+        while rclpy.ok() and not until() and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        if not rclpy.ok():  # rclpy's own SIGINT handler shut the context down
+            raise KeyboardInterrupt
+
+    rclpy.init(args=None)
+    node = None
+    try:
+        node = rclpy.create_node("origami_arm_vs_send_goal")
+        pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
+        sub = node.create_subscription(Float64MultiArray, "goal_status", on_status, RELIABLE_QOS)
+        deadline = time.monotonic() + wait_s
+        spin_for(wait_s, lambda: pub.get_subscription_count() > 0)
+        if pub.get_subscription_count() == 0:
+            print(f"no subscriber on {pub.topic_name} after {wait_s:g} s; {said} not sent",
+                  file=sys.stderr)
+            return 1
+        spin_for(2.0, lambda: sub.get_publisher_count() > 0)  # be matched before the verdict
+        msg = PoseStamped()
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = float(u), float(v), 0.0
+        (msg.pose.orientation.x, msg.pose.orientation.y,
+         msg.pose.orientation.z, msg.pose.orientation.w) = yaw_quaternion(yaw)
+        waiting_said = False
+        while time.monotonic() < deadline:
+            statuses.clear()
+            msg.header.stamp = node.get_clock().now().to_msg()
+            pub.publish(msg)
+            acked = pub.wait_for_all_acked(Duration(seconds=GOAL_ACK_S))
+            if sub.get_publisher_count() == 0:
+                if acked:
+                    print(f"{said} delivered on {pub.topic_name} (no goal_status to confirm)")
+                    return 0
+                continue
+            spin_for(GOAL_ACK_S, lambda: bool(statuses))
+            if not statuses:
+                continue
+            st = statuses[-1]
+            if st["accepted"]:
+                print(f"{said} accepted by the reference generator", flush=True)
+                return 0
+            if st["reason"] != not_ready:
+                print(f"{said} rejected: {reason_names.get(st['reason'], st['reason'])}",
+                      file=sys.stderr)
+                return 1
+            if not waiting_said:
+                print(f"{said}: the reference generator is not ready yet (REASON_NOT_CALIBRATED);"
+                      " sending again every 0.5 s", flush=True)
+                waiting_said = True
+            spin_for(0.5)
+        print(f"{said} not accepted within {wait_s:g} s", file=sys.stderr)
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 130
+    except Exception:
+        if not rclpy.ok():  # SIGINT/SIGTERM invalidated the context mid-call
+            return 130
+        raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def convergence_summary(ref: Optional[Mapping], state: Optional[Mapping], hold_s: float,
+                        since_s: float) -> str:
+    """The one line ``--watch`` prints (decoded Reference and ControllerState, as dicts)."""
+    parts = [f"converged: reference holding for {hold_s:g} s (from {since_s:.1f} s after the "
+             "watch started)"]
+    if ref is not None:
+        parts.append(f"modules={ref['n_modules']} s_ref={ref['s_ref']:.1f} px "
+                     f"kappa_ref={ref['kappa_ref']:.5f} 1/px")
+    if state is not None:
+        parts.append(f"error_s={state['error_s']:.2f} px error_kappa={state['error_kappa']:.2e} 1/px "
+                     f"status={state['status']}")
+    else:
+        parts.append("no controller_state received")
+    return "; ".join(parts)
+
+
+def watch_main(timeout_s: Optional[float] = None, hold_s: float = HOLD_S) -> int:
+    """Subscribe to ``reference`` and ``controller_state``; exit 0 with a one-line summary once
+    the reference phase has been ``PHASE_HOLDING`` for ``hold_s`` (wall clock)."""
+    try:
+        import rclpy
+        from rclpy.executors import ExternalShutdownException
+        from std_msgs.msg import Float64MultiArray
+
+        from .codec import codec_for
+        from .errors import ProtocolError
+        from .nodes.common import RELIABLE_QOS, decode
+    except ImportError as exc:
+        print(f"{PROG} --watch: ROS or the node helpers are not importable: {exc}", file=sys.stderr)
+        return EXIT_NO_ROS
+    holding = codec_for("Reference").constants["PHASE_HOLDING"]
+    detector = HoldDetector(hold_s)
+    last = {"ref": None, "state": None, "bad": 0}
+    t0 = time.monotonic()
+
+    def on_reference(msg):
+        try:
+            ref = decode("Reference", msg)
+        except ProtocolError as exc:  # say so once, keep watching
+            if not last["bad"]:
+                print(f"ignoring an undecodable reference message: {exc}", file=sys.stderr)
+            last["bad"] += 1
+            return
+        last["ref"] = ref
+        detector.update(time.monotonic(), ref["phase"] == holding)
+
+    def on_state(msg):
+        try:
+            last["state"] = decode("ControllerState", msg)
+        except ProtocolError:
+            pass
+
+    rclpy.init(args=None)
+    node = None
+    try:
+        node = rclpy.create_node("origami_arm_vs_converge_watch")
+        node.create_subscription(Float64MultiArray, "reference", on_reference, RELIABLE_QOS)
+        node.create_subscription(Float64MultiArray, "controller_state", on_state, RELIABLE_QOS)
+        while rclpy.ok():
+            rclpy.spin_once(node, timeout_sec=0.1)
+            now = time.monotonic()
+            if detector.converged(now):
+                print(convergence_summary(last["ref"], last["state"], hold_s, detector.since - t0),
+                      flush=True)
+                return 0
+            if timeout_s is not None and now - t0 >= timeout_s:
+                print(f"not converged within {timeout_s:g} s", file=sys.stderr)
+                return 124
+        return 130
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 130
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
