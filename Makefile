@@ -4,11 +4,13 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 SCENARIO ?= config/scenario_s_shape.yaml
+# The paper's S-shape on the right side (the goal config/scenario_s_shape.yaml aims at): u, v px, yaw deg.
+GOAL ?= 726,450,112
 
 # DDS must stay on loopback and off other people's domains (DESIGN §6).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: demo test venv clean
+.PHONY: demo scenario test venv clean
 
 venv: $(STAMP)
 
@@ -19,7 +21,17 @@ $(STAMP): requirements.txt setup.py package.xml
 	$(BIN)/python -m pip install --no-deps -e .
 	touch $@
 
+# The node graph on the simulator (separate processes, Fast DDS on loopback). HEADLESS=1 exits 0
+# once the arm has grown to shape, printing the summary and the run folder; otherwise Ctrl-C ends it.
 demo: $(STAMP)
+ifeq ($(HEADLESS),1)
+	$(BIN)/origami_arm_vs_launch --profile sim --goal $(GOAL) --until-converged
+else
+	$(BIN)/origami_arm_vs_launch --profile sim --goal $(GOAL)
+endif
+
+# The same core in one process, no ROS: a scenario file, metrics and paper-style plots.
+scenario: $(STAMP)
 	$(BIN)/origami_arm_vs_scenario $(SCENARIO)
 
 # pytest exits 5 when it collects nothing; make treats any non-zero exit as failure.

@@ -204,7 +204,8 @@ def resolve_params(path: Optional[str]) -> Path:
 
 
 def build_specs(nodes: Sequence[str], params: Path, goal: Optional[tuple] = None,
-                watch: bool = False, python: str = sys.executable) -> list[NodeSpec]:
+                watch: bool = False, python: str = sys.executable,
+                run_dir: Optional[str] = None) -> list[NodeSpec]:
     specs = [NodeSpec(name=n, argv=(python, "-m", node_module(n), "--ros-args",
                                     "--params-file", str(params)))
              for n in nodes]
@@ -215,8 +216,10 @@ def build_specs(nodes: Sequence[str], params: Path, goal: Optional[tuple] = None
                               argv=(python, "-m", f"{PACKAGE}.launch",
                                     f"--send-goal={u!r},{v!r},{yaw!r}")))
     if watch:
-        specs.append(NodeSpec(name=WATCH_CHILD, oneshot=True,
-                              argv=(python, "-m", f"{PACKAGE}.launch", "--watch")))
+        argv = (python, "-m", f"{PACKAGE}.launch", "--watch")
+        if run_dir is not None:
+            argv += (f"--run-dir={run_dir}",)
+        specs.append(NodeSpec(name=WATCH_CHILD, oneshot=True, argv=argv))
     return specs
 
 
@@ -275,6 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
     helpers.add_argument("--send-goal", metavar="U,V,YAW_DEG", type=_goal_arg,
                          help="publish a goal on goal_pose once the reference generator "
                               f"accepts it (at most {GOAL_WAIT_S:g} s), exit")
+    ap.add_argument("--run-dir", metavar="DIR",
+                    help="with --until-converged: where the summary and plots go (default runs/launch_<time>)")
     helpers.add_argument("--watch", action="store_true",
                          help="exit 0 once the reference has been holding for "
                               f"{HOLD_S:g} s (honours --timeout)")
@@ -296,7 +301,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.send_goal is not None:
         return send_goal_main(args.send_goal)
     if args.watch:
-        return watch_main(timeout_s=args.timeout)
+        return watch_main(timeout_s=args.timeout, run_dir=args.run_dir)
 
     try:
         nodes = select_nodes(args.profile, args.only, args.skip)
@@ -317,7 +322,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     timeout = args.timeout
     if timeout is None and args.until_converged:
         timeout = DEFAULT_CONVERGE_TIMEOUT_S
-    specs = build_specs(nodes, params, goal=args.goal, watch=args.until_converged)
+    run_dir = None
+    if args.until_converged:
+        run_dir = args.run_dir or str(Path("runs") / time.strftime("launch_%Y%m%d-%H%M%S"))
+    specs = build_specs(nodes, params, goal=args.goal, watch=args.until_converged, run_dir=run_dir)
     sup = Supervisor(specs, env=env, log_dir=args.log_dir)
     sup.note(f"profile {args.profile}: {', '.join(nodes)}")
     sup.note(f"params: {params}")
@@ -457,9 +465,31 @@ def convergence_summary(ref: Optional[Mapping], state: Optional[Mapping], hold_s
     return "; ".join(parts)
 
 
-def watch_main(timeout_s: Optional[float] = None, hold_s: float = HOLD_S) -> int:
+def _write_run(run_dir: Path, streams: Mapping, last: Mapping) -> None:
+    """summary.json and the per-module feature plots of a converged launch."""
+    import json
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    summary = {"reference": last.get("ref"), "controller_state": last.get("state"),
+               "features_received": len(streams["features"]), "references_received": len(streams["reference"])}
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    try:
+        from .plots import plot_streams
+
+        paths = plot_streams(streams["features"], streams["reference"], run_dir)
+    except ImportError as exc:  # matplotlib missing: the summary is still there
+        print(f"no plots ({exc})", flush=True)
+        paths = []
+    print(f"run folder: {run_dir.resolve()} (summary.json" + "".join(f", {p.name}" for p in paths) + ")",
+          flush=True)
+
+
+def watch_main(timeout_s: Optional[float] = None, hold_s: float = HOLD_S,
+               run_dir: Optional[str] = None) -> int:
     """Subscribe to ``reference`` and ``controller_state``; exit 0 with a one-line summary once
-    the reference phase has been ``PHASE_HOLDING`` for ``hold_s`` (wall clock)."""
+    the reference phase has been ``PHASE_HOLDING`` for ``hold_s`` (wall clock). With ``run_dir``,
+    also record ``features`` and ``reference`` and write ``summary.json`` and the feature plots
+    there (:func:`origami_arm_vs.plots.plot_streams`)."""
     try:
         import rclpy
         from rclpy.executors import ExternalShutdownException
@@ -467,13 +497,14 @@ def watch_main(timeout_s: Optional[float] = None, hold_s: float = HOLD_S) -> int
 
         from .codec import codec_for
         from .errors import ProtocolError
-        from .nodes.common import RELIABLE_QOS, decode
+        from .nodes.common import RELIABLE_QOS, SENSOR_QOS, decode
     except ImportError as exc:
         print(f"{PROG} --watch: ROS or the node helpers are not importable: {exc}", file=sys.stderr)
         return EXIT_NO_ROS
     holding = codec_for("Reference").constants["PHASE_HOLDING"]
     detector = HoldDetector(hold_s)
     last = {"ref": None, "state": None, "bad": 0}
+    streams = {"features": [], "reference": []}
     t0 = time.monotonic()
 
     def on_reference(msg):
@@ -485,7 +516,14 @@ def watch_main(timeout_s: Optional[float] = None, hold_s: float = HOLD_S) -> int
             last["bad"] += 1
             return
         last["ref"] = ref
+        streams["reference"].append(ref)
         detector.update(time.monotonic(), ref["phase"] == holding)
+
+    def on_features(msg):
+        try:
+            streams["features"].append(decode("Features", msg))
+        except ProtocolError:
+            pass
 
     def on_state(msg):
         try:
@@ -499,12 +537,15 @@ def watch_main(timeout_s: Optional[float] = None, hold_s: float = HOLD_S) -> int
         node = rclpy.create_node("origami_arm_vs_converge_watch")
         node.create_subscription(Float64MultiArray, "reference", on_reference, RELIABLE_QOS)
         node.create_subscription(Float64MultiArray, "controller_state", on_state, RELIABLE_QOS)
+        node.create_subscription(Float64MultiArray, "features", on_features, SENSOR_QOS)
         while rclpy.ok():
             rclpy.spin_once(node, timeout_sec=0.1)
             now = time.monotonic()
             if detector.converged(now):
                 print(convergence_summary(last["ref"], last["state"], hold_s, detector.since - t0),
                       flush=True)
+                if run_dir is not None:
+                    _write_run(Path(run_dir), streams, last)
                 return 0
             if timeout_s is not None and now - t0 >= timeout_s:
                 print(f"not converged within {timeout_s:g} s", file=sys.stderr)

@@ -123,3 +123,33 @@ def plot_run(record: RunRecord, out_dir, image_size=(1280, 720), obstacles=()) -
     paths.append(plot_shapes(record, out_dir, image_size, obstacles))
     paths.append(plot_commands(record, out_dir))
     return paths
+
+
+def plot_streams(features: list, references: list, out_dir) -> list[pathlib.Path]:
+    """Features against the reference per module from the topic streams of a node-graph run
+    (decoded Features and Reference dicts, stamps in ROS seconds)."""
+    plt = _pyplot()
+    out_dir = pathlib.Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if not features or not references:
+        return []
+    t0 = min(features[0]["stamp"], references[0]["stamp"])
+    paths = []
+    for i in sorted({f["active"] for f in features}):
+        fs = [f for f in features if f["active"] == i]
+        rs = [r for r in references if r["active"] == i and r["phase"] in (1, 2, 4)]
+        fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+        for ax, key, rkey, label, unit in ((axes[0], "s", "s_ref", "s", "px"), (axes[1], "kappa", "kappa_ref", "κ", "1/px")):
+            ax.plot([f["stamp"] - t0 for f in fs], [f[key] for f in fs], color="tab:orange", lw=0.8, label=f"{label} (measured)")
+            ax.plot([r["stamp"] - t0 for r in rs], [r[rkey] for r in rs], "k--", lw=1.2, label=f"{label}* (reference)")
+            ax.set_ylabel(f"{label} ({unit})")
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+        axes[-1].set_xlabel("time (s)")
+        axes[0].set_title(f"Module {i + 1}: features against the growing reference (node graph)")
+        fig.tight_layout()
+        p = out_dir / f"features_module{i + 1}.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+    return paths

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import sys
 
+import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
@@ -38,6 +39,24 @@ def encode(name: str, values: dict) -> Float64MultiArray:
 def decode(name: str, msg: Float64MultiArray) -> dict:
     """Inverse of :func:`encode`; raises ProtocolError (nothing half-decoded) on a bad message."""
     return codec_for(name).decode(msg.layout.dim, msg.data, data_offset=msg.layout.data_offset)
+
+
+#: No camera image is this many px across: marker corners beyond it are garbage (and would overflow
+#: the plane fit of a ShapeEstimator for good).
+MAX_IMAGE_COORD_PX = 1e5
+#: Printed marker sides outside this range are garbage (a 1e-300 mm side divides by zero).
+MARKER_SIDE_RANGE_MM = (0.1, 1e4)
+
+
+def marker_frame_problem(m: dict) -> str | None:
+    """Why a decoded MarkerPoses must not reach a ShapeEstimator, or ``None`` if it may."""
+    corners = np.abs(np.asarray(m["base_corners"] + m["ee_corners"], dtype=float))
+    if not np.all(corners <= MAX_IMAGE_COORD_PX):
+        return f"marker corners beyond {MAX_IMAGE_COORD_PX:g} px"
+    lo, hi = MARKER_SIDE_RANGE_MM
+    if not lo <= m["marker_side_mm"] <= hi:
+        return f"marker side {m['marker_side_mm']:g} mm outside [{lo:g}, {hi:g}] mm"
+    return None
 
 
 def now_s(node) -> float:
@@ -70,6 +89,13 @@ def spin(node_factory, args=None) -> int:
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
+    except RuntimeError:
+        # Ctrl-C can shut the context down while the executor is inside take_message, which
+        # then raises (rclpy under load, seen in joint_state_publisher too). That is a clean
+        # shutdown; a RuntimeError while the context is still up is a real error.
+        if rclpy.ok():
+            raise
+        return 0
     finally:
         if node is not None:
             node.destroy_node()
@@ -77,4 +103,4 @@ def spin(node_factory, args=None) -> int:
 
 
 __all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "encode", "decode", "now_s", "stamp_to_s",
-           "s_to_stamp", "declare", "spin", "Parameter"]
+           "s_to_stamp", "declare", "spin", "Parameter", "marker_frame_problem"]

@@ -1,0 +1,138 @@
+"""The node graph as a lab runs it: the launcher's sim profile (separate processes, real Fast DDS,
+private domain, LOCALHOST discovery), a goal from a separate rclpy node, convergence checked from
+that node. Bounded in time; leaves no process behind."""
+import math
+import os
+import pathlib
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+if os.environ.get("CI"):
+    import rclpy  # CI must never skip the ROS tests silently
+else:
+    rclpy = pytest.importorskip("rclpy")
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+DOMAIN = 40 + os.getpid() % 60
+
+
+def _alive_children(marker: str) -> list[int]:
+    """PIDs whose command line mentions ``marker`` (our private params file)."""
+    pids = []
+    for d in pathlib.Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if marker in (d / "cmdline").read_bytes().decode(errors="ignore"):
+                    stat = (d / "stat").read_text()
+                    if stat.rsplit(")", 1)[1].split()[0] != "Z":
+                        pids.append(int(d.name))
+            except OSError:
+                continue
+    return pids
+
+
+@pytest.fixture()
+def launched(tmp_path):
+    params = tmp_path / "params_under_test.yaml"
+    shutil.copy(ROOT / "config" / "params.yaml", params)
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN),
+               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    log = open(tmp_path / "launch.log", "w")
+    proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--profile", "sim",
+                             "--params", str(params), "--domain-id", str(DOMAIN)],
+                            cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        yield proc, tmp_path / "launch.log"
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout=5)
+        log.close()
+        deadline = time.monotonic() + 5
+        while _alive_children(str(params)) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _alive_children(str(params)) == [], "processes left behind"
+
+
+def test_sim_profile_grows_both_modules_to_the_goal(launched):
+    from geometry_msgs.msg import PoseStamped
+    from std_msgs.msg import Float64MultiArray
+
+    from origami_arm_vs.codec import codec_for
+    from origami_arm_vs.nodes.common import RELIABLE_QOS, SENSOR_QOS, decode
+
+    proc, logfile = launched
+    holding = codec_for("Reference").constants["PHASE_HOLDING"]
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN)
+    node = rclpy.create_node("integration_observer", context=ctx)
+    seen = {"features": [], "reference": [], "command": [], "status": []}
+    node.create_subscription(Float64MultiArray, "features", lambda m: seen["features"].append((time.monotonic(), decode("Features", m))), SENSOR_QOS)
+    node.create_subscription(Float64MultiArray, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))), RELIABLE_QOS)
+    node.create_subscription(Float64MultiArray, "tendons/command", lambda m: seen["command"].append((time.monotonic(), list(m.data))), RELIABLE_QOS)
+    node.create_subscription(Float64MultiArray, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)), RELIABLE_QOS)
+    goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+
+    def spin_for(seconds, stop=lambda: False):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not stop():
+            executor.spin_once(timeout_sec=0.05)
+            assert proc.poll() is None, "the launcher exited:\n" + logfile.read_text()[-3000:]
+
+    try:
+        # The graph is up and calibrated once module 1's features flow (simulated tip click).
+        spin_for(40, lambda: bool(seen["features"]))
+        assert seen["features"], "no features within 40 s:\n" + logfile.read_text()[-3000:]
+        goal = PoseStamped()
+        goal.pose.position.x, goal.pose.position.y = 726.0, 450.0
+        yaw = math.radians(110.0)
+        goal.pose.orientation.z, goal.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        goal_pub.publish(goal)
+        spin_for(10, lambda: bool(seen["status"]))
+        assert seen["status"] and seen["status"][-1]["accepted"] == 1, seen["status"]
+
+        def holding_for(seconds):
+            refs = [(t, r) for t, r in seen["reference"] if r["phase"] == holding]
+            return refs and time.monotonic() - refs[0][0] > seconds
+
+        spin_for(150, lambda: holding_for(4.0))
+        assert holding_for(4.0), "never held the final shape:\n" + logfile.read_text()[-3000:]
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+    # Features converged to the reference for both modules: module 1 just before its switch,
+    # module 2 while holding — mean of the last 10 frames within the acceptance bands.
+    by_module = {}
+    ref_by_module = {}
+    for _, r in seen["reference"]:
+        if r["phase"] in (2, 4):  # SETTLING / HOLDING: the reference stands at the target
+            ref_by_module[r["active"]] = (r["s_ref"], r["kappa_ref"])
+    for _, f in seen["features"]:
+        by_module.setdefault(f["active"], []).append((f["s"], f["kappa"]))
+    assert set(ref_by_module) == {0, 1} and {0, 1} <= set(by_module)
+    for i in (0, 1):
+        s_star, k_star = ref_by_module[i]
+        f = np.mean(np.array(by_module[i][-10:]), axis=0)
+        assert abs(f[0] - s_star) / s_star < 0.01, (i, f, s_star)
+        assert abs(f[1] - k_star) * s_star < 0.02, (i, f, k_star)
+    # The command goes to zero: over the last 2 s of holding, tiny (dead band ±0.2 mm/s).
+    t_end = seen["command"][-1][0]
+    last = np.array([c for t, c in seen["command"] if t > t_end - 2.0])
+    assert last.shape[0] >= 10 and np.all(np.isfinite(last))
+    assert np.max(np.abs(last)) < 0.6 and np.mean(np.abs(last)) < 0.2, last
+    # Module 1's channels are held while module 2 is active.
+    assert np.all(last[:, :2] == 0.0)
