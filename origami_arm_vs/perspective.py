@@ -43,6 +43,20 @@ from .errors import DegenerateGeometryError, InvalidInputError
 from .marker import marker_corners
 
 
+#: Corner coordinates beyond this (px) belong to no camera image: rejected before they can poison
+#: the running sums of :class:`PlaneScale`.
+MAX_CORNER_PX = 1e6
+
+
+def checked_corners(corners) -> np.ndarray:
+    q = np.asarray(corners, dtype=float)
+    if q.shape != (4, 2) or not np.all(np.isfinite(q)):
+        raise InvalidInputError("marker corners must be a finite (4, 2) array")
+    if np.max(np.abs(q)) > MAX_CORNER_PX:
+        raise InvalidInputError(f"marker corners beyond ±{MAX_CORNER_PX:g} px are not from a camera image")
+    return q
+
+
 def quad_area(corners) -> float:
     """Signed area (px²) of a quad, positive for ArUco corner order in an unmirrored image."""
     q = np.asarray(corners, dtype=float)
@@ -74,9 +88,7 @@ class PlaneScale:
 
     def add(self, corners, side_mm: float) -> None:
         """Add one marker observation (4 corners, px) of a marker of side ``side_mm``."""
-        q = np.asarray(corners, dtype=float)
-        if q.shape != (4, 2) or not np.all(np.isfinite(q)):
-            raise InvalidInputError("marker corners must be a finite (4, 2) array")
+        q = checked_corners(corners)
         area = quad_area(q)
         if not area > 0:
             raise DegenerateGeometryError("marker quad has no positive area")
@@ -97,7 +109,10 @@ class PlaneScale:
             else:
                 mp, my = self._sp / self._n, self._sy / self._n
                 S = self._spp - self._n * np.outer(mp, mp) + self._n * self.spread_px ** 2 * np.eye(2)
-                b = np.linalg.solve(S, self._spy - self._n * mp * my)
+                try:
+                    b = np.linalg.solve(S, self._spy - self._n * mp * my)
+                except np.linalg.LinAlgError:
+                    raise DegenerateGeometryError("the plane scale fit is singular (marker samples out of range)") from None
                 self._coef = (float(my - b @ mp), b)
         return self._coef
 
@@ -128,9 +143,7 @@ class MarkerView:
     """One detected marker, as a map between its own plane frame (mm) and the image (px)."""
 
     def __init__(self, corners, side_mm: float, scale: PlaneScale | None = None):
-        q = np.asarray(corners, dtype=float)
-        if q.shape != (4, 2) or not np.all(np.isfinite(q)):
-            raise InvalidInputError("marker corners must be a finite (4, 2) array")
+        q = checked_corners(corners)
         if not (math.isfinite(side_mm) and side_mm > 0):
             raise InvalidInputError(f"marker side must be > 0 mm, got {side_mm}")
         self.corners = q
@@ -145,7 +158,10 @@ class MarkerView:
         A[1::2, 2:4] = q
         A[1::2, 5] = 1.0
         rhs = (X * w[:, None]).reshape(-1)
-        sol, *_ = np.linalg.lstsq(A, rhs, rcond=None)
+        try:
+            sol, *_ = np.linalg.lstsq(A, rhs, rcond=None)
+        except np.linalg.LinAlgError:
+            raise DegenerateGeometryError("marker corners do not define a plane map") from None
         self._M = sol[:4].reshape(2, 2)
         self._m0 = sol[4:]
         if abs(np.linalg.det(self._M)) < 1e-12 * max(1.0, float(np.max(np.abs(self._M)))) ** 2:

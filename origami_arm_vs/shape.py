@@ -29,9 +29,9 @@ from typing import Sequence
 import numpy as np
 
 from .arc import Arc, Pose, fit_arc
-from .errors import CalibrationError, InvalidInputError
+from .errors import CalibrationError, DegenerateGeometryError, InvalidInputError
 from .marker import MarkerMount
-from .perspective import MarkerView, PlaneScale
+from .perspective import MarkerView, PlaneScale, checked_corners, quad_area
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,10 @@ class ShapeEstimator:
         ~0.02 rad of bending noise). A base that jumps by more than ``base_jump_px`` (the rig was
         bumped) restarts the average.
         """
-        base = np.asarray(base_corners, dtype=float)
+        # Validate both before any state changes: a bad frame must not poison the averages.
+        base, ee_corners = checked_corners(base_corners), checked_corners(ee_corners)
+        if not (quad_area(base) > 0 and quad_area(ee_corners) > 0):
+            raise DegenerateGeometryError("a marker quad has no positive area (corners out of order?)")
         if self._base_sum is None or np.max(np.abs(base - self._base_sum / self._base_n)) > self.base_jump_px:
             self._base_sum, self._base_n = np.zeros((4, 2)), 0
         self._base_sum = self._base_sum + base
