@@ -71,6 +71,10 @@ class PlaneScale:
     gradient is only believed along directions in which the samples actually spread.
     """
 
+    #: Samples before outliers are rejected, and how far off (fraction of w) counts as one.
+    min_samples_for_outliers = 20
+    outlier_fraction = 0.25
+
     def __init__(self, spread_px: float = 5.0):
         if not (math.isfinite(spread_px) and spread_px > 0):
             raise InvalidInputError(f"spread_px must be > 0, got {spread_px}")
@@ -86,20 +90,37 @@ class PlaneScale:
     def samples(self) -> int:
         return int(self._n)
 
-    def add(self, corners, side_mm: float) -> None:
-        """Add one marker observation (4 corners, px) of a marker of side ``side_mm``."""
+    def sample(self, corners, side_mm: float) -> tuple[np.ndarray, float]:
+        """Check one marker observation and return its sample ``(centre px, w)`` without adding it.
+
+        Raises :class:`DegenerateGeometryError` for a quad without area or an outlier."""
         q = checked_corners(corners)
         area = quad_area(q)
         if not area > 0:
             raise DegenerateGeometryError("marker quad has no positive area")
         y = (area / (side_mm * side_mm)) ** (1.0 / 3.0)
         p = _diagonal_centre(q)
+        if self._n >= self.min_samples_for_outliers:
+            # A mis-detected marker (wrong size, wrong plane) would skew the fit for good: the
+            # sums never forget. Real perspective changes w smoothly, so a sample far off the
+            # current fit is dropped.
+            predicted = float(self(p))
+            if not abs(y - predicted) <= self.outlier_fraction * abs(predicted):
+                raise DegenerateGeometryError(
+                    f"marker scale sample {y:.4g} is {abs(y / predicted - 1):.0%} off the plane fit: not used")
+        return p, y
+
+    def add_sample(self, p: np.ndarray, y: float) -> None:
         self._n += 1.0
         self._sp += p
         self._spp += np.outer(p, p)
         self._sy += y
         self._spy += p * y
         self._coef = None
+
+    def add(self, corners, side_mm: float) -> None:
+        """Add one marker observation (4 corners, px) of a marker of side ``side_mm``."""
+        self.add_sample(*self.sample(corners, side_mm))
 
     def coefficients(self) -> tuple[float, np.ndarray]:
         """``(a, b)`` with ``w(p) = a + b·p`` (arbitrary overall scale); ``(1, 0)`` without samples."""

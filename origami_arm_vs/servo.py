@@ -331,6 +331,9 @@ class AdaptiveServo:
 
         u = -cfg.gain * e - cfg.integral_gain * self._integral + self._to_scaled(fdot_ref)
         v = damped_pinv(self._J, self._rho) @ u
+        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(e))):
+            # Absurd but finite inputs can overflow; never pass a NaN on to the actuators.
+            return self._stop(t, "invalid", f_ref)
 
         saturated = np.zeros(2, dtype=bool)
         peak = float(np.max(np.abs(v)))

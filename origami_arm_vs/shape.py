@@ -29,9 +29,9 @@ from typing import Sequence
 import numpy as np
 
 from .arc import Arc, Pose, fit_arc
-from .errors import CalibrationError, DegenerateGeometryError, InvalidInputError
+from .errors import CalibrationError, InvalidInputError
 from .marker import MarkerMount
-from .perspective import MarkerView, PlaneScale, checked_corners, quad_area
+from .perspective import MarkerView, PlaneScale, checked_corners
 
 
 @dataclass(frozen=True)
@@ -98,14 +98,13 @@ class ShapeEstimator:
         """
         # Validate both before any state changes: a bad frame must not poison the averages.
         base, ee_corners = checked_corners(base_corners), checked_corners(ee_corners)
-        if not (quad_area(base) > 0 and quad_area(ee_corners) > 0):
-            raise DegenerateGeometryError("a marker quad has no positive area (corners out of order?)")
+        samples = (self.plane.sample(base, self.marker_side_mm), self.plane.sample(ee_corners, self.marker_side_mm))
         if self._base_sum is None or np.max(np.abs(base - self._base_sum / self._base_n)) > self.base_jump_px:
             self._base_sum, self._base_n = np.zeros((4, 2)), 0
         self._base_sum = self._base_sum + base
         self._base_n += 1
-        self.plane.add(base, self.marker_side_mm)
-        self.plane.add(ee_corners, self.marker_side_mm)
+        for sample in samples:
+            self.plane.add_sample(*sample)
         return (MarkerView(self._base_sum / self._base_n, self.marker_side_mm, self.plane),
                 MarkerView(ee_corners, self.marker_side_mm, self.plane))
 

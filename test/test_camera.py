@@ -95,6 +95,9 @@ def test_target_always_hits_principal_point(pose):
 def test_jacobian_matches_finite_differences(pose, dist, x, y):
     cam = PinholeCamera(Intrinsics(dist=dist), pose)
     p = np.array([x, y, 0.0])
+    # Only points well in front of the camera: near its image plane the projection (rightly)
+    # refuses, and finite differences there are meaningless.
+    assume((cam.R @ p + cam.t)[2] > 50.0)
     h = 1e-4
     num = np.stack([(cam.project([p + h * e]) - cam.project([p - h * e]))[0] / (2 * h) for e in np.eye(3)], axis=1)
     np.testing.assert_allclose(cam.jacobian([p])[0], num, rtol=1e-5, atol=1e-6)

@@ -32,7 +32,7 @@ from ..marker import MarkerMount
 from ..perspective import MarkerView
 from ..sequencer import Phase
 from ..shape import ShapeEstimator, calibrate_tip_offset
-from .common import RELIABLE_QOS, SENSOR_QOS, declare, decode, encode, spin
+from .common import RELIABLE_QOS, SENSOR_QOS, declare, decode, encode, marker_frame_problem, spin
 
 
 class ArcFitterNode(Node):
@@ -70,15 +70,16 @@ class ArcFitterNode(Node):
             return
         if not (m["base_detected"] and m["ee_detected"]):
             return  # a lost marker is a missing measurement: publish nothing rather than guess
-        if not m["marker_side_mm"] > 0:
-            self.get_logger().warn("ignored markers with a non-positive marker side", throttle_duration_sec=2.0)
+        problem = marker_frame_problem(m)
+        if problem:
+            self.get_logger().warn(f"ignored a frame: {problem}", throttle_duration_sec=2.0)
             return
         est = self._estimator(m["marker_side_mm"])
         base_c = np.reshape(m["base_corners"], (4, 2))
         ee_c = np.reshape(m["ee_corners"], (4, 2))
         try:
             views = est.observe(base_c, ee_c)
-        except OrigamiArmError as exc:
+        except (OrigamiArmError, np.linalg.LinAlgError) as exc:
             self.get_logger().warn(f"ignored a frame: {exc}", throttle_duration_sec=2.0)
             return
         self.recent_ee.append(ee_c)

@@ -42,7 +42,8 @@ from ..reference import ReferenceConfig
 from ..sequencer import GrowSequencer, Phase, SequencerConfig
 from ..shape import ShapeEstimator
 from ..tendon import TendonGeometry
-from .common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, decode, encode, now_s, spin
+from .common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, decode, encode, marker_frame_problem,
+                     now_s, spin)
 
 REASONS = {"too_far": "REASON_TOO_FAR", "too_close": "REASON_TOO_CLOSE", "bending_limit": "REASON_BENDING_LIMIT",
            "blocked_by_obstacle": "REASON_BLOCKED_BY_OBSTACLE", "invalid_goal": "REASON_INVALID_GOAL"}
@@ -122,14 +123,18 @@ class ReferenceGeneratorNode(Node):
         except OrigamiArmError as exc:
             self.get_logger().warn(f"ignored a markers message: {exc}", throttle_duration_sec=2.0)
             return
-        if not (m["base_detected"] and m["ee_detected"]) or not m["marker_side_mm"] > 0:
+        if not (m["base_detected"] and m["ee_detected"]):
+            return
+        problem = marker_frame_problem(m) or (None if m["base_px_per_mm"] > 0 else "base px/mm is not positive")
+        if problem:
+            self.get_logger().warn(f"ignored a frame: {problem}", throttle_duration_sec=2.0)
             return
         if self.estimator is None:
             self.estimator = ShapeEstimator(self.n, self.base_mount, self.ee_mount, m["marker_side_mm"])
         try:
             self.base_view, _ = self.estimator.observe(np.reshape(m["base_corners"], (4, 2)),
                                                        np.reshape(m["ee_corners"], (4, 2)))
-        except OrigamiArmError as exc:
+        except (OrigamiArmError, np.linalg.LinAlgError) as exc:
             self.get_logger().warn(f"ignored a frame: {exc}", throttle_duration_sec=2.0)
             return
         self.base_scale.append(m["base_px_per_mm"])

@@ -108,7 +108,9 @@ class ServoControllerNode(Node):
         s = self._decode("DesiredShape", msg)
         if s is None:
             return
-        if not (len(s["s_star"]) == len(s["px_per_mm"]) == s["n_modules"] and all(x > 0 for x in s["px_per_mm"])):
+        arrays = ("base_u", "base_v", "base_psi", "s_star", "kappa_star", "px_per_mm")
+        if not (all(len(s[a]) == s["n_modules"] for a in arrays)
+                and all(x > 0 for x in s["px_per_mm"] + s["s_star"])):
             self.get_logger().warn("ignored a desired shape with inconsistent arrays or scales")
             return
         self.shape = s
@@ -157,8 +159,13 @@ class ServoControllerNode(Node):
         meas = Measurement.mean([m for k, m in feats if k == i])
         if phase in SERVOING and i != self.active and meas is not None and i < self.shape["n_modules"]:
             k = self.shape["px_per_mm"][i]
-            J0 = self.j0_gain * nominal_jacobian(k, self.offset_mm, meas.f[0] / k, self.shape["kappa_star"][i] * k)
-            self.servo.activate(J0, self.shape["s_star"][i], t)  # reset at the switch (§III-D)
+            try:
+                J0 = self.j0_gain * nominal_jacobian(k, self.offset_mm, meas.f[0] / k, self.shape["kappa_star"][i] * k)
+                self.servo.activate(J0, self.shape["s_star"][i], t)  # reset at the switch (§III-D)
+            except OrigamiArmError as exc:
+                self.get_logger().error(f"cannot start servoing module {i + 1}: {exc}", throttle_duration_sec=2.0)
+                self._publish(np.zeros(2 * self.n), None, t, "invalid", active=i)
+                return
             self.active = i
             self.get_logger().info(f"servoing module {i + 1}; Jacobian reset to its initial guess")
         if phase not in SERVOING or i != self.active:
@@ -171,6 +178,13 @@ class ServoControllerNode(Node):
                                   lengths, self.dt)
         except OrigamiArmError as exc:
             self.get_logger().error(f"servo step refused: {exc}", throttle_duration_sec=2.0)
+            self._publish(np.zeros(2 * self.n), None, t, "invalid", active=i)
+            return
+        if not all(np.all(np.isfinite(x)) for x in (out.v, out.error, out.jacobian)):
+            # e.g. a reference or feature so far out of range that the scaled error overflows
+            self.get_logger().error("servo step gave a non-finite command (reference or features out of range): "
+                                    "command zeroed, Jacobian reset", throttle_duration_sec=2.0)
+            self.active = -1  # the servo's history now holds the bad step: re-activate from J0
             self._publish(np.zeros(2 * self.n), None, t, "invalid", active=i)
             return
         if out.status != "ok":
