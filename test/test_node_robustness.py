@@ -562,4 +562,4 @@ def test_servo_controller_commands_only_zeros_on_garbage(run_node):
     assert consts["STATUS_INVALID"] in seen, "the nonsense shape/reference never reached the servo step"
     finish(proc, "ignored tendon state", "ignored a Features message", "ignored a Reference message",
            "ignored a DesiredShape message", "ignored a desired shape with inconsistent arrays",
-           "cannot start servoing module", "non-finite command")
+           "cannot start servoing module", "command zeroed: invalid")

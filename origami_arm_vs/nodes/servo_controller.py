@@ -180,13 +180,6 @@ class ServoControllerNode(Node):
             self.get_logger().error(f"servo step refused: {exc}", throttle_duration_sec=2.0)
             self._publish(np.zeros(2 * self.n), None, t, "invalid", active=i)
             return
-        if not all(np.all(np.isfinite(x)) for x in (out.v, out.error, out.jacobian)):
-            # e.g. a reference or feature so far out of range that the scaled error overflows
-            self.get_logger().error("servo step gave a non-finite command (reference or features out of range): "
-                                    "command zeroed, Jacobian reset", throttle_duration_sec=2.0)
-            self.active = -1  # the servo's history now holds the bad step: re-activate from J0
-            self._publish(np.zeros(2 * self.n), None, t, "invalid", active=i)
-            return
         if out.status != "ok":
             self.get_logger().warn(f"command zeroed: {out.status}", throttle_duration_sec=2.0)
         cmd = np.zeros(2 * self.n)
