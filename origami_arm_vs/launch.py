@@ -338,14 +338,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.log_dir:
         sup.note(f"node logs: {Path(args.log_dir).resolve()}/<name>.log")
 
-    until = None
-    if args.until_converged:
-        def until():
-            if sup.state(WATCH_CHILD) == "done":
-                sup.note("converged")
-                return 0
-            return None
-    return sup.run(until=until, timeout_s=timeout)
+    def converged():
+        if sup.state(WATCH_CHILD) == "done":
+            sup.note("converged")
+            return 0
+        return None
+    return sup.run(until=converged if args.until_converged else None, timeout_s=timeout)
 
 
 # --------------------------------------------------------------------------- ROS helpers

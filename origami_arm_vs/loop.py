@@ -11,7 +11,6 @@ Time base: simulated seconds from the start of the run. Image quantities in px; 
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field, replace
 from typing import Sequence
@@ -99,7 +98,6 @@ class GrowToShape:
             servo_cfg = replace(servo_cfg, eta=0.0)
         self.servo = AdaptiveServo(servo_cfg)
         self.estimator = ShapeEstimator(self.n, sc.base_mount, sc.ee_mount, sc.marker_side_mm)
-        self.reference: GrowingReference | None = None
         self.px_per_mm = float("nan")
         self.module_px_per_mm: list[float] = []
         self.margins = [config.ik_margin] * self.n

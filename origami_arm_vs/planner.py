@@ -13,8 +13,6 @@ from __future__ import annotations
 
 from typing import Sequence
 
-import numpy as np
-
 from .arc import Pose
 from .ik import IKResult, ModuleLimits, solve_ik
 from .perspective import PlaneScale

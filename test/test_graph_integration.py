@@ -99,8 +99,14 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
         goal.pose.position.x, goal.pose.position.y = 726.0, 450.0
         yaw = math.radians(110.0)
         goal.pose.orientation.z, goal.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
-        goal_pub.publish(goal)
-        spin_for(10, lambda: bool(seen["status"]))
+        # Discovery of the reference generator may still be under way: wait for it, and send
+        # again (bounded) until it answers, as the launcher's --goal does.
+        spin_for(20, lambda: goal_pub.get_subscription_count() > 0 and node.count_publishers("goal_status") > 0)
+        for _ in range(10):
+            goal_pub.publish(goal)
+            spin_for(2, lambda: any(st["accepted"] for st in seen["status"]))
+            if any(st["accepted"] for st in seen["status"]):
+                break
         assert seen["status"] and seen["status"][-1]["accepted"] == 1, seen["status"]
 
         def holding_for(seconds):

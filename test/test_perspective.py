@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from origami_arm_vs.camera import CameraPose, PinholeCamera
 from origami_arm_vs.errors import CalibrationError, DegenerateGeometryError, InvalidInputError
-from origami_arm_vs.marker import MarkerMount, marker_corners
+from origami_arm_vs.marker import marker_corners
 from origami_arm_vs.perspective import MarkerView, PlaneScale, quad_area
 from origami_arm_vs.shape import ShapeEstimator, calibrate_tip_offset
 from origami_arm_vs.simulator import ArmSimulator, SimConfig

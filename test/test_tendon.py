@@ -1,6 +1,4 @@
 """Tendon model of a planar module (DESIGN §2): inverse pair, limits, nominal Jacobian."""
-import math
-
 import numpy as np
 import pytest
 from hypothesis import given

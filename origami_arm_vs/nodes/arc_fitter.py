@@ -28,11 +28,11 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from ..errors import OrigamiArmError
-from ..marker import MarkerMount
 from ..perspective import MarkerView
 from ..sequencer import Phase
 from ..shape import ShapeEstimator, calibrate_tip_offset
-from .common import RELIABLE_QOS, SENSOR_QOS, declare, decode, encode, marker_frame_problem, spin
+from .common import (RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, decode_or_warn, encode,
+                     marker_frame_problem, spin)
 
 
 class ArcFitterNode(Node):
@@ -40,10 +40,7 @@ class ArcFitterNode(Node):
         super().__init__("arc_fitter")
         p = lambda name, default, doc: declare(self, name, default, doc)  # noqa: E731
         self.n = int(p("n_modules", 2, "number of modules"))
-        self.base_mount = MarkerMount(tuple(p("base_mount_offset_mm", [0.0, 0.0], "backbone point in the base marker frame (mm)")),
-                                      p("base_mount_angle_rad", 0.0, "base marker x-axis minus backbone tangent (rad)"))
-        self.ee_mount = MarkerMount(tuple(p("ee_mount_offset_mm", [-20.0, 0.0], "backbone tip in the EE marker frame (mm)")),
-                                    p("ee_mount_angle_rad", 0.0, "EE marker x-axis minus backbone tangent (rad)"))
+        self.base_mount, self.ee_mount = declare_mounts(self)
         self.coast_s = p("coast_s", 0.4, "frames captured this soon after a switch stop are ignored for the freeze (s)")
         self.calib_frames = int(p("calibration_frames", 30, "frames averaged for the tip-offset click"))
         self.estimator: ShapeEstimator | None = None
@@ -63,10 +60,8 @@ class ArcFitterNode(Node):
         return self.estimator
 
     def on_markers(self, msg: Float64MultiArray) -> None:
-        try:
-            m = decode("MarkerPoses", msg)
-        except OrigamiArmError as exc:
-            self.get_logger().warn(f"ignored a markers message: {exc}", throttle_duration_sec=2.0)
+        m = decode_or_warn(self, "MarkerPoses", msg, "markers")
+        if m is None:
             return
         if not (m["base_detected"] and m["ee_detected"]):
             return  # a lost marker is a missing measurement: publish nothing rather than guess
@@ -79,7 +74,7 @@ class ArcFitterNode(Node):
         ee_c = np.reshape(m["ee_corners"], (4, 2))
         try:
             views = est.observe(base_c, ee_c)
-        except (OrigamiArmError, np.linalg.LinAlgError) as exc:
+        except OrigamiArmError as exc:
             self.get_logger().warn(f"ignored a frame: {exc}", throttle_duration_sec=2.0)
             return
         self.recent_ee.append(ee_c)
@@ -124,10 +119,8 @@ class ArcFitterNode(Node):
                                f"in the end-effector marker frame")
 
     def on_reference(self, msg: Float64MultiArray) -> None:
-        try:
-            r = decode("Reference", msg)
-        except OrigamiArmError as exc:
-            self.get_logger().warn(f"ignored a reference message: {exc}", throttle_duration_sec=2.0)
+        r = decode_or_warn(self, "Reference", msg, "reference")
+        if r is None:
             return
         phase, active = Phase(r["phase"]) if r["phase"] <= 5 else Phase.IDLE, int(r["active"])
         est = self.estimator

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 
 import numpy as np
 import rclpy
@@ -20,6 +21,8 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..codec import codec_for
+from ..errors import OrigamiArmError
+from ..marker import MarkerMount
 
 SENSOR_QOS = qos_profile_sensor_data
 RELIABLE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
@@ -57,6 +60,30 @@ def marker_frame_problem(m: dict) -> str | None:
     if not lo <= m["marker_side_mm"] <= hi:
         return f"marker side {m['marker_side_mm']:g} mm outside [{lo:g}, {hi:g}] mm"
     return None
+
+
+def decode_or_warn(node, name: str, msg: Float64MultiArray, what: str | None = None):
+    """:func:`decode`, or ``None`` after a throttled warning naming the message and the problem."""
+    try:
+        return decode(name, msg)
+    except OrigamiArmError as exc:
+        # Throttled per message type (rclpy throttles per call site, and this is one call site for
+        # every topic of a node: a flood on one topic would hide the warnings of all the others).
+        last = node.__dict__.setdefault("_ignored_warned_at", {})
+        t = time.monotonic()
+        if t - last.get(name, -math.inf) >= 2.0:
+            last[name] = t
+            node.get_logger().warn(f"ignored a {what or name} message: {exc}")
+        return None
+
+
+def declare_mounts(node) -> tuple[MarkerMount, MarkerMount]:
+    """The base and end-effector marker mounts (marker → backbone point), shared parameters."""
+    base = MarkerMount(tuple(declare(node, "base_mount_offset_mm", [0.0, 0.0], "backbone point in the base marker frame (mm)")),
+                       declare(node, "base_mount_angle_rad", 0.0, "base marker x-axis minus backbone tangent (rad)"))
+    ee = MarkerMount(tuple(declare(node, "ee_mount_offset_mm", [-20.0, 0.0], "backbone tip in the EE marker frame (mm)")),
+                     declare(node, "ee_mount_angle_rad", 0.0, "EE marker x-axis minus backbone tangent (rad)"))
+    return base, ee
 
 
 def now_s(node) -> float:
@@ -102,5 +129,5 @@ def spin(node_factory, args=None) -> int:
         rclpy.try_shutdown()
 
 
-__all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "encode", "decode", "now_s", "stamp_to_s",
+__all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "encode", "decode", "decode_or_warn", "declare_mounts", "now_s", "stamp_to_s",
            "s_to_stamp", "declare", "spin", "Parameter", "marker_frame_problem"]

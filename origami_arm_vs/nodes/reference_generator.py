@@ -36,14 +36,13 @@ from std_srvs.srv import Trigger
 from ..arc import Pose
 from ..codec import codec_for
 from ..errors import OrigamiArmError, UnreachableGoalError
-from ..marker import MarkerMount
 from ..planner import plan_shape
 from ..reference import ReferenceConfig
 from ..sequencer import GrowSequencer, Phase, SequencerConfig
 from ..shape import ShapeEstimator
 from ..tendon import TendonGeometry
-from .common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, decode, encode, marker_frame_problem,
-                     now_s, spin)
+from .common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, decode_or_warn, encode,
+                     marker_frame_problem, now_s, spin)
 
 REASONS = {"too_far": "REASON_TOO_FAR", "too_close": "REASON_TOO_CLOSE", "bending_limit": "REASON_BENDING_LIMIT",
            "blocked_by_obstacle": "REASON_BLOCKED_BY_OBSTACLE", "invalid_goal": "REASON_INVALID_GOAL"}
@@ -87,10 +86,7 @@ class ReferenceGeneratorNode(Node):
         self.stall_time = p("stall_time_s", 3.0, "held at a tendon limit this long while settling → re-plan (s)")
         self.replan_step = p("replan_margin_step", 0.05, "margin added to a stalled module per re-plan")
         self.max_replans = int(p("max_replans", 3, "re-plans per module"))
-        self.base_mount = MarkerMount(tuple(p("base_mount_offset_mm", [0.0, 0.0], "backbone point in the base marker frame (mm)")),
-                                      p("base_mount_angle_rad", 0.0, "base marker x-axis minus backbone tangent (rad)"))
-        self.ee_mount = MarkerMount(tuple(p("ee_mount_offset_mm", [-20.0, 0.0], "backbone tip in the EE marker frame (mm)")),
-                                    p("ee_mount_angle_rad", 0.0, "EE marker x-axis minus backbone tangent (rad)"))
+        self.base_mount, self.ee_mount = declare_mounts(self)
         self.estimator: ShapeEstimator | None = None
         self.base_view = None
         self.px_per_mm: list[float] = []
@@ -118,10 +114,8 @@ class ReferenceGeneratorNode(Node):
 
     # -- inputs ------------------------------------------------------------------------
     def on_markers(self, msg: Float64MultiArray) -> None:
-        try:
-            m = decode("MarkerPoses", msg)
-        except OrigamiArmError as exc:
-            self.get_logger().warn(f"ignored a markers message: {exc}", throttle_duration_sec=2.0)
+        m = decode_or_warn(self, "MarkerPoses", msg, "markers")
+        if m is None:
             return
         if not (m["base_detected"] and m["ee_detected"]):
             return
@@ -134,17 +128,15 @@ class ReferenceGeneratorNode(Node):
         try:
             self.base_view, _ = self.estimator.observe(np.reshape(m["base_corners"], (4, 2)),
                                                        np.reshape(m["ee_corners"], (4, 2)))
-        except (OrigamiArmError, np.linalg.LinAlgError) as exc:
+        except OrigamiArmError as exc:
             self.get_logger().warn(f"ignored a frame: {exc}", throttle_duration_sec=2.0)
             return
         self.base_scale.append(m["base_px_per_mm"])
         self.base_scale = self.base_scale[-300:]
 
     def on_features(self, msg: Float64MultiArray) -> None:
-        try:
-            f = decode("Features", msg)
-        except OrigamiArmError as exc:
-            self.get_logger().warn(f"ignored a features message: {exc}", throttle_duration_sec=2.0)
+        f = decode_or_warn(self, "Features", msg, "features")
+        if f is None:
             return
         if not f["s"] > 0:
             self.get_logger().warn("ignored features with s <= 0", throttle_duration_sec=2.0)
@@ -152,10 +144,8 @@ class ReferenceGeneratorNode(Node):
         self.fresh.append((int(f["active"]), f["s"], f["kappa"]))
 
     def on_controller_state(self, msg: Float64MultiArray) -> None:
-        try:
-            c = decode("ControllerState", msg)
-        except OrigamiArmError as exc:
-            self.get_logger().warn(f"ignored a controller_state message: {exc}", throttle_duration_sec=2.0)
+        c = decode_or_warn(self, "ControllerState", msg, "controller_state")
+        if c is None:
             return
         self.at_limit = any(c["at_limit"])
 

@@ -35,7 +35,7 @@ from ..errors import OrigamiArmError
 from ..sequencer import Phase
 from ..servo import AdaptiveServo, Measurement, ServoConfig
 from ..tendon import nominal_jacobian
-from .common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, decode, encode, now_s, spin
+from .common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, decode_or_warn, encode, now_s, spin
 
 STATUS = {"ok": "STATUS_OK", "stale": "STATUS_STALE", "invalid": "STATUS_INVALID",
           "no_tendon_state": "STATUS_NO_TENDON_STATE", "inactive": "STATUS_INACTIVE", "hold": "STATUS_HOLD",
@@ -89,23 +89,16 @@ class ServoControllerNode(Node):
         self.create_service(Trigger, "resume", self.on_resume)
         self.create_timer(self.dt, self.on_tick)
 
-    def _decode(self, name, msg):
-        try:
-            return decode(name, msg)
-        except OrigamiArmError as exc:
-            self.get_logger().warn(f"ignored a {name} message: {exc}", throttle_duration_sec=2.0)
-            return None
-
     def on_features(self, msg) -> None:
-        f = self._decode("Features", msg)
+        f = decode_or_warn(self, "Features", msg)
         if f is not None:
             self.features.append((int(f["active"]), Measurement(f["stamp"], (f["s"], f["kappa"]))))
 
     def on_reference(self, msg) -> None:
-        self.ref = self._decode("Reference", msg) or self.ref
+        self.ref = decode_or_warn(self, "Reference", msg) or self.ref
 
     def on_shape(self, msg) -> None:
-        s = self._decode("DesiredShape", msg)
+        s = decode_or_warn(self, "DesiredShape", msg)
         if s is None:
             return
         arrays = ("base_u", "base_v", "base_psi", "s_star", "kappa_star", "px_per_mm")
