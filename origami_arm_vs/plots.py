@@ -45,14 +45,18 @@ def plot_features(record: RunRecord, out_dir: pathlib.Path) -> list[pathlib.Path
             ax.set_ylabel(f"{label} ({unit})")
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7, loc="best")
-        axes[-1].set_xlabel("time (s)")
-        axes[0].set_title(f"Module {i + 1}: features against the growing reference")
-        fig.tight_layout()
-        p = out_dir / f"features_module{i + 1}.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(_save_feature_figure(plt, fig, axes, out_dir, i, "features against the growing reference"))
     return paths
+
+
+def _save_feature_figure(plt, fig, axes, out_dir, i, title) -> pathlib.Path:
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title(f"Module {i + 1}: {title}")
+    fig.tight_layout()
+    p = pathlib.Path(out_dir) / f"features_module{i + 1}.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p
 
 
 def plot_shapes(record: RunRecord, out_dir: pathlib.Path, image_size=(1280, 720),
@@ -145,11 +149,6 @@ def plot_streams(features: list, references: list, out_dir) -> list[pathlib.Path
             ax.set_ylabel(f"{label} ({unit})")
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7)
-        axes[-1].set_xlabel("time (s)")
-        axes[0].set_title(f"Module {i + 1}: features against the growing reference (node graph)")
-        fig.tight_layout()
-        p = out_dir / f"features_module{i + 1}.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(_save_feature_figure(plt, fig, axes, out_dir, i,
+                                          "features against the growing reference (node graph)"))
     return paths
