@@ -36,6 +36,9 @@ arc_fitter:
   ros__parameters:
     coast_s: 0.4
     calibration_frames: 30
+    # '' keeps the calibration in memory (the simulator clicks for you every run); on a rig set a
+    # path such as ~/.ros/origami_arm_vs/tip_offset.yaml so it survives restarts.
+    tip_offset_file: ""
 
 reference_generator:
   ros__parameters:

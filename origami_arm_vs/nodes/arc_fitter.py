@@ -13,7 +13,8 @@ Publishes
 Parameters
   n_modules, base_mount_offset_mm, base_mount_angle_rad, ee_mount_offset_mm, ee_mount_angle_rad
   (marker → backbone point, in the marker's frame), coast_s (frames this soon after a switch stop
-  are not "at rest"), calibration_frames (frames averaged for the tip-offset click).
+  are not "at rest"), calibration_frames (frames averaged for the tip-offset click),
+  tip_offset_file (YAML the calibration is saved to on a click and reloaded from at start).
 Frames
   image pixels (u right, v down); marker frames in mm.
 """
@@ -27,6 +28,7 @@ from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
+from ..calibration import load_tip_offsets, save_tip_offsets
 from ..errors import OrigamiArmError
 from ..perspective import MarkerView
 from ..sequencer import Phase
@@ -43,6 +45,8 @@ class ArcFitterNode(Node):
         self.base_mount, self.ee_mount = declare_mounts(self)
         self.coast_s = p("coast_s", 0.4, "frames captured this soon after a switch stop are ignored for the freeze (s)")
         self.calib_frames = int(p("calibration_frames", 30, "frames averaged for the tip-offset click"))
+        self.calib_file = p("tip_offset_file", "", "YAML file the tip-offset calibration is saved to and "
+                            "reloaded from at start ('' = keep it in memory only)")
         self.estimator: ShapeEstimator | None = None
         self.recent_ee: deque = deque(maxlen=self.calib_frames)
         self.ref_active, self.ref_phase = 0, Phase.IDLE
@@ -57,6 +61,13 @@ class ArcFitterNode(Node):
     def _estimator(self, side_mm: float) -> ShapeEstimator:
         if self.estimator is None:
             self.estimator = ShapeEstimator(self.n, self.base_mount, self.ee_mount, side_mm)
+            if self.calib_file:
+                try:
+                    for off in load_tip_offsets(self.calib_file, side_mm):
+                        self.estimator.set_tip_offset(off)
+                    self.get_logger().info(f"tip offset reloaded from {self.calib_file}")
+                except OrigamiArmError as exc:
+                    self.get_logger().warn(str(exc))
         return self.estimator
 
     def on_markers(self, msg: Float64MultiArray) -> None:
@@ -117,6 +128,13 @@ class ArcFitterNode(Node):
         self.estimator.set_tip_offset(off)
         self.get_logger().info(f"tip offset of module 1: {off.offset_mm[0]:.1f}, {off.offset_mm[1]:.1f} mm "
                                f"in the end-effector marker frame")
+        if self.calib_file:
+            try:
+                saved = save_tip_offsets(self.calib_file, list(self.estimator.tip_offsets.values()),
+                                         self.estimator.marker_side_mm)
+                self.get_logger().info(f"tip-offset calibration saved to {saved}")
+            except OSError as exc:
+                self.get_logger().error(f"could not save the tip-offset calibration to {self.calib_file}: {exc}")
 
     def on_reference(self, msg: Float64MultiArray) -> None:
         r = decode_or_warn(self, "Reference", msg, "reference")
