@@ -115,6 +115,17 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
 
         spin_for(150, lambda: holding_for(4.0))
         assert holding_for(4.0), "never held the final shape:\n" + logfile.read_text()[-3000:]
+        # An infeasible goal now is rejected with a reason, and the grown shape stays.
+        n_status, n_ref = len(seen["status"]), len(seen["reference"])
+        far = PoseStamped()
+        far.pose.position.x, far.pose.position.y, far.pose.orientation.w = 640.0, 715.0, 1.0
+        goal_pub.publish(far)
+        spin_for(5, lambda: len(seen["status"]) > n_status)
+        rejected = seen["status"][n_status:]
+        too_far = codec_for("GoalStatus").constants["REASON_TOO_FAR"]
+        assert rejected and rejected[-1]["accepted"] == 0 and rejected[-1]["reason"] == too_far, rejected
+        spin_for(2)
+        assert all(r["phase"] == holding for _, r in seen["reference"][n_ref:])
     finally:
         executor.shutdown()
         node.destroy_node()
