@@ -153,3 +153,95 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
     assert np.max(np.abs(last)) < 0.6 and np.mean(np.abs(last)) < 0.2, last
     # Module 1's channels are held while module 2 is active.
     assert np.all(last[:, :2] == 0.0)
+
+
+def test_services_pause_resume_stop_and_reset(launched):
+    from geometry_msgs.msg import PoseStamped
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+
+    from origami_arm_vs.codec import codec_for
+    from origami_arm_vs.nodes.common import RELIABLE_QOS, SENSOR_QOS, decode
+
+    proc, logfile = launched
+    phases = codec_for("Reference").constants
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN)
+    node = rclpy.create_node("service_probe", context=ctx)
+    seen = {"features": [], "reference": [], "command": [], "status": []}
+    node.create_subscription(Float64MultiArray, "features", lambda m: seen["features"].append(m), SENSOR_QOS)
+    node.create_subscription(Float64MultiArray, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))), RELIABLE_QOS)
+    node.create_subscription(Float64MultiArray, "tendons/command", lambda m: seen["command"].append((time.monotonic(), list(m.data))), RELIABLE_QOS)
+    node.create_subscription(Float64MultiArray, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)), RELIABLE_QOS)
+    goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
+    clients = {name: node.create_client(Trigger, name) for name in ("grow/start", "grow/pause", "grow/reset", "stop", "resume")}
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+
+    def spin_for(seconds, stop=lambda: False):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not stop():
+            executor.spin_once(timeout_sec=0.05)
+            assert proc.poll() is None, "the launcher exited:\n" + logfile.read_text()[-3000:]
+
+    def call(name):
+        assert clients[name].wait_for_service(timeout_sec=20.0), name
+        fut = clients[name].call_async(Trigger.Request())
+        spin_for(10, fut.done)
+        assert fut.done(), name
+        return fut.result()
+
+    def phase_now():
+        return seen["reference"][-1][1]["phase"] if seen["reference"] else None
+
+    try:
+        spin_for(40, lambda: bool(seen["features"]))
+        assert not call("grow/start").success  # no goal yet: refused with a reason
+        spin_for(20, lambda: goal_pub.get_subscription_count() > 0)
+        goal = PoseStamped()
+        goal.pose.position.x, goal.pose.position.y = 726.0, 450.0
+        goal.pose.orientation.z, goal.pose.orientation.w = math.sin(math.radians(56)), math.cos(math.radians(56))
+        for _ in range(10):
+            goal_pub.publish(goal)
+            spin_for(2, lambda: any(st["accepted"] for st in seen["status"]))
+            if any(st["accepted"] for st in seen["status"]):
+                break
+        spin_for(10, lambda: phase_now() == phases["PHASE_GROWING"])
+        assert phase_now() == phases["PHASE_GROWING"]
+        spin_for(3)
+
+        # Pause: the reference stands still and the commands go to zero.
+        assert call("grow/pause").success
+        spin_for(1.0)
+        t_mark = time.monotonic()
+        spin_for(2.0)
+        paused = [r for t, r in seen["reference"] if t > t_mark]
+        assert paused and all(r["phase"] == phases["PHASE_PAUSED"] for r in paused)
+        assert len({round(r["s_ref"], 6) for r in paused}) == 1
+        assert all(max(map(abs, c)) == 0.0 for t, c in seen["command"] if t > t_mark)
+
+        # Resume: growing again, the reference moves on.
+        assert call("grow/start").success
+        spin_for(3.0)
+        assert phase_now() == phases["PHASE_GROWING"]
+        assert any(max(map(abs, c)) > 0.5 for t, c in seen["command"][-10:])
+
+        # Stop: zero at once (within one control period), latched until resume.
+        t_stop = time.monotonic()
+        assert call("stop").success
+        spin_for(2.0)
+        after = [(t, c) for t, c in seen["command"] if t > t_stop]
+        assert after and max(map(abs, after[0][1])) == 0.0
+        assert all(max(map(abs, c)) == 0.0 for t, c in after)
+        assert call("resume").success
+        spin_for(2.0)
+        assert any(max(map(abs, c)) > 0.5 for t, c in seen["command"][-10:])
+
+        # Reset: back to IDLE, module 1 next.
+        assert call("grow/reset").success
+        spin_for(1.5)
+        assert phase_now() == phases["PHASE_IDLE"]
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
