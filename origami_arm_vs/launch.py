@@ -205,9 +205,9 @@ def resolve_params(path: Optional[str]) -> Path:
 
 def build_specs(nodes: Sequence[str], params: Path, goal: Optional[tuple] = None,
                 watch: bool = False, python: str = sys.executable,
-                run_dir: Optional[str] = None) -> list[NodeSpec]:
+                run_dir: Optional[str] = None, respawn: Sequence[str] = ()) -> list[NodeSpec]:
     specs = [NodeSpec(name=n, argv=(python, "-m", node_module(n), "--ros-args",
-                                    "--params-file", str(params)))
+                                    "--params-file", str(params)), respawn=n in respawn)
              for n in nodes]
     if goal is not None:
         u, v, yaw = goal
@@ -272,6 +272,8 @@ def build_parser() -> argparse.ArgumentParser:
                          f"{DEFAULT_CONVERGE_TIMEOUT_S:g} with --until-converged, else none)")
     ap.add_argument("--only", metavar="A,B", help="start only these nodes (any node name)")
     ap.add_argument("--skip", metavar="A,B", help="do not start these nodes")
+    ap.add_argument("--respawn", metavar="A,B",
+                    help="restart these nodes when they die (bounded: 5 times each) instead of stopping the launch")
     ap.add_argument("--log-dir", metavar="DIR", help="also write each node's output to DIR/<name>.log")
     ap.add_argument("--domain-id", metavar="N", type=int, help="ROS_DOMAIN_ID for the nodes")
     helpers = ap.add_argument_group("helpers (run as children of a launch; usable on their own)")
@@ -305,6 +307,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     try:
         nodes = select_nodes(args.profile, args.only, args.skip)
+        respawn = _name_list(args.respawn)
+        unknown = sorted(set(respawn) - set(nodes))
+        if unknown:
+            raise LaunchError(f"--respawn names node(s) not started: {', '.join(unknown)}; "
+                              f"started: {', '.join(nodes)}")
         missing = missing_nodes(nodes)
         if missing:
             raise LaunchError(
@@ -325,7 +332,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     run_dir = None
     if args.until_converged:
         run_dir = args.run_dir or str(Path("runs") / time.strftime("launch_%Y%m%d-%H%M%S"))
-    specs = build_specs(nodes, params, goal=args.goal, watch=args.until_converged, run_dir=run_dir)
+    specs = build_specs(nodes, params, goal=args.goal, watch=args.until_converged, run_dir=run_dir,
+                        respawn=respawn)
     sup = Supervisor(specs, env=env, log_dir=args.log_dir)
     sup.note(f"profile {args.profile}: {', '.join(nodes)}")
     sup.note(f"params: {params}")

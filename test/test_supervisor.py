@@ -402,3 +402,17 @@ def test_hold_detector_needs_a_sustained_hold():
     d.update(1.0, False)
     d.update(1.5, True)
     assert not d.converged(3.4) and d.converged(3.5)
+
+
+def test_respawn_option_marks_only_the_named_nodes(tmp_path):
+    from origami_arm_vs.launch import build_specs
+
+    specs = build_specs(["arc_fitter", "servo_controller"], tmp_path / "p.yaml", respawn=["arc_fitter"])
+    assert {s.name: s.respawn for s in specs} == {"arc_fitter": True, "servo_controller": False}
+
+
+def test_respawn_of_a_node_not_started_is_a_usage_error(capsys):
+    from origami_arm_vs.launch import main
+
+    assert main(["--only", "arc_fitter", "--respawn", "servo_controller"]) == 2
+    assert "servo_controller" in capsys.readouterr().err
