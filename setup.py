@@ -5,7 +5,7 @@ from setuptools import find_packages, setup
 
 PACKAGE = "origami_arm_vs"
 # The `ros2 run origami_arm_vs <node>` executables; each is origami_arm_vs/nodes/<node>.py.
-NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller")
+NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller", "marker_tracker")
 
 setup(
     name=PACKAGE,

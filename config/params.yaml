@@ -17,6 +17,7 @@ arm_simulator:
     auto_tip_click: true
     tip_click_delay_s: 1.5
     frame_id: camera_color_optical_frame
+    render_images: false
     camera_tilt_deg: 15.0
     camera_distance_mm: 650.0
     pixel_noise_px: 0.5
@@ -31,6 +32,16 @@ arm_simulator:
     actuator_vmax_mm_s: 12.0
     marker_side_mm: 30.0
     seed: 1
+
+marker_tracker:
+  ros__parameters:
+    image_topic: camera/image_raw
+    aruco_dictionary_id: DICT_4X4_50
+    marker_size: 0.030
+    base_marker_id: 0
+    ee_marker_id: 1
+    corner_refinement: SUBPIX
+    publish_debug_image: false
 
 arc_fitter:
   ros__parameters:

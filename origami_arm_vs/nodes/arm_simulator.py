@@ -11,6 +11,9 @@ Publishes
                        joint names ``m<i>_tendon1``, ``m<i>_tendons23``.
   ``sim/ground_truth`` ModuleArcs (msg_defs), reliable: the true image arcs of all modules (for
                        tests and plots only — nothing in the loop may use them).
+  ``camera/image_raw`` sensor_msgs/Image bgr8, sensor-data QoS, instead of ``markers`` when
+                       ``render_images`` is true: the rendered camera view (arm, base plate, ArUco
+                       markers) for marker_tracker.
   ``tip_click``        geometry_msgs/PointStamped, reliable: once, the simulated user's click on
                        module 1's tip in the shrunk state (``auto_tip_click``).
 Parameters (units in the names; defaults in config/params.yaml)
@@ -27,13 +30,17 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import array
+
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Float64MultiArray
 
 from ..camera import CameraPose
 from ..errors import OrigamiArmError
+from ..image import from_array
+from ..render import RenderConfig, render_frame
 from ..simulator import ArmSimulator, SimConfig
 from .common import RELIABLE_QOS, SENSOR_QOS, declare, encode, now_s, s_to_stamp, spin
 
@@ -62,6 +69,8 @@ class ArmSimulatorNode(Node):
         self.auto_click = p("auto_tip_click", True, "publish the simulated tip click once")
         self.click_delay = p("tip_click_delay_s", 1.5, "delay of the simulated tip click after start (s)")
         self.frame_id = p("frame_id", "camera_color_optical_frame", "frame id of the image")
+        self.render = p("render_images", False, "publish rendered camera/image_raw for marker_tracker "
+                        "instead of the markers topic directly")
         n = 2
         try:
             cfg = SimConfig(
@@ -88,7 +97,9 @@ class ArmSimulatorNode(Node):
         self.cmd = np.zeros(2 * n)
         self.cmd_time = -math.inf
         self.t0 = now_s(self)
-        self.markers_pub = self.create_publisher(Float64MultiArray, "markers", SENSOR_QOS)
+        self.markers_pub = None if self.render else self.create_publisher(Float64MultiArray, "markers", SENSOR_QOS)
+        self.image_pub = self.create_publisher(Image, "camera/image_raw", SENSOR_QOS) if self.render else None
+        self.render_cfg = RenderConfig(width=cfg.intrinsics.width, height=cfg.intrinsics.height)
         self.state_pub = self.create_publisher(JointState, "tendons/state", RELIABLE_QOS)
         self.truth_pub = self.create_publisher(Float64MultiArray, "sim/ground_truth", RELIABLE_QOS)
         self.click_pub = self.create_publisher(PointStamped, "tip_click", RELIABLE_QOS)
@@ -118,8 +129,15 @@ class ArmSimulatorNode(Node):
         cmd = self.cmd if now_s(self) - self.cmd_time <= self.command_timeout else np.zeros(2 * self.n)
         self.sim.step(cmd, min(dt, 0.2))
         side = self.sim.config.marker_side_mm
-        for frame in self.sim.poll_frames():
-            self.markers_pub.publish(encode("MarkerPoses", marker_values(frame, side, self.t0 + frame.stamp)))
+        frames = self.sim.poll_frames()
+        if self.render:
+            # One rendered image per step at most: the newest state, stamped as captured now
+            # (the rendered path has no simulated delivery latency beyond DDS and the tracker).
+            if frames:
+                self._publish_image(now_s(self))
+        else:
+            for frame in frames:
+                self.markers_pub.publish(encode("MarkerPoses", marker_values(frame, side, self.t0 + frame.stamp)))
         if not self.clicked and t >= self.click_delay:
             click = PointStamped()
             s_to_stamp(now_s(self), click.header.stamp)
@@ -128,6 +146,14 @@ class ArmSimulatorNode(Node):
             self.click_pub.publish(click)
             self.clicked = True
             self.get_logger().info(f"simulated tip click at ({click.point.x:.1f}, {click.point.y:.1f}) px")
+
+    def _publish_image(self, stamp: float) -> None:
+        f = from_array(render_frame(self.sim, self.render_cfg), "bgr8")
+        img = Image(height=f.height, width=f.width, encoding=f.encoding, is_bigendian=f.is_bigendian, step=f.step)
+        img.data = array.array("B", f.data)
+        s_to_stamp(stamp, img.header.stamp)
+        img.header.frame_id = self.frame_id
+        self.image_pub.publish(img)
 
     def on_state(self) -> None:
         stamp = self.t0 + self.sim.t

@@ -1,0 +1,111 @@
+"""marker_tracker — finds the base and end-effector ArUco markers in camera images.
+
+Subscribes
+  ``<image_topic>`` (default ``camera/image_raw``)  sensor_msgs/Image, sensor-data QoS; bgr8, rgb8,
+                    bgra8, rgba8, mono8, mono16, yuv422 (UYVY), yuv422_yuy2 (YUYV). Only the newest
+                    frame is processed (sensor-data QoS keeps one; a slow detector drops, never queues).
+Publishes
+  ``markers``       MarkerPoses (msg_defs), sensor-data QoS, one per image, stamped with the image's
+                    capture stamp: both markers' corners (px, ArUco order) and poses, and a detected
+                    flag per marker — a lost marker is explicit (flag 0, zeros), never a stale pose.
+  ``markers/debug_image``  sensor_msgs/Image bgr8 with the detections drawn, only when
+                    ``publish_debug_image`` is true.
+Parameters (named like ros2_aruco's where they overlap)
+  image_topic, aruco_dictionary_id (e.g. DICT_4X4_50), marker_size (m, printed side of the black
+  square), base_marker_id, ee_marker_id, corner_refinement (NONE, SUBPIX, CONTOUR, APRILTAG),
+  publish_debug_image.
+Frames
+  image pixels of the incoming image's frame_id.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+from std_msgs.msg import Float64MultiArray
+
+from ..aruco import make_detector
+from ..errors import OrigamiArmError
+from ..image import ImageFields, from_array, to_array, to_bgr
+from ..marker import pose_from_corners
+from .common import SENSOR_QOS, declare, encode, spin, stamp_to_s
+
+
+def marker_values(found: dict, base_id: int, ee_id: int, side_mm: float, stamp: float) -> dict:
+    """MarkerPoses fields from the detector's {id: corners}; a missing or degenerate marker → flag 0."""
+    vals = {"stamp": stamp, "marker_side_mm": side_mm}
+    for key, mid in (("base", base_id), ("ee", ee_id)):
+        corners = found.get(mid)
+        pose = None
+        if corners is not None:
+            try:
+                pose = pose_from_corners(corners, side_mm)
+            except OrigamiArmError:
+                pose = None
+        vals[f"{key}_detected"] = int(pose is not None)
+        vals[f"{key}_corners"] = tuple(np.asarray(corners, float).ravel()) if pose is not None else (0.0,) * 8
+        vals[f"{key}_u"] = pose.u if pose else 0.0
+        vals[f"{key}_v"] = pose.v if pose else 0.0
+        vals[f"{key}_psi"] = pose.psi if pose else 0.0
+        vals[f"{key}_px_per_mm"] = pose.px_per_mm if pose else 0.0
+    return vals
+
+
+class MarkerTrackerNode(Node):
+    def __init__(self):
+        super().__init__("marker_tracker")
+        p = lambda name, default, doc: declare(self, name, default, doc)  # noqa: E731
+        topic = p("image_topic", "camera/image_raw", "image topic to track markers in")
+        self.side_mm = 1000.0 * p("marker_size", 0.030, "printed side of the markers' black square (m)")
+        self.base_id = int(p("base_marker_id", 0, "ArUco id of the base marker"))
+        self.ee_id = int(p("ee_marker_id", 1, "ArUco id of the end-effector marker"))
+        self.debug = p("publish_debug_image", False, "publish markers/debug_image with detections drawn")
+        try:
+            self.detector = make_detector(p("aruco_dictionary_id", "DICT_4X4_50", "ArUco dictionary"),
+                                          p("corner_refinement", "SUBPIX", "corner refinement: NONE, SUBPIX, CONTOUR, APRILTAG"))
+        except OrigamiArmError as exc:
+            self.get_logger().fatal(f"bad detector parameters: {exc}")
+            raise SystemExit(2)
+        self.pub = self.create_publisher(Float64MultiArray, "markers", SENSOR_QOS)
+        self.debug_pub = self.create_publisher(Image, "markers/debug_image", SENSOR_QOS) if self.debug else None
+        self.create_subscription(Image, topic, self.on_image, SENSOR_QOS)
+        self.lost = {self.base_id: False, self.ee_id: False}
+        self.get_logger().info(f"tracking markers {self.base_id} (base) and {self.ee_id} (end effector) on {topic}")
+
+    def on_image(self, msg: Image) -> None:
+        try:
+            fields = ImageFields(msg.height, msg.width, msg.encoding, msg.is_bigendian, msg.step, bytes(msg.data))
+            bgr = to_bgr(to_array(fields), msg.encoding)
+            found = self.detector.detect(bgr)
+        except OrigamiArmError as exc:
+            self.get_logger().warn(f"ignored an image: {exc}", throttle_duration_sec=2.0)
+            return
+        vals = marker_values(found, self.base_id, self.ee_id, self.side_mm, stamp_to_s(msg.header.stamp))
+        for mid, key in ((self.base_id, "base"), (self.ee_id, "ee")):
+            lost = not vals[f"{key}_detected"]
+            if lost != self.lost[mid]:
+                (self.get_logger().warn if lost else self.get_logger().info)(
+                    f"marker {mid} ({key}) {'lost' if lost else 'found again'}")
+                self.lost[mid] = lost
+        self.pub.publish(encode("MarkerPoses", vals))
+        if self.debug_pub is not None:
+            import cv2
+
+            img = np.ascontiguousarray(bgr.copy())
+            for mid, c in found.items():
+                cv2.polylines(img, [np.round(c).astype(np.int32)], True, (0, 200, 0), 2)
+                cv2.putText(img, str(mid), tuple(int(x) for x in c[0]), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 255), 2)
+            out = from_array(img, "bgr8")
+            dbg = Image(height=out.height, width=out.width, encoding=out.encoding, is_bigendian=out.is_bigendian,
+                        step=out.step, data=out.data)
+            dbg.header = msg.header
+            self.debug_pub.publish(dbg)
+
+
+def main(args=None) -> int:
+    return spin(MarkerTrackerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
