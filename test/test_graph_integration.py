@@ -184,8 +184,11 @@ def test_services_pause_resume_stop_and_reset(launched):
             executor.spin_once(timeout_sec=0.05)
             assert proc.poll() is None, "the launcher exited:\n" + logfile.read_text()[-3000:]
 
+    sent_at = {}
+
     def call(name):
         assert clients[name].wait_for_service(timeout_sec=20.0), name
+        sent_at[name] = time.monotonic()
         fut = clients[name].call_async(Trigger.Request())
         spin_for(10, fut.done)
         assert fut.done(), name
@@ -226,13 +229,17 @@ def test_services_pause_resume_stop_and_reset(launched):
         assert phase_now() == phases["PHASE_GROWING"]
         assert any(max(map(abs, c)) > 0.5 for t, c in seen["command"][-10:])
 
-        # Stop: zero at once (within one control period), latched until resume.
-        t_stop = time.monotonic()
+        # Stop: zero at once, latched until resume. A command the timer published before the
+        # service was handled may still be in flight when the call is sent; from the moment the
+        # service has answered, every command is zero, and the first zero came within one
+        # control period (0.1 s) of the call.
         assert call("stop").success
+        t_stop, t_answered = sent_at["stop"], time.monotonic()
         spin_for(2.0)
         after = [(t, c) for t, c in seen["command"] if t > t_stop]
-        assert after and max(map(abs, after[0][1])) == 0.0
-        assert all(max(map(abs, c)) == 0.0 for t, c in after)
+        first_zero = next(t for t, c in after if max(map(abs, c)) == 0.0)
+        assert first_zero - t_stop < 0.1
+        assert all(max(map(abs, c)) == 0.0 for t, c in after if t > t_answered)
         assert call("resume").success
         spin_for(2.0)
         assert any(max(map(abs, c)) > 0.5 for t, c in seen["command"][-10:])
