@@ -42,21 +42,15 @@ from ..errors import OrigamiArmError
 from ..image import from_array
 from ..render import RenderConfig, render_frame
 from ..simulator import ArmSimulator, SimConfig
-from .common import RELIABLE_QOS, SENSOR_QOS, declare, encode, now_s, s_to_stamp, spin
+from .common import RELIABLE_QOS, SENSOR_QOS, declare, encode, marker_poses_values, now_s, s_to_stamp, spin
 
 
 def marker_values(frame, side_mm: float, stamp: float) -> dict:
     """MarkerPoses fields for one simulated frame (undetected marker → flag 0, zeros)."""
-    vals = {"stamp": stamp, "marker_side_mm": side_mm}
-    for key, pose, corners in (("base", frame.base, frame.base_corners_px), ("ee", frame.ee, frame.ee_corners_px)):
-        seen = pose is not None and corners is not None
-        vals[f"{key}_detected"] = int(seen)
-        vals[f"{key}_corners"] = tuple(np.asarray(corners, dtype=float).ravel()) if seen else (0.0,) * 8
-        vals[f"{key}_u"] = pose.u if seen else 0.0
-        vals[f"{key}_v"] = pose.v if seen else 0.0
-        vals[f"{key}_psi"] = pose.psi if seen else 0.0
-        vals[f"{key}_px_per_mm"] = pose.px_per_mm if seen else 0.0
-    return vals
+    def det(pose, corners):
+        return (pose, corners) if pose is not None and corners is not None else None
+    return marker_poses_values(stamp, side_mm, det(frame.base, frame.base_corners_px),
+                               det(frame.ee, frame.ee_corners_px))
 
 
 class ArmSimulatorNode(Node):

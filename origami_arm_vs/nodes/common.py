@@ -86,6 +86,21 @@ def declare_mounts(node) -> tuple[MarkerMount, MarkerMount]:
     return base, ee
 
 
+def marker_poses_values(stamp: float, side_mm: float, base, ee) -> dict:
+    """MarkerPoses fields; ``base``/``ee`` are ``(MarkerPose, corners (4, 2))`` or ``None`` when the
+    marker was not detected (flag 0 and zeros: a lost marker is explicit, never a stale pose)."""
+    vals = {"stamp": stamp, "marker_side_mm": side_mm}
+    for key, det in (("base", base), ("ee", ee)):
+        pose, corners = det if det is not None else (None, None)
+        vals[f"{key}_detected"] = int(det is not None)
+        vals[f"{key}_corners"] = tuple(np.asarray(corners, dtype=float).ravel()) if det else (0.0,) * 8
+        vals[f"{key}_u"] = pose.u if det else 0.0
+        vals[f"{key}_v"] = pose.v if det else 0.0
+        vals[f"{key}_psi"] = pose.psi if det else 0.0
+        vals[f"{key}_px_per_mm"] = pose.px_per_mm if det else 0.0
+    return vals
+
+
 def now_s(node) -> float:
     """ROS time of ``node`` in seconds (float64: sub-µs resolution at epoch times)."""
     return node.get_clock().now().nanoseconds * 1e-9
@@ -129,5 +144,5 @@ def spin(node_factory, args=None) -> int:
         rclpy.try_shutdown()
 
 
-__all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "encode", "decode", "decode_or_warn", "declare_mounts", "now_s", "stamp_to_s",
+__all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "encode", "decode", "decode_or_warn", "declare_mounts", "marker_poses_values", "now_s", "stamp_to_s",
            "s_to_stamp", "declare", "spin", "Parameter", "marker_frame_problem"]

@@ -29,27 +29,20 @@ from ..aruco import make_detector
 from ..errors import OrigamiArmError
 from ..image import ImageFields, from_array, to_array, to_bgr
 from ..marker import pose_from_corners
-from .common import SENSOR_QOS, declare, encode, spin, stamp_to_s
+from .common import SENSOR_QOS, declare, encode, marker_poses_values, spin, stamp_to_s
 
 
 def marker_values(found: dict, base_id: int, ee_id: int, side_mm: float, stamp: float) -> dict:
     """MarkerPoses fields from the detector's {id: corners}; a missing or degenerate marker → flag 0."""
-    vals = {"stamp": stamp, "marker_side_mm": side_mm}
-    for key, mid in (("base", base_id), ("ee", ee_id)):
+    def det(mid):
         corners = found.get(mid)
-        pose = None
-        if corners is not None:
-            try:
-                pose = pose_from_corners(corners, side_mm)
-            except OrigamiArmError:
-                pose = None
-        vals[f"{key}_detected"] = int(pose is not None)
-        vals[f"{key}_corners"] = tuple(np.asarray(corners, float).ravel()) if pose is not None else (0.0,) * 8
-        vals[f"{key}_u"] = pose.u if pose else 0.0
-        vals[f"{key}_v"] = pose.v if pose else 0.0
-        vals[f"{key}_psi"] = pose.psi if pose else 0.0
-        vals[f"{key}_px_per_mm"] = pose.px_per_mm if pose else 0.0
-    return vals
+        if corners is None:
+            return None
+        try:
+            return pose_from_corners(corners, side_mm), corners
+        except OrigamiArmError:
+            return None
+    return marker_poses_values(stamp, side_mm, det(base_id), det(ee_id))
 
 
 class MarkerTrackerNode(Node):
