@@ -2,10 +2,8 @@
 (real processes, private domain, LOCALHOST)."""
 import os
 import pathlib
-import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -13,6 +11,8 @@ if os.environ.get("CI"):
     import rclpy
 else:
     rclpy = pytest.importorskip("rclpy")
+
+from rosgraph import Observer, stop_group  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 100 + os.getpid() % 20
@@ -34,37 +34,19 @@ def start(node, overrides: dict, log, tmp):
                             start_new_session=True)
 
 
-def stop(proc):
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=5)
-
-
 def features_within(seconds):
     from std_msgs.msg import Float64MultiArray
 
     from origami_arm_vs.nodes.common import SENSOR_QOS
 
-    ctx = rclpy.context.Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN)
-    node = rclpy.create_node("calibration_probe", context=ctx)
+    obs = Observer(DOMAIN, "calibration_probe")
     got = []
-    node.create_subscription(Float64MultiArray, "features", got.append, SENSOR_QOS)
-    ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
+    obs.node.create_subscription(Float64MultiArray, "features", got.append, SENSOR_QOS)
     try:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end and len(got) < 5:
-            ex.spin_once(timeout_sec=0.05)
+        obs.spin_for(seconds, lambda: len(got) >= 5)
         return len(got)
     finally:
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
+        obs.close()
 
 
 def test_written_reloaded_after_restart_and_missing_refused(tmp_path):
@@ -77,24 +59,24 @@ def test_written_reloaded_after_restart_and_missing_refused(tmp_path):
         fit = start("arc_fitter", {"tip_offset_file": str(calib)}, log, tmp_path)
         procs += [sim, fit]
         assert features_within(8.0) == 0
-        stop(fit)
+        stop_group(fit)
         # 2. With the simulated click: features flow and the file is written.
-        stop(sim)
+        stop_group(sim)
         sim = start("arm_simulator", {"auto_tip_click": True, "tip_click_delay_s": 2.0}, log, tmp_path)
         fit = start("arc_fitter", {"tip_offset_file": str(calib)}, log, tmp_path)
         procs += [sim, fit]
         assert features_within(20.0) >= 5
         assert calib.exists() and "tip_offsets" in calib.read_text()
         # 3. Restart without a click: the saved calibration is reloaded.
-        stop(fit)
-        stop(sim)
+        stop_group(fit)
+        stop_group(sim)
         sim = start("arm_simulator", {"auto_tip_click": False}, log, tmp_path)
         fit = start("arc_fitter", {"tip_offset_file": str(calib)}, log, tmp_path)
         procs += [sim, fit]
         assert features_within(15.0) >= 5
     finally:
         for p in procs:
-            stop(p)
+            stop_group(p)
         log.close()
     text = (tmp_path / "nodes.log").read_text()
     assert "no tip-offset calibration at" in text

@@ -5,7 +5,6 @@ import math
 import os
 import pathlib
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -17,6 +16,8 @@ if os.environ.get("CI"):
     import rclpy  # CI must never skip the ROS tests silently
 else:
     rclpy = pytest.importorskip("rclpy")
+
+from rosgraph import Observer, stop_group  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 40 + os.getpid() % 60
@@ -50,13 +51,7 @@ def launched(tmp_path):
     try:
         yield proc, tmp_path / "launch.log"
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait(timeout=5)
+        stop_group(proc)
         log.close()
         deadline = time.monotonic() + 5
         while _alive_children(str(params)) and time.monotonic() < deadline:
@@ -73,23 +68,17 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
 
     proc, logfile = launched
     holding = codec_for("Reference").constants["PHASE_HOLDING"]
-    ctx = rclpy.context.Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN)
-    node = rclpy.create_node("integration_observer", context=ctx)
+    obs = Observer(DOMAIN, "integration_observer")
+    node = obs.node
     seen = {"features": [], "reference": [], "command": [], "status": []}
     node.create_subscription(Float64MultiArray, "features", lambda m: seen["features"].append((time.monotonic(), decode("Features", m))), SENSOR_QOS)
     node.create_subscription(Float64MultiArray, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))), RELIABLE_QOS)
     node.create_subscription(Float64MultiArray, "tendons/command", lambda m: seen["command"].append((time.monotonic(), list(m.data))), RELIABLE_QOS)
     node.create_subscription(Float64MultiArray, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)), RELIABLE_QOS)
     goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
-    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
 
     def spin_for(seconds, stop=lambda: False):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end and not stop():
-            executor.spin_once(timeout_sec=0.05)
-            assert proc.poll() is None, "the launcher exited:\n" + logfile.read_text()[-3000:]
+        obs.spin_for(seconds, stop, alive=proc, log=logfile)
 
     try:
         # The graph is up and calibrated once module 1's features flow (simulated tip click).
@@ -102,11 +91,7 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
         # Discovery of the reference generator may still be under way: wait for it, and send
         # again (bounded) until it answers, as the launcher's --goal does.
         spin_for(20, lambda: goal_pub.get_subscription_count() > 0 and node.count_publishers("goal_status") > 0)
-        for _ in range(10):
-            goal_pub.publish(goal)
-            spin_for(2, lambda: any(st["accepted"] for st in seen["status"]))
-            if any(st["accepted"] for st in seen["status"]):
-                break
+        obs.send_until_accepted(goal_pub, goal, seen["status"], 10, alive=proc, log=logfile)
         assert seen["status"] and seen["status"][-1]["accepted"] == 1, seen["status"]
 
         def holding_for(seconds):
@@ -127,9 +112,7 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
         spin_for(2)
         assert all(r["phase"] == holding for _, r in seen["reference"][n_ref:])
     finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
+        obs.close()
 
     # Features converged to the reference for both modules: module 1 just before its switch,
     # module 2 while holding — mean of the last 10 frames within the acceptance bands.
@@ -165,9 +148,8 @@ def test_services_pause_resume_stop_and_reset(launched):
 
     proc, logfile = launched
     phases = codec_for("Reference").constants
-    ctx = rclpy.context.Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN)
-    node = rclpy.create_node("service_probe", context=ctx)
+    obs = Observer(DOMAIN, "service_probe")
+    node = obs.node
     seen = {"features": [], "reference": [], "command": [], "status": []}
     node.create_subscription(Float64MultiArray, "features", lambda m: seen["features"].append(m), SENSOR_QOS)
     node.create_subscription(Float64MultiArray, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))), RELIABLE_QOS)
@@ -175,14 +157,9 @@ def test_services_pause_resume_stop_and_reset(launched):
     node.create_subscription(Float64MultiArray, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)), RELIABLE_QOS)
     goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
     clients = {name: node.create_client(Trigger, name) for name in ("grow/start", "grow/pause", "grow/reset", "stop", "resume")}
-    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
 
     def spin_for(seconds, stop=lambda: False):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end and not stop():
-            executor.spin_once(timeout_sec=0.05)
-            assert proc.poll() is None, "the launcher exited:\n" + logfile.read_text()[-3000:]
+        obs.spin_for(seconds, stop, alive=proc, log=logfile)
 
     sent_at = {}
 
@@ -204,11 +181,7 @@ def test_services_pause_resume_stop_and_reset(launched):
         goal = PoseStamped()
         goal.pose.position.x, goal.pose.position.y = 726.0, 450.0
         goal.pose.orientation.z, goal.pose.orientation.w = math.sin(math.radians(56)), math.cos(math.radians(56))
-        for _ in range(10):
-            goal_pub.publish(goal)
-            spin_for(2, lambda: any(st["accepted"] for st in seen["status"]))
-            if any(st["accepted"] for st in seen["status"]):
-                break
+        obs.send_until_accepted(goal_pub, goal, seen["status"], 10, alive=proc, log=logfile)
         spin_for(10, lambda: phase_now() == phases["PHASE_GROWING"])
         assert phase_now() == phases["PHASE_GROWING"]
         spin_for(3)
@@ -249,6 +222,4 @@ def test_services_pause_resume_stop_and_reset(launched):
         spin_for(1.5)
         assert phase_now() == phases["PHASE_IDLE"]
     finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
+        obs.close()

@@ -4,7 +4,6 @@ processes, private domain, LOCALHOST)."""
 import math
 import os
 import pathlib
-import signal
 import subprocess
 import sys
 import time
@@ -19,6 +18,8 @@ if os.environ.get("CI"):
 else:
     pytest.importorskip("cv2")
     rclpy = pytest.importorskip("rclpy")
+
+from rosgraph import Observer, stop_group  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 130 + os.getpid() % 40
@@ -43,23 +44,17 @@ def test_rendered_images_tracked_and_grown_to_the_goal(tmp_path):
                              "arm_simulator,marker_tracker,arc_fitter,reference_generator,servo_controller"],
                             cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     holding = codec_for("Reference").constants["PHASE_HOLDING"]
-    ctx = rclpy.context.Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN)
-    node = rclpy.create_node("image_loop_observer", context=ctx)
+    obs = Observer(DOMAIN, "image_loop_observer")
+    node = obs.node
     seen = {"markers": [], "reference": [], "status": [], "truth": []}
     node.create_subscription(Float64MultiArray, "markers", lambda m: seen["markers"].append(decode("MarkerPoses", m)), SENSOR_QOS)
     node.create_subscription(Float64MultiArray, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))), RELIABLE_QOS)
     node.create_subscription(Float64MultiArray, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)), RELIABLE_QOS)
     node.create_subscription(Float64MultiArray, "sim/ground_truth", lambda m: seen["truth"].append(decode("ModuleArcs", m)), RELIABLE_QOS)
     goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
-    ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
 
     def spin_for(seconds, stop=lambda: False):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end and not stop():
-            ex.spin_once(timeout_sec=0.05)
-            assert proc.poll() is None, "the launcher exited:\n" + (tmp_path / "launch.log").read_text()[-3000:]
+        obs.spin_for(seconds, stop, alive=proc, log=tmp_path / "launch.log")
 
     def holding_for(seconds):
         refs = [t for t, r in seen["reference"] if r["phase"] == holding]
@@ -72,25 +67,13 @@ def test_rendered_images_tracked_and_grown_to_the_goal(tmp_path):
         goal = PoseStamped()
         goal.pose.position.x, goal.pose.position.y = 726.0, 450.0
         goal.pose.orientation.z, goal.pose.orientation.w = math.sin(math.radians(56)), math.cos(math.radians(56))
-        for _ in range(15):
-            goal_pub.publish(goal)
-            spin_for(2, lambda: any(st["accepted"] for st in seen["status"]))
-            if any(st["accepted"] for st in seen["status"]):
-                break
+        obs.send_until_accepted(goal_pub, goal, seen["status"], 15, alive=proc, log=tmp_path / "launch.log")
         assert any(st["accepted"] for st in seen["status"]), seen["status"]
         spin_for(150, lambda: holding_for(4.0))
         assert holding_for(4.0), "never held the final shape:\n" + (tmp_path / "launch.log").read_text()[-3000:]
     finally:
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait(timeout=5)
+        obs.close()
+        stop_group(proc)
         log.close()
     detected = np.mean([m["base_detected"] and m["ee_detected"] for m in seen["markers"]])
     assert detected > 0.95, detected

@@ -1,0 +1,52 @@
+"""Helpers shared by the tests that run the node graph as real processes: stopping a process group,
+and an observer rclpy participant with its own context on a private domain."""
+import os
+import signal
+import subprocess
+import time
+
+import rclpy
+
+
+def stop_group(proc: subprocess.Popen, timeout_s: float = 20.0) -> None:
+    """SIGINT to the process group started with start_new_session=True; SIGKILL if it lingers."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=5)
+
+
+class Observer:
+    """An rclpy node in its own context (never the default one) that tests spin in bounded steps."""
+
+    def __init__(self, domain_id: int, name: str):
+        self.ctx = rclpy.context.Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.ctx)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+
+    def spin_for(self, seconds: float, stop=lambda: False, alive=None, log=None) -> None:
+        """Spin until ``stop()`` or ``seconds`` pass; with ``alive`` (a Popen) fail if it exited."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not stop():
+            self.executor.spin_once(timeout_sec=0.05)
+            if alive is not None:
+                assert alive.poll() is None, "the launcher exited:\n" + (log.read_text()[-3000:] if log else "")
+
+    def send_until_accepted(self, pub, goal, statuses: list, tries: int, alive=None, log=None) -> None:
+        """Publish ``goal`` every 2 s (bounded) until a GoalStatus with accepted=1 arrives; discovery
+        of the reference generator may still be under way when the first one goes out."""
+        for _ in range(tries):
+            pub.publish(goal)
+            self.spin_for(2, lambda: any(st["accepted"] for st in statuses), alive, log)
+            if any(st["accepted"] for st in statuses):
+                return
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
