@@ -15,6 +15,9 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 venv: $(STAMP)
 
 $(STAMP): requirements.txt setup.py package.xml
+	@# The browser tests drive Debian's chromium (DESIGN §6): install it when missing and we can.
+	@test -x /usr/bin/chromium || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+	  { apt-get update -qq; apt-get install -y --no-install-recommends chromium; }; } || echo "no /usr/bin/chromium: browser tests skip (fail under CI)"
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade pip
 	$(BIN)/python -m pip install -r requirements.txt
@@ -25,9 +28,9 @@ $(STAMP): requirements.txt setup.py package.xml
 # once the arm has grown to shape, printing the summary and the run folder; otherwise Ctrl-C ends it.
 demo: $(STAMP)
 ifeq ($(HEADLESS),1)
-	$(BIN)/origami_arm_vs_launch --profile sim --goal $(GOAL) --until-converged
+	$(BIN)/origami_arm_vs_launch --profile sim --skip reference_tool --goal $(GOAL) --until-converged
 else
-	$(BIN)/origami_arm_vs_launch --profile sim --goal $(GOAL)
+	$(BIN)/origami_arm_vs_launch --profile sim --goal $(GOAL) --open-tool
 endif
 
 # The same core in one process, no ROS: a scenario file, metrics and paper-style plots.

@@ -5,12 +5,15 @@ from setuptools import find_packages, setup
 
 PACKAGE = "origami_arm_vs"
 # The `ros2 run origami_arm_vs <node>` executables; each is origami_arm_vs/nodes/<node>.py.
-NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller", "marker_tracker")
+NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller", "marker_tracker",
+         "reference_tool")
 
 setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
+    # The reference tool's page (served by the node; no CDN).
+    package_data={PACKAGE: ["web/*.html", "web/*.js", "web/*.css"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

@@ -89,3 +89,24 @@ servo_controller:
     tendon_offset_mm: 40.0
     initial_jacobian_gain: 1.0
     tendon_state_timeout_s: 0.5
+
+reference_tool:
+  ros__parameters:
+    # The page: http://127.0.0.1:8080/ (loopback only; bind 0.0.0.0 and list allowed_hosts to reach it
+    # from elsewhere, e.g. through an SSH tunnel you need neither).
+    address: 127.0.0.1
+    port: 8080
+    allowed_hosts: ""
+    image_topic: camera/image_raw
+    annotated_topic: camera/image_annotated
+    jpeg_quality: 80
+    image_width_px: 1280.0
+    image_height_px: 720.0
+    service_timeout_s: 2.0
+    plot_window_s: 300.0
+    # The IK preview: keep these equal to reference_generator's.
+    ik_margin: 0.08
+    clearance_px: 0.0
+    tendon_offset_mm: 40.0
+    tendon_length_min_mm: 80.0
+    tendon_length_max_mm: 200.0

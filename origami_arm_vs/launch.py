@@ -41,12 +41,13 @@ ALL_NODES = ("camera_capture", "marker_tracker", "arc_fitter", "reference_genera
 
 PROFILES = {
     # Simulated camera + arm on this machine.
-    "sim": ["arm_simulator", "arc_fitter", "reference_generator", "servo_controller"],
+    "sim": ["arm_simulator", "arc_fitter", "reference_generator", "servo_controller", "reference_tool"],
     # The real rig: camera and actuators attached to this machine.
     "rig": ["camera_capture", "marker_tracker", "arc_fitter", "reference_generator",
-            "servo_controller", "tendon_driver"],
+            "servo_controller", "tendon_driver", "reference_tool"],
     # Images come from elsewhere (another machine's camera node, a bag): no camera, no driver.
-    "external": ["marker_tracker", "arc_fitter", "reference_generator", "servo_controller"],
+    "external": ["marker_tracker", "arc_fitter", "reference_generator", "servo_controller",
+                 "reference_tool"],
     # Hardware in the loop: simulated camera, real actuators.
     "hil": ["arm_simulator", "arc_fitter", "reference_generator", "servo_controller",
             "tendon_driver"],
@@ -118,6 +119,20 @@ def select_nodes(profile: str, only: Optional[str] = None, skip: Optional[str] =
     if not nodes:
         raise LaunchError("no nodes left to start after --only/--skip")
     return nodes
+
+
+def tool_url(params: Path) -> str:
+    """The reference tool's page address as the params file sets it (the node logs the one it got)."""
+    import yaml
+
+    try:
+        sect = (yaml.safe_load(Path(params).read_text()) or {}).get("reference_tool", {}) or {}
+        p = sect.get("ros__parameters", {}) or {}
+    except (OSError, yaml.YAMLError, AttributeError):
+        p = {}
+    address, port = str(p.get("address", "127.0.0.1")), int(p.get("port", 8080))
+    host = "127.0.0.1" if address in ("0.0.0.0", "") else (f"[{address}]" if ":" in address else address)
+    return f"http://{host}:{port}/" if port else "(a free port: see the reference_tool log line)"
 
 
 def node_module(name: str) -> str:
@@ -274,6 +289,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--skip", metavar="A,B", help="do not start these nodes")
     ap.add_argument("--respawn", metavar="A,B",
                     help="restart these nodes when they die (bounded: 5 times each) instead of stopping the launch")
+    ap.add_argument("--open-tool", action="store_true",
+                    help="open the reference tool's page in the default browser (if there is one)")
     ap.add_argument("--log-dir", metavar="DIR", help="also write each node's output to DIR/<name>.log")
     ap.add_argument("--domain-id", metavar="N", type=int, help="ROS_DOMAIN_ID for the nodes")
     helpers = ap.add_argument_group("helpers (run as children of a launch; usable on their own)")
@@ -345,6 +362,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         sup.note(f"timeout: {timeout:g} s")
     if args.log_dir:
         sup.note(f"node logs: {Path(args.log_dir).resolve()}/<name>.log")
+    if "reference_tool" in nodes:
+        url = tool_url(params)
+        sup.note(f"reference tool: {url} (open it in a browser: click = goal, drag = heading)")
+        if args.open_tool and url.startswith("http"):
+            import threading
+            import webbrowser
+            threading.Timer(3.0, lambda: webbrowser.open(url)).start()  # best effort; no browser is fine
 
     def converged():
         if sup.state(WATCH_CHILD) == "done":

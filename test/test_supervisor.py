@@ -368,7 +368,7 @@ def test_env_domain_id():
 def test_select_nodes():
     assert launch.select_nodes("sim") == launch.PROFILES["sim"]
     assert launch.select_nodes("rig", skip="tendon_driver,camera_capture") == [
-        "marker_tracker", "arc_fitter", "reference_generator", "servo_controller"]
+        "marker_tracker", "arc_fitter", "reference_generator", "servo_controller", "reference_tool"]
     assert launch.select_nodes("sim", only="reference_tool") == ["reference_tool"]
     with pytest.raises(launch.LaunchError, match="no nodes left"):
         launch.select_nodes("sim", only="arc_fitter", skip="arc_fitter")
