@@ -42,7 +42,7 @@ from rclpy.signals import SignalHandlerOptions  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "origami_arm_vs"
-NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller")
+NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller", "reference_tool")
 TOOLS = ("origami_arm_vs_launch", "origami_arm_vs_scenario")
 #: This module's private ROS domain, by pid, in 200..231 (test_node_robustness uses 1..39,
 #: test_graph_integration 40..99).
@@ -170,6 +170,18 @@ def test_ament_index_and_share_files(workspace):
     want = sorted(p.name for p in (REPO / "msg_defs").glob("*.msg"))
     got = sorted(p.name for p in (workspace.share / "msg_defs").glob("*.msg"))
     assert want and got == want
+
+
+def test_reference_tool_page_is_installed(workspace):
+    """The page the reference tool serves is package data: it must be in the install, not only in git."""
+    res = subprocess.run([sys.executable, "-c", "from origami_arm_vs.webtool import load_assets, ASSET_DIR; "
+                          "print(ASSET_DIR); print(sum(len(b) for b, _ in load_assets().values()))"],
+                         cwd=str(workspace.root), env=workspace.env(), capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    where, size = res.stdout.split()
+    if not workspace.symlink:
+        assert workspace.prefix in Path(where).parents, where
+    assert int(size) > 1000
 
 
 def test_colcon_setup_sets_the_environment_the_test_uses(workspace):
