@@ -235,8 +235,7 @@ def test_tip_offset_mode_writes_the_calibration_file(graph, browser):
     assert math.hypot(u - tip[0], v - tip[1]) < 1.0, (got, tip)
     graph.wait("the calibration file", graph.calib.exists, 10)
     saved = yaml.safe_load(graph.calib.read_text())
-    page.wait_for_function("document.getElementById('message').textContent.startsWith('tip click sent')",
-                           timeout=5000)
+    graph.wait("the page's answer", lambda: page.inner_text("#message").startswith("tip click sent"), 5)
     assert saved, saved
     assert page.is_checked("input[value=goal]"), "back in goal mode after the tip click"
 
@@ -353,7 +352,7 @@ def test_stop_button_zeroes_the_command_within_one_control_period(graph, browser
     graph.wait("a moving command", lambda: any(max(map(abs, c)) > 0.0 for _, c in graph.items("command", time.monotonic() - 1.0)), 20)
     t_click = time.monotonic()
     page.click("#stop")
-    page.wait_for_function("document.getElementById('message').textContent.startsWith('stop:')", timeout=5000)
+    graph.wait("the stop service's answer on the page", lambda: page.inner_text("#message").startswith("stop:"), 5)
     time.sleep(1.0)
     after = graph.items("command", t_click)
     zeros = [t for t, c in after if max(map(abs, c)) == 0.0]

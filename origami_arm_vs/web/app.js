@@ -163,8 +163,10 @@ async function preview(g) {
 $("commit").addEventListener("click", async () => {
   if (!pending) return;
   const r = await post("goal", { u: pending.u, v: pending.v, psi: pending.psi });
-  if (r.ok) say(`goal published: (${r.data.u.toFixed(1)}, ${r.data.v.toFixed(1)}) px, ${r.data.psi_deg.toFixed(1)}°`, false);
-  else say("goal refused: " + r.data.error, true);
+  if (r.ok) {
+    say(`goal published: (${r.data.u.toFixed(1)}, ${r.data.v.toFixed(1)}) px, ${r.data.psi_deg.toFixed(1)}°`, false);
+    $("preview").textContent = "Goal committed; its shape is drawn in green. Click and drag for a new one.";
+  } else say("goal refused: " + r.data.error, true);
   pending = null;
   $("commit").disabled = true;
 });
