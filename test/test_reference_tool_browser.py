@@ -5,7 +5,8 @@ LOCALHOST. A separate rclpy observer checks what the page makes the tool publish
 
 The tests share one launch and one browser and run in file order: tip-offset click (the arm is
 still shrunk; the simulator's automatic click is off), then goals by click-and-drag at two window
-sizes (the arm grows), an infeasible goal, rqt-style Point clicks, cross-origin requests, STOP.
+sizes (the arm grows), an infeasible goal, obstacles, rqt-style Point clicks, cross-origin
+requests, STOP.
 Set REFERENCE_TOOL_SCREENSHOT=<path> to keep a screenshot of the page during the run (doc/)."""
 import http.client
 import json
@@ -65,7 +66,7 @@ class Graph:
         from geometry_msgs.msg import Point, PointStamped, PoseStamped
         from std_msgs.msg import Float64MultiArray
 
-        from origami_arm_vs.nodes.common import RELIABLE_QOS, decode
+        from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, decode
 
         self.tmp = tmp
         self.port = _free_port()
@@ -86,7 +87,7 @@ class Graph:
                                      start_new_session=True)
         self.obs = Observer(DOMAIN, "reference_tool_probe")
         node = self.obs.node
-        self.seen = {k: [] for k in ("goal", "tip", "command", "status", "truth", "state")}
+        self.seen = {k: [] for k in ("goal", "tip", "command", "status", "truth", "state", "obstacles")}
         lock = self.lock = threading.Lock()
 
         def keep(key, fn):
@@ -102,7 +103,9 @@ class Graph:
         node.create_subscription(Float64MultiArray, "goal_status", keep("status", lambda m: decode("GoalStatus", m)), RELIABLE_QOS)
         node.create_subscription(Float64MultiArray, "sim/ground_truth", keep("truth", lambda m: decode("ModuleArcs", m)), RELIABLE_QOS)
         node.create_subscription(Float64MultiArray, "controller_state", keep("state", lambda m: decode("ControllerState", m)), RELIABLE_QOS)
+        node.create_subscription(Float64MultiArray, "obstacles", keep("obstacles", lambda m: decode("Obstacles", m)), LATCHED_QOS)
         self.subs = list(node.subscriptions)
+        self.goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
         self.rqt_pub = node.create_publisher(Point, "camera/image_annotated_mouse_left", RELIABLE_QOS)
         self._stop = threading.Event()
         self.thread = threading.Thread(target=self._spin, daemon=True)
@@ -301,6 +304,36 @@ def test_infeasible_goal_shows_its_reason_and_publishes_nothing(graph, browser):
     assert res[0] == 409 and res[1]["reason"] == "too_far", res
     time.sleep(2.0)
     assert graph.items("goal", t0) == []
+
+
+def test_obstacles_drawn_on_the_page_reach_the_reference_generators_ik(graph, browser):
+    from geometry_msgs.msg import PoseStamped
+
+    _, page = browser
+    u, v, psi = GOAL_1
+    t0 = time.monotonic()
+    page.check("input[value=obstacle]")
+    page.mouse.move(*_display(page, u - 30, v - 30))
+    page.mouse.down()
+    page.mouse.move(*_display(page, u + 30, v + 30), steps=4)
+    page.mouse.up()
+    got = graph.wait("the obstacle set", lambda: graph.items("obstacles", t0), 10)[-1][1]
+    assert got["n_obstacles"] == 1
+    rect = (got["u_min"][0], got["v_min"][0], got["u_max"][0], got["v_max"][0])
+    assert np.allclose(rect, (u - 30, v - 30, u + 30, v + 30), atol=1.0), rect
+    page.check("input[value=goal]")
+    _drag(page, GOAL_1)
+    graph.wait("the preview's reason", lambda: page.is_visible("#reason") and "blocked by obstacle" in page.inner_text("#reason"), 10)
+    # The reference generator plans with the same obstacles: the goal sent straight to it is refused.
+    t1 = time.monotonic()
+    goal = PoseStamped()
+    goal.pose.position.x, goal.pose.position.y = u, v
+    goal.pose.orientation.z, goal.pose.orientation.w = math.sin(psi / 2), math.cos(psi / 2)
+    graph.goal_pub.publish(goal)
+    status = graph.wait("the generator's verdict", lambda: graph.items("status", t1), 10)[0][1]
+    assert not status["accepted"] and status["reason"] == 4, status  # REASON_BLOCKED_BY_OBSTACLE
+    page.click("#clear-obstacles")
+    graph.wait("the cleared set", lambda: any(o["n_obstacles"] == 0 for _, o in graph.items("obstacles", t1)), 10)
 
 
 def test_rqt_point_clicks_set_a_goal(graph, browser):

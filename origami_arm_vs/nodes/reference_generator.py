@@ -7,6 +7,8 @@ Subscribes
   ``markers``           MarkerPoses, sensor-data: base pose and the plane's scale for the IK.
   ``features``          Features, sensor-data: the active module's measured [s, kappa].
   ``controller_state``  ControllerState, reliable: tendon-limit flags (re-plan on a stall).
+  ``obstacles``         Obstacles, reliable + transient local: rectangles the IK keeps clear of
+                        (used from the next goal or re-plan on).
 Publishes
   ``reference``         Reference, reliable, every control period: f*, fdot*, active, phase.
   ``desired_shape``     DesiredShape, reliable + transient local: the accepted goal's shape.
@@ -36,6 +38,7 @@ from std_srvs.srv import Trigger
 from ..arc import Pose
 from ..codec import codec_for
 from ..errors import OrigamiArmError, UnreachableGoalError
+from ..ik import PolygonObstacle
 from ..planner import plan_shape
 from ..reference import ReferenceConfig
 from ..sequencer import GrowSequencer, Phase, SequencerConfig
@@ -107,6 +110,8 @@ class ReferenceGeneratorNode(Node):
         self.create_subscription(Float64MultiArray, "markers", self.on_markers, SENSOR_QOS)
         self.create_subscription(Float64MultiArray, "features", self.on_features, SENSOR_QOS)
         self.create_subscription(Float64MultiArray, "controller_state", self.on_controller_state, RELIABLE_QOS)
+        self.obstacles: tuple = ()
+        self.create_subscription(Float64MultiArray, "obstacles", self.on_obstacles, LATCHED_QOS)
         self.create_service(Trigger, "grow/start", self.on_start)
         self.create_service(Trigger, "grow/pause", self.on_pause)
         self.create_service(Trigger, "grow/reset", self.on_reset)
@@ -149,6 +154,19 @@ class ReferenceGeneratorNode(Node):
             return
         self.at_limit = any(c["at_limit"])
 
+    def on_obstacles(self, msg: Float64MultiArray) -> None:
+        o = decode_or_warn(self, "Obstacles", msg, "obstacles")
+        if o is None:
+            return
+        try:
+            rects = tuple(PolygonObstacle(((a, b), (c, b), (c, d), (a, d)))
+                          for a, b, c, d in zip(o["u_min"], o["v_min"], o["u_max"], o["v_max"]))
+        except OrigamiArmError as exc:
+            self.get_logger().warn(f"ignored an obstacle set: {exc}")
+            return
+        self.obstacles = rects
+        self.get_logger().info(f"{len(rects)} obstacle(s) for the next plan")
+
     def _status(self, accepted: bool, reason: str, goal) -> None:
         consts = codec_for("GoalStatus").constants
         self.status_pub.publish(encode("GoalStatus", {
@@ -159,7 +177,8 @@ class ReferenceGeneratorNode(Node):
         start = self.estimator.base_pose(self.base_view)
         p_ref = self.base_view.pose_at((0.0, 0.0)).position
         ik, scales = plan_shape(start, goal, self.geometry, self.margins[first:], self.estimator.plane, p_ref,
-                                float(np.mean(self.base_scale)), clearance_px=self.clearance)
+                                float(np.mean(self.base_scale)), obstacles=self.obstacles,
+                                clearance_px=self.clearance)
         return ik, scales
 
     def on_goal(self, msg: PoseStamped) -> None:

@@ -21,6 +21,8 @@ Publishes
                                         not drawn at all while neither it nor a page is watched).
   ``goal_pose``                         geometry_msgs/PoseStamped, reliable (msg_defs/GoalPose.msg).
   ``tip_click``                         geometry_msgs/PointStamped, reliable: module 1's tip (px).
+  ``obstacles``                         Obstacles, reliable + transient local: the page's rectangles,
+                                        for the reference generator's IK.
 Service clients (std_srvs/Trigger)
   ``grow/start``, ``grow/pause``, ``grow/reset`` (reference_generator); ``stop``, ``resume``
   (servo_controller) — the page's STOP calls ``stop`` directly.
@@ -59,7 +61,7 @@ from ..image import ImageFields, from_array, to_array, to_bgr
 from ..preview import GoalPreview, rectangle
 from ..tendon import TendonGeometry
 from ..webtool import App, FrameSlot, ToolServer, allowed_host_set
-from .common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, decode_or_warn, now_s,
+from .common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, decode_or_warn, encode, now_s,
                      s_to_stamp, spin, stamp_to_s)
 
 IMAGE_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=1)
@@ -110,6 +112,7 @@ class ReferenceToolNode(Node):
         self.annot_pub = self.create_publisher(Image, annotated, SENSOR_QOS)
         self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
         self.tip_pub = self.create_publisher(PointStamped, "tip_click", RELIABLE_QOS)
+        self.obstacles_pub = self.create_publisher(Float64MultiArray, "obstacles", LATCHED_QOS)
         self.clients_ = {k: self.create_client(Trigger, v) for k, v in SERVICES.items()}
         self.create_subscription(Image, image_topic, self.on_image, IMAGE_QOS)
         self.create_subscription(Float64MultiArray, "markers", self.on_markers, SENSOR_QOS)
@@ -332,7 +335,11 @@ class ReferenceToolNode(Node):
                 self.obstacles.append((u0, v0, u1, v1))
             else:
                 raise InvalidInputError(f"obstacles op must be 'add' or 'clear', got {op!r}")
-            return {"obstacles": list(self.obstacles)}
+            rects = [(min(a, c), min(b, d), max(a, c), max(b, d)) for a, b, c, d in self.obstacles]
+        self.obstacles_pub.publish(encode("Obstacles", {
+            "stamp": now_s(self), "n_obstacles": len(rects), "u_min": tuple(r[0] for r in rects),
+            "v_min": tuple(r[1] for r in rects), "u_max": tuple(r[2] for r in rects), "v_max": tuple(r[3] for r in rects)}))
+        return {"obstacles": rects}
 
     def state_json(self, since: float) -> dict:
         with self.lock:

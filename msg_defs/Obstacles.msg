@@ -1,0 +1,14 @@
+# Obstacles: axis-aligned rectangles in the image that the desired shape must keep clear of
+# (DESIGN section 4: the IK keeps the whole body clearance_px away from every obstacle).
+# Topic: obstacles (reliable, transient local QoS: a late subscriber gets the current set),
+# from reference_tool (drawn on the page) or a lab's own tool; an empty set clears them.
+# Carrier: std_msgs/Float64MultiArray, laid out by origami_arm_vs.codec (see README.md here).
+# Frame: image pixels (u right, v down). Time: ROS time, s.
+# Every array has exactly n_obstacles elements; u_min < u_max and v_min < v_max.
+
+float64 stamp        # s, time the set was made
+uint8 n_obstacles    # number of rectangles = length of each array below
+float64[] u_min      # px, left edge of each rectangle
+float64[] v_min      # px, top edge of each rectangle
+float64[] u_max      # px, right edge of each rectangle
+float64[] v_max      # px, bottom edge of each rectangle
