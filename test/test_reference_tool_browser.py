@@ -290,6 +290,27 @@ def test_stream_numbers(graph, browser):
     assert 0 < st["latencyMs"] < 1000, st
 
 
+def test_annotated_image_topic(graph, browser):
+    """camera/image_annotated carries the overlay (status bar, arcs) on the camera frame while subscribed."""
+    from sensor_msgs.msg import Image
+
+    from origami_arm_vs.nodes.common import SENSOR_QOS
+
+    got = []
+    sub = graph.obs.node.create_subscription(Image, "camera/image_annotated", lambda m: got.append(
+        (time.monotonic(), m.width, m.height, m.encoding, np.frombuffer(m.data, np.uint8).reshape(m.height, m.width, 3).copy())),
+        SENSOR_QOS)
+    try:
+        graph.wait("annotated images", lambda: len(got) >= 6, 20)
+    finally:
+        graph.obs.node.destroy_subscription(sub)
+    t, w, h, enc, img = got[-1]
+    assert (w, h, enc) == (W, H, "bgr8")
+    assert img[5:30, 2:6].max() < 10, "the black status bar of the overlay"
+    assert img[H - 5, W - 5].min() > 150, "the camera's light background elsewhere"
+    print(f"\ncamera/image_annotated: {(len(got) - 1) / (got[-1][0] - got[0][0]):.1f} images/s")
+
+
 def test_infeasible_goal_shows_its_reason_and_publishes_nothing(graph, browser):
     _, page = browser
     t0 = time.monotonic()
