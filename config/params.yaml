@@ -41,6 +41,7 @@ marker_tracker:
     base_marker_id: 0
     ee_marker_id: 1
     corner_refinement: SUBPIX
+    edge_refinement: true
     publish_debug_image: false
 
 arc_fitter:

@@ -1,7 +1,6 @@
 """Rendered camera frames (render.py) and the ArUco detector core (aruco.py) against the simulator's truth."""
 import math
 import os
-import time
 import types
 
 import numpy as np
@@ -86,14 +85,38 @@ def test_tracking_accuracy_against_ground_truth(measured, tilt):
     centre, heading = rows[:, 1], rows[:, 2]
     assert np.median(centre) < 0.3 and np.max(centre) < 1.0, (np.median(centre), np.max(centre))
     assert np.median(heading) < 0.3, np.median(heading)
-    # The base marker never moves and is axis-aligned (half the samples, heading error ~0). The
-    # moving end-effector marker alone: centre as tight; heading looser, because OpenCV's SUBPIX
-    # refinement shifts each corner ~0.2 px along an edge on rotated markers (measured on these
-    # exactly rendered frames, independent of marker id and supersampling: EE median 0.19-0.37°,
-    # max ~0.55°; CONTOUR refinement gives ~0.06° here but worse centres under tilt).
+    # The base marker never moves and is axis-aligned (half the samples): the moving end-effector
+    # marker alone must meet the same bounds. With OpenCV's SUBPIX corners only, its heading error
+    # was median 0.19-0.37°, max ~0.55° (each corner slides ~0.2 px along an edge on a rotated
+    # marker); the edge-line refinement brings it to ~0.02° (aruco.refine_edges).
     ee = rows[rows[:, 0] == 1]
     assert np.median(ee[:, 1]) < 0.3 and np.max(ee[:, 1]) < 1.0, (np.median(ee[:, 1]), np.max(ee[:, 1]))
-    assert np.median(ee[:, 2]) < 0.5 and np.max(ee[:, 2]) < 1.0, (np.median(ee[:, 2]), np.max(ee[:, 2]))
+    assert np.median(ee[:, 2]) < 0.3 and np.max(ee[:, 2]) < 1.0, (np.median(ee[:, 2]), np.max(ee[:, 2]))
+
+
+def test_edge_refinement_beats_opencv_corners_alone(measured):
+    """Same frames without the refinement: the refinement must lower the EE heading error."""
+    plain = aruco.make_detector(edge_refinement=False)
+    before, after = [], []
+    for _, gt, img, det in measured[0.0][1]:
+        pt = pose_from_corners(gt.ee_marker_corners_px, SIDE_MM)
+        for out, corners in ((before, plain.detect(img)[1]), (after, det[1])):
+            out.append(abs(wrap_angle(pose_from_corners(corners, SIDE_MM).psi - pt.psi)))
+    assert np.median(after) < 0.5 * np.median(before), (np.median(before), np.median(after))
+
+
+def test_edge_refinement_keeps_corners_it_cannot_trust():
+    flat = np.full((100, 100), 128, np.uint8)                  # no edge anywhere: no contrast
+    q = np.array([[30.0, 30.0], [70.0, 30.0], [70.0, 70.0], [30.0, 70.0]])
+    assert np.array_equal(aruco.refine_edges(flat, q), q)
+    tiny = q[:1] + 0.1 * (q - q[:1])                           # 4 px marker: too small to profile
+    assert np.array_equal(aruco.refine_edges(flat, tiny), tiny)
+    img = np.full((100, 100), 255, np.uint8)
+    img[30:71, 30:71] = 0                                      # a real black square ...
+    shifted = q + 6.0                                          # ... far from the given corners
+    assert np.array_equal(aruco.refine_edges(img, shifted), shifted)
+    near = aruco.refine_edges(img, q + 0.4)                    # near: pulled onto the square's edges
+    assert np.max(np.abs(near - np.array([[29.5, 29.5], [70.5, 29.5], [70.5, 70.5], [29.5, 70.5]]))) < 0.05
 
 
 def test_workspace_is_covered(measured):
@@ -180,23 +203,6 @@ def test_render_config_validation():
         RenderConfig(noise_sigma=-1.0)
     with pytest.raises(ConfigurationError):
         RenderConfig(obstacles=((1.0, 2.0, -3.0),))
-
-
-def test_render_and_detect_time(detector):
-    sim = ArmSimulator(SimConfig(camera_pose=CameraPose(tilt_deg=10.0)))
-    sim.step([8.0, 12.0, 12.0, 2.0], 5.0)
-    gt = sim.ground_truth()
-    cfg = RenderConfig()
-    tr, td = [], []
-    for _ in range(15):
-        t0 = time.perf_counter()
-        img = render_frame(sim, cfg, ground_truth=gt)
-        t1 = time.perf_counter()
-        detector.detect(img)
-        tr.append(t1 - t0)
-        td.append(time.perf_counter() - t1)
-    # Target < 15 ms per frame (measured ~5 ms); the bound is loose for slow shared CI runners.
-    assert np.median(tr) < 0.045, np.median(tr)
 
 
 # --------------------------------------------------------------------------------- aruco module

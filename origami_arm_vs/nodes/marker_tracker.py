@@ -13,6 +13,7 @@ Publishes
 Parameters (named like ros2_aruco's where they overlap)
   image_topic, aruco_dictionary_id (e.g. DICT_4X4_50), marker_size (m, printed side of the black
   square), base_marker_id, ee_marker_id, corner_refinement (NONE, SUBPIX, CONTOUR, APRILTAG),
+  edge_refinement (bool: OpenCV's corners refitted from lines along the four edges, aruco.py),
   publish_debug_image.
 Frames
   image pixels of the incoming image's frame_id.
@@ -56,7 +57,9 @@ class MarkerTrackerNode(Node):
         self.debug = p("publish_debug_image", False, "publish markers/debug_image with detections drawn")
         try:
             self.detector = make_detector(p("aruco_dictionary_id", "DICT_4X4_50", "ArUco dictionary"),
-                                          p("corner_refinement", "SUBPIX", "corner refinement: NONE, SUBPIX, CONTOUR, APRILTAG"))
+                                          p("corner_refinement", "SUBPIX", "corner refinement: NONE, SUBPIX, CONTOUR, APRILTAG"),
+                                          edge_refinement=p("edge_refinement", True,
+                                                            "refit corners from lines along the marker edges (heading ~0.02° instead of ~0.4°)"))
         except OrigamiArmError as exc:
             self.get_logger().fatal(f"bad detector parameters: {exc}")
             raise SystemExit(2)
