@@ -5,7 +5,8 @@ from setuptools import find_packages, setup
 
 PACKAGE = "origami_arm_vs"
 # The `ros2 run origami_arm_vs <node>` executables; each is origami_arm_vs/nodes/<node>.py.
-NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller", "marker_tracker")
+NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller", "marker_tracker",
+         "camera_capture")
 
 setup(
     name=PACKAGE,
@@ -14,7 +15,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
         (f"share/{PACKAGE}/msg_defs", glob("msg_defs/*")),
     ],
     install_requires=["setuptools"],

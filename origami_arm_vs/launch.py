@@ -135,6 +135,28 @@ def missing_nodes(nodes: Sequence[str]) -> list[str]:
     return [n for n in nodes if not module_available(node_module(n))]
 
 
+FASTDDS_KEY = "FASTRTPS_DEFAULT_PROFILES_FILE"   #: the variable rmw_fastrtps on Jazzy reads (not FASTDDS_...)
+
+
+def _fastdds_profile(env: dict) -> str:
+    """Point Fast DDS at the package's participant profile unless the user chose one.
+
+    The default 512 KiB shared-memory segment cannot hold one 1280x720 image, so images went over
+    fragmented UDP and best-effort subscribers lost most of them (README "Images over DDS").
+    ``fastdds_localhost.xml`` (discovery range LOCALHOST) also keeps UDP on 127.0.0.1."""
+    if env.get(FASTDDS_KEY):
+        return f"{FASTDDS_KEY}={env[FASTDDS_KEY]} (set by you; kept)"
+    rmw = env.get("RMW_IMPLEMENTATION", "")
+    if rmw and rmw != "rmw_fastrtps_cpp":
+        return f"RMW_IMPLEMENTATION={rmw}: no Fast DDS profile set"
+    local = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "") == "LOCALHOST"
+    path, tried = config_file("fastdds_localhost.xml" if local else "fastdds.xml")
+    if path is None:
+        return f"no Fast DDS profile found (tried {'; '.join(tried)}): large images may be dropped"
+    env[FASTDDS_KEY] = str(path)
+    return f"{FASTDDS_KEY}={path}"
+
+
 def build_env(profile: str, base_env: Mapping[str, str],
               domain_id: Optional[int] = None) -> tuple[dict, list[str]]:
     """The children's environment and the notes to print about it.
@@ -166,6 +188,7 @@ def build_env(profile: str, base_env: Mapping[str, str],
         notes.append(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (from your environment)")
     else:
         notes.append("ROS_DOMAIN_ID not set (domain 0)")
+    notes.append(_fastdds_profile(env))
     env["PYTHONUNBUFFERED"] = "1"
     # A source checkout run as `python -m origami_arm_vs.launch` from its top directory: let the
     # children find the package wherever their working directory is.
@@ -177,21 +200,29 @@ def build_env(profile: str, base_env: Mapping[str, str],
     return env, notes
 
 
-def default_params() -> Path:
-    """config/params.yaml of a source checkout, else of the installed share directory."""
-    source = Path(__file__).resolve().parents[1] / "config" / "params.yaml"
+def config_file(name: str) -> tuple[Optional[Path], list[str]]:
+    """``config/<name>`` of a source checkout, else of the installed share directory; the paths tried."""
+    source = Path(__file__).resolve().parents[1] / "config" / name
     if source.is_file():
-        return source
+        return source, [str(source)]
     tried = [str(source)]
     try:
         from ament_index_python.packages import get_package_share_directory
-        share = Path(get_package_share_directory(PACKAGE)) / "config" / "params.yaml"
+        share = Path(get_package_share_directory(PACKAGE)) / "config" / name
         if share.is_file():
-            return share
+            return share, tried + [str(share)]
         tried.append(str(share))
     except Exception:  # not importable, or the package is not in the ament index
         tried.append("ament_index share directory (not found)")
-    raise LaunchError("no params file found (tried " + "; ".join(tried) + "); pass --params FILE")
+    return None, tried
+
+
+def default_params() -> Path:
+    """config/params.yaml of a source checkout, else of the installed share directory."""
+    path, tried = config_file("params.yaml")
+    if path is None:
+        raise LaunchError("no params file found (tried " + "; ".join(tried) + "); pass --params FILE")
+    return path
 
 
 def resolve_params(path: Optional[str]) -> Path:

@@ -8,3 +8,10 @@ settings.register_profile("default", max_examples=200, deadline=None,
 settings.register_profile("ci", max_examples=200, deadline=None, derandomize=True,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile("ci" if os.environ.get("CI") else "default")
+
+# Every ROS test runs on one machine: Fast DDS gets the package's loopback profile (shared-memory
+# segments large enough for camera images, UDP on 127.0.0.1 only), as the launcher gives the sim
+# profile. Set before any test creates a participant; subprocesses inherit it.
+os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE",
+                      os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                                   "config", "fastdds_localhost.xml"))

@@ -356,6 +356,27 @@ def test_env_sets_localhost_for_sim_and_hil_unless_the_user_did():
     assert "ROS_AUTOMATIC_DISCOVERY_RANGE" not in env
 
 
+def test_env_points_fast_dds_at_the_package_profile():
+    import xml.etree.ElementTree as ET
+
+    env, notes = launch.build_env("sim", {})
+    path = env[launch.FASTDDS_KEY]
+    assert path.endswith("config/fastdds_localhost.xml") and any(path in n for n in notes)
+    root = ET.parse(path).getroot()
+    text = ET.tostring(root, encoding="unicode")
+    # Images need a shared-memory segment larger than one 1280x720 bgr8 frame; UDP on loopback only.
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    assert int(root.find(".//f:segment_size", ns).text) >= 4 * 1280 * 720 * 3
+    assert [a.text for a in root.iterfind(".//f:interfaceWhiteList/f:address", ns)] == ["127.0.0.1"], text
+    env, _ = launch.build_env("rig", {})
+    assert env[launch.FASTDDS_KEY].endswith("config/fastdds.xml")
+    assert "interfaceWhiteList" not in open(env[launch.FASTDDS_KEY]).read()
+    env, notes = launch.build_env("sim", {launch.FASTDDS_KEY: "/my/profile.xml"})
+    assert env[launch.FASTDDS_KEY] == "/my/profile.xml" and any("kept" in n for n in notes)
+    env, notes = launch.build_env("sim", {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"})
+    assert launch.FASTDDS_KEY not in env
+
+
 def test_env_domain_id():
     env, notes = launch.build_env("sim", {"ROS_DOMAIN_ID": "3"}, domain_id=42)
     assert env["ROS_DOMAIN_ID"] == "42" and "ROS_DOMAIN_ID=42" in notes
