@@ -33,6 +33,23 @@ arm_simulator:
     marker_side_mm: 30.0
     seed: 1
 
+camera_capture:
+  ros__parameters:
+    # usb_cam's names. A RealSense D435i colour stream: its /dev/video* RGB node, 1280x720 @ 30.
+    video_device: "0"
+    image_width: 1280
+    image_height: 720
+    framerate: 30.0
+    pixel_format: ""
+    frame_id: camera_color_optical_frame
+    camera_name: camera
+    camera_info_url: ""
+    loop_file: false
+    reconnect_initial_s: 0.5
+    reconnect_max_s: 8.0
+    file_wait_subscribers: 1
+    file_wait_timeout_s: 10.0
+
 marker_tracker:
   ros__parameters:
     image_topic: camera/image_raw

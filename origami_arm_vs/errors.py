@@ -39,8 +39,12 @@ class ConfigurationError(OrigamiArmError, ValueError):
 
 
 class CalibrationError(OrigamiArmError):
-    """Servoing was asked for without a needed calibration (e.g. the tip offset)."""
+    """A needed calibration is missing or malformed (the tip offset, a camera calibration file)."""
 
 
 class ProtocolError(OrigamiArmError):
     """A message or frame that does not follow a wire or topic contract."""
+
+
+class CaptureError(OrigamiArmError):
+    """A camera source that cannot be opened or delivers no frames (the message names it)."""

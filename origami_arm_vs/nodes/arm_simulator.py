@@ -14,6 +14,8 @@ Publishes
   ``camera/image_raw`` sensor_msgs/Image bgr8, sensor-data QoS, instead of ``markers`` when
                        ``render_images`` is true: the rendered camera view (arm, base plate, ArUco
                        markers) for marker_tracker.
+  ``camera/camera_info`` sensor_msgs/CameraInfo with each rendered image: the simulated camera's
+                       exact intrinsics (plumb_bob), same stamp and frame.
   ``tip_click``        geometry_msgs/PointStamped, reliable: once, the simulated user's click on
                        module 1's tip in the shrunk state (``auto_tip_click``).
 Parameters (units in the names; defaults in config/params.yaml)
@@ -30,19 +32,19 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import array
-
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
-from sensor_msgs.msg import Image, JointState
+from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64MultiArray
 
 from ..camera import CameraPose
+from ..camera_info import from_intrinsics
 from ..errors import OrigamiArmError
 from ..image import from_array
 from ..render import RenderConfig, render_frame
 from ..simulator import ArmSimulator, SimConfig
-from .common import RELIABLE_QOS, SENSOR_QOS, declare, encode, marker_poses_values, now_s, s_to_stamp, spin
+from .common import (RELIABLE_QOS, SENSOR_QOS, camera_info_msg, declare, encode, image_msg, marker_poses_values,
+                     now_s, s_to_stamp, spin)
 
 
 def marker_values(frame, side_mm: float, stamp: float) -> dict:
@@ -93,6 +95,8 @@ class ArmSimulatorNode(Node):
         self.t0 = now_s(self)
         self.markers_pub = None if self.render else self.create_publisher(Float64MultiArray, "markers", SENSOR_QOS)
         self.image_pub = self.create_publisher(Image, "camera/image_raw", SENSOR_QOS) if self.render else None
+        self.info_pub = self.create_publisher(CameraInfo, "camera/camera_info", SENSOR_QOS) if self.render else None
+        self.camera_info = from_intrinsics(cfg.intrinsics)
         self.render_cfg = RenderConfig(width=cfg.intrinsics.width, height=cfg.intrinsics.height)
         self.state_pub = self.create_publisher(JointState, "tendons/state", RELIABLE_QOS)
         self.truth_pub = self.create_publisher(Float64MultiArray, "sim/ground_truth", RELIABLE_QOS)
@@ -143,11 +147,8 @@ class ArmSimulatorNode(Node):
 
     def _publish_image(self, stamp: float) -> None:
         f = from_array(render_frame(self.sim, self.render_cfg), "bgr8")
-        img = Image(height=f.height, width=f.width, encoding=f.encoding, is_bigendian=f.is_bigendian, step=f.step)
-        img.data = array.array("B", f.data)
-        s_to_stamp(stamp, img.header.stamp)
-        img.header.frame_id = self.frame_id
-        self.image_pub.publish(img)
+        self.image_pub.publish(image_msg(f, stamp, self.frame_id))
+        self.info_pub.publish(camera_info_msg(self.camera_info, stamp, self.frame_id))
 
     def on_state(self) -> None:
         stamp = self.t0 + self.sim.t

@@ -101,6 +101,32 @@ def marker_poses_values(stamp: float, side_mm: float, base, ee) -> dict:
     return vals
 
 
+def image_msg(fields, stamp_s: float, frame_id: str):
+    """A sensor_msgs/Image from :class:`image.ImageFields`, stamped ``stamp_s`` (s) in ``frame_id``."""
+    import array  # noqa: PLC0415
+
+    from sensor_msgs.msg import Image  # noqa: PLC0415
+
+    msg = Image(height=fields.height, width=fields.width, encoding=fields.encoding,
+                is_bigendian=fields.is_bigendian, step=fields.step)
+    # array('B') is rclpy's fast path for uint8[] (a bytes object is checked element by element).
+    msg.data = array.array("B", fields.data)
+    s_to_stamp(stamp_s, msg.header.stamp)
+    msg.header.frame_id = frame_id
+    return msg
+
+
+def camera_info_msg(fields, stamp_s: float, frame_id: str):
+    """A sensor_msgs/CameraInfo from :class:`camera_info.CameraInfoFields`, with the image's stamp."""
+    from sensor_msgs.msg import CameraInfo  # noqa: PLC0415
+
+    msg = CameraInfo(height=fields.height, width=fields.width, distortion_model=fields.distortion_model,
+                     d=list(fields.d), k=list(fields.k), r=list(fields.r), p=list(fields.p))
+    s_to_stamp(stamp_s, msg.header.stamp)
+    msg.header.frame_id = frame_id
+    return msg
+
+
 def now_s(node) -> float:
     """ROS time of ``node`` in seconds (float64: sub-µs resolution at epoch times)."""
     return node.get_clock().now().nanoseconds * 1e-9
@@ -144,5 +170,5 @@ def spin(node_factory, args=None) -> int:
         rclpy.try_shutdown()
 
 
-__all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "encode", "decode", "decode_or_warn", "declare_mounts", "marker_poses_values", "now_s", "stamp_to_s",
+__all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "encode", "decode", "decode_or_warn", "declare_mounts", "marker_poses_values", "image_msg", "camera_info_msg", "now_s", "stamp_to_s",
            "s_to_stamp", "declare", "spin", "Parameter", "marker_frame_problem"]
