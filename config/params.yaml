@@ -17,7 +17,7 @@ arm_simulator:
     auto_tip_click: true
     tip_click_delay_s: 1.5
     frame_id: camera_color_optical_frame
-    render_images: false
+    render_images: true
     camera_tilt_deg: 15.0
     camera_distance_mm: 650.0
     pixel_noise_px: 0.5

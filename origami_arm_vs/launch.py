@@ -2,7 +2,7 @@
 
 The pip ROS wheels have no ``ros2 launch`` (DESIGN §6). This console script
 (``origami_arm_vs_launch``, or ``python -m origami_arm_vs.launch``) runs each node as
-``<python> -m origami_arm_vs.nodes.<name> --ros-args --params-file <params>`` under
+``<python> -m origami_arm_vs.nodes.<name> --ros-args --params-file <params> [--params-file <yours> ...]`` under
 :class:`origami_arm_vs.supervisor.Supervisor`, which prefixes each output line with ``[name]``.
 
 Exit codes: 0 converged (``--until-converged``) or every node ended by itself; 1 a required node
@@ -40,15 +40,18 @@ ALL_NODES = ("camera_capture", "marker_tracker", "arc_fitter", "reference_genera
              "servo_controller", "tendon_driver", "arm_simulator", "reference_tool")
 
 PROFILES = {
-    # Simulated camera + arm on this machine.
-    "sim": ["arm_simulator", "arc_fitter", "reference_generator", "servo_controller"],
+    # Simulated camera + arm on this machine: rendered images through the real ArUco tracker
+    # (arm_simulator's render_images; false = its direct marker poses, then skip marker_tracker).
+    "sim": ["arm_simulator", "marker_tracker", "arc_fitter", "reference_generator", "servo_controller"],
     # The real rig: camera and actuators attached to this machine.
     "rig": ["camera_capture", "marker_tracker", "arc_fitter", "reference_generator",
             "servo_controller", "tendon_driver"],
-    # Images come from elsewhere (another machine's camera node, a bag): no camera, no driver.
+    # Images come from elsewhere (another machine's camera node, a bag, Gazebo) on camera/image_raw,
+    # commands go to any actuator on tendons/command: the processing nodes only. Marker ids, sizes
+    # and mounts from a params file (config/external.yaml is the template).
     "external": ["marker_tracker", "arc_fitter", "reference_generator", "servo_controller"],
     # Hardware in the loop: simulated camera, real actuators.
-    "hil": ["arm_simulator", "arc_fitter", "reference_generator", "servo_controller",
+    "hil": ["arm_simulator", "marker_tracker", "arc_fitter", "reference_generator", "servo_controller",
             "tendon_driver"],
 }
 #: Profiles that must keep DDS on loopback unless told otherwise (DESIGN §6).
@@ -225,20 +228,28 @@ def default_params() -> Path:
     return path
 
 
-def resolve_params(path: Optional[str]) -> Path:
-    if path is None:
-        return default_params()
-    p = Path(path).expanduser()
-    if not p.is_file():
-        raise LaunchError(f"--params: no such file: {path}")
-    return p.resolve()
+def resolve_params(paths) -> list[Path]:
+    """The package defaults, then each ``--params`` file on top (later files win, as
+    ``--params-file`` given twice does in ROS)."""
+    if paths is None or isinstance(paths, (str, Path)):
+        paths = [] if paths is None else [paths]
+    out = [default_params()]
+    for path in paths:
+        p = Path(path).expanduser()
+        if not p.is_file():
+            raise LaunchError(f"--params: no such file: {path}")
+        if p.resolve() not in out:
+            out.append(p.resolve())
+    return out
 
 
-def build_specs(nodes: Sequence[str], params: Path, goal: Optional[tuple] = None,
+def build_specs(nodes: Sequence[str], params, goal: Optional[tuple] = None,
                 watch: bool = False, python: str = sys.executable,
                 run_dir: Optional[str] = None, respawn: Sequence[str] = ()) -> list[NodeSpec]:
-    specs = [NodeSpec(name=n, argv=(python, "-m", node_module(n), "--ros-args",
-                                    "--params-file", str(params)), respawn=n in respawn)
+    """One spec per node (``params``: a file or a list of files, later ones win), plus the helpers."""
+    files = [params] if isinstance(params, (str, Path)) else list(params)
+    pargs = tuple(a for f in files for a in ("--params-file", str(f)))
+    specs = [NodeSpec(name=n, argv=(python, "-m", node_module(n), "--ros-args") + pargs, respawn=n in respawn)
              for n in nodes]
     if goal is not None:
         u, v, yaw = goal
@@ -289,9 +300,9 @@ def build_parser() -> argparse.ArgumentParser:
                + "; ".join(f"{k}: {', '.join(v)}" for k, v in PROFILES.items()) + ".")
     ap.add_argument("--profile", choices=sorted(PROFILES), default="sim",
                     help="node set to start (default: sim)")
-    ap.add_argument("--params", metavar="FILE",
-                    help="ROS parameter file for every node (default: the package's "
-                         "config/params.yaml)")
+    ap.add_argument("--params", metavar="FILE", action="append",
+                    help="ROS parameter file laid over the package's config/params.yaml for every "
+                         "node (repeatable; later files win), e.g. config/external.yaml")
     ap.add_argument("--goal", metavar="U,V,YAW_DEG", type=_goal_arg,
                     help="publish this goal pose (pixels, degrees) once the graph is up; "
                          "use --goal=-1,... when u is negative")
@@ -367,7 +378,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         respawn=respawn)
     sup = Supervisor(specs, env=env, log_dir=args.log_dir)
     sup.note(f"profile {args.profile}: {', '.join(nodes)}")
-    sup.note(f"params: {params}")
+    sup.note("params: " + " + ".join(str(p) for p in params))
     for line in notes:
         sup.note(line)
     if args.goal is not None:

@@ -65,7 +65,7 @@ class ArmSimulatorNode(Node):
         self.auto_click = p("auto_tip_click", True, "publish the simulated tip click once")
         self.click_delay = p("tip_click_delay_s", 1.5, "delay of the simulated tip click after start (s)")
         self.frame_id = p("frame_id", "camera_color_optical_frame", "frame id of the image")
-        self.render = p("render_images", False, "publish rendered camera/image_raw for marker_tracker "
+        self.render = p("render_images", True, "publish rendered camera/image_raw for marker_tracker "
                         "instead of the markers topic directly")
         n = 2
         try:

@@ -1,0 +1,99 @@
+"""Vision issue acceptance: the launcher's ``sim`` profile — arm_simulator rendering 1280x720 camera
+images, marker_tracker finding the ArUco markers with OpenCV, arc_fitter, reference_generator,
+servo_controller as separate processes on a private domain (LOCALHOST) — grows the arm to three
+different goals. A separate rclpy node checks the final shape against the simulator's ground truth
+with the core issue's closed-loop bounds: |e_s| < 1 % of s* and |e_kappa|·s* < 0.02 rad, both modules."""
+import json
+import math
+import os
+import pathlib
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+if os.environ.get("CI"):
+    import cv2  # noqa: F401  (CI must never skip the vision tests silently)
+    import rclpy
+else:
+    pytest.importorskip("cv2")
+    rclpy = pytest.importorskip("rclpy")
+
+from rosgraph import Observer, stop_group  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+DOMAIN = 130 + os.getpid() % 40
+
+#: (u px, v px, yaw deg) goals of the camera in config/params.yaml (tilt 15°): the README's S-shape
+#: to the right, a C-shape to the left and a C-shape to the right (goal_from_shape of
+#: [[150,-0.5],[170,0.9]], [[150,0.6],[170,0.7]], [[160,-0.4],[150,-0.6]] mm/rad).
+GOALS = {"s_right": (726.0, 450.0, 112.0), "c_left": (385.6, 371.0, 165.2), "c_right": (822.2, 413.9, 31.4)}
+HOLD_S = 4.0          #: the reference must hold the final target this long ...
+MEASURE_S = 2.0       #: ... and the ground truth of its last MEASURE_S seconds is judged
+RUN_TIMEOUT_S = 200.0
+
+
+@pytest.mark.parametrize("name", sorted(GOALS))
+def test_image_based_loop_reaches_goal(name, tmp_path):
+    from std_msgs.msg import Float64MultiArray
+
+    from origami_arm_vs.codec import codec_for
+    from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, decode
+
+    u, v, yaw = GOALS[name]
+    domain = DOMAIN                    # the runs are sequential: one private domain serves all three
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain),
+               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    log_path = tmp_path / "launch.log"
+    log = open(log_path, "w")
+    proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--profile", "sim",
+                             "--domain-id", str(domain), f"--goal={u},{v},{yaw}"],
+                            cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    holding = codec_for("Reference").constants["PHASE_HOLDING"]
+    obs = Observer(domain, f"image_acceptance_{name}")
+    seen = {"markers": [], "reference": [], "truth": [], "desired": []}
+    sub = obs.node.create_subscription
+    sub(Float64MultiArray, "markers", lambda m: seen["markers"].append(decode("MarkerPoses", m)), SENSOR_QOS)
+    sub(Float64MultiArray, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))),
+        RELIABLE_QOS)
+    sub(Float64MultiArray, "sim/ground_truth", lambda m: seen["truth"].append((time.monotonic(), decode("ModuleArcs", m))),
+        RELIABLE_QOS)
+    sub(Float64MultiArray, "desired_shape", lambda m: seen["desired"].append(decode("DesiredShape", m)), LATCHED_QOS)
+
+    def hold_start():
+        ts = [t for t, r in seen["reference"] if r["phase"] == holding]
+        return ts[0] if ts else None
+
+    t0 = time.monotonic()
+    try:
+        obs.spin_for(RUN_TIMEOUT_S, lambda: hold_start() is not None and time.monotonic() - hold_start() > HOLD_S,
+                     alive=proc, log=log_path)
+    finally:
+        obs.close()
+        stop_group(proc)
+        log.close()
+    text = log_path.read_text()
+    assert hold_start() is not None, f"{name}: never held the final shape:\n" + text[-4000:]
+    assert "Traceback" not in text, text[-4000:]
+    detected = np.mean([m["base_detected"] and m["ee_detected"] for m in seen["markers"]])
+    assert detected > 0.95, detected
+    desired = seen["desired"][-1]
+    assert math.hypot(desired["goal_u"] - u, desired["goal_v"] - v) < 1e-6
+    end = max(t for t, _ in seen["truth"])
+    window = [tr for t, tr in seen["truth"] if t > end - MEASURE_S and t > hold_start()]
+    assert len(window) >= 10, len(window)
+    rows = {}
+    for i in range(2):
+        s_star, k_star = desired["s_star"][i], desired["kappa_star"][i]
+        s = np.mean([tr["s"][i] for tr in window])
+        k = np.mean([tr["kappa"][i] for tr in window])
+        rows[f"module{i + 1}"] = {"e_s_percent": 100.0 * abs(s - s_star) / s_star,
+                                  "e_kappa_s_rad": abs(k - k_star) * s_star}
+    rows["markers_detected"] = float(detected)
+    rows["time_to_hold_s"] = hold_start() - t0
+    print(f"\nIMAGE_ACCEPTANCE {name} {json.dumps(rows)}")
+    for i in (1, 2):
+        r = rows[f"module{i}"]
+        assert r["e_s_percent"] < 1.0 and r["e_kappa_s_rad"] < 0.02, (name, rows)
