@@ -24,7 +24,7 @@ else:
 from rosgraph import Observer, stop_group  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-DOMAIN = 130 + os.getpid() % 40
+DOMAIN = 130 + os.getpid() % 30
 
 #: (u px, v px, yaw deg) goals of the camera in config/params.yaml (tilt 15°): the README's S-shape
 #: to the right, a C-shape to the left and a C-shape to the right (goal_from_shape of

@@ -1,0 +1,113 @@
+"""marker_tracker as users run it (separate processes, real rclpy + Fast DDS, real OpenCV): the debug
+image on request, and the external profile fed by another image source (camera_capture on a file)."""
+import os
+import pathlib
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+if os.environ.get("CI"):
+    import cv2  # noqa: F401
+    import rclpy
+else:
+    pytest.importorskip("cv2")
+    rclpy = pytest.importorskip("rclpy")
+
+from rosgraph import Observer, stop_group  # noqa: E402
+from test_camera_capture_node import start  # noqa: E402
+from test_capture import write_rendered_video  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+DOMAIN = 160 + os.getpid() % 10
+
+
+def test_debug_image_on_request(tmp_path, monkeypatch):
+    from sensor_msgs.msg import Image
+    from std_msgs.msg import Float64MultiArray
+
+    import test_camera_capture_node as tcc
+    from origami_arm_vs.image import ImageFields, to_array
+    from origami_arm_vs.nodes.common import SENSOR_QOS, decode, stamp_to_s
+
+    monkeypatch.setattr(tcc, "DOMAIN", DOMAIN)
+    log_path = tmp_path / "nodes.log"
+    log = open(log_path, "w")
+    obs = Observer(DOMAIN, "debug_probe")
+    debug, markers = [], []
+    obs.node.create_subscription(Image, "markers/debug_image", debug.append, SENSOR_QOS)
+    obs.node.create_subscription(Float64MultiArray, "markers", lambda m: markers.append(decode("MarkerPoses", m)),
+                                 SENSOR_QOS)
+    procs = [start("arm_simulator", {"auto_tip_click": False}, tmp_path, log),
+             start("marker_tracker", {"publish_debug_image": True}, tmp_path, log)]
+    try:
+        obs.spin_for(40.0, lambda: len(debug) >= 3 and len(markers) >= 3)
+    finally:
+        for p in procs:
+            stop_group(p)
+        obs.close()
+        log.close()
+    assert len(debug) >= 3, log_path.read_text()[-3000:]
+    msg = debug[-1]
+    img = to_array(ImageFields(msg.height, msg.width, msg.encoding, msg.is_bigendian, msg.step, bytes(msg.data)))
+    assert msg.encoding == "bgr8" and img.shape == (720, 1280, 3)
+    # The detections are drawn: the outline colour (0, 200, 0) lies on the detected marker corners.
+    by_stamp = {m["stamp"]: m for m in markers}
+    m = by_stamp.get(stamp_to_s(msg.header.stamp))
+    assert m is not None and m["base_detected"] and m["ee_detected"]
+    green = np.all(img == (0, 200, 0), axis=2)
+    for key in ("base_corners", "ee_corners"):
+        for u, v in np.reshape(m[key], (4, 2)):
+            r, c = int(round(v)), int(round(u))
+            assert green[r - 2:r + 3, c - 2:c + 3].any(), (key, u, v)
+    assert green.sum() < 0.01 * green.size            # outlines, not a painted frame
+
+
+def test_external_profile_tracks_another_image_source(tmp_path, monkeypatch):
+    """`--profile external --params config/external.yaml`: only the processing nodes; the images
+    come from camera_capture replaying a file the simulator rendered; no debug image by default."""
+    from std_msgs.msg import Float64MultiArray
+
+    import test_camera_capture_node as tcc
+    from origami_arm_vs.nodes.common import SENSOR_QOS, decode
+
+    monkeypatch.setattr(tcc, "DOMAIN", DOMAIN)
+    video = write_rendered_video(tmp_path / "arm.avi", n_frames=20, fps=10.0, size=(1280, 720))
+    overlay = tmp_path / "my_rig.yaml"
+    overlay.write_text((ROOT / "config" / "external.yaml").read_text().replace(
+        "~/.ros/origami_arm_vs/tip_offset.yaml", str(tmp_path / "tip_offset.yaml")))
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN),
+               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    log_path = tmp_path / "launch.log"
+    log = open(log_path, "w")
+    launcher = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--profile", "external",
+                                 "--params", str(overlay), "--domain-id", str(DOMAIN)],
+                                cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    obs = Observer(DOMAIN, "external_probe")
+    markers = []
+    obs.node.create_subscription(Float64MultiArray, "markers", lambda m: markers.append(decode("MarkerPoses", m)),
+                                 SENSOR_QOS)
+    cap = None
+    try:
+        obs.spin_for(30.0, lambda: obs.node.count_subscribers("camera/image_raw") >= 1, alive=launcher, log=log_path)
+        cap = start("camera_capture", {"video_device": str(video), "framerate": 10.0, "loop_file": True}, tmp_path, log)
+        obs.spin_for(30.0, lambda: len(markers) >= 15, alive=launcher, log=log_path)
+        debug_publishers = obs.node.count_publishers("markers/debug_image")
+        image_publishers = obs.node.count_publishers("camera/image_raw")
+    finally:
+        for p in (cap, launcher):
+            if p is not None:
+                stop_group(p)
+        obs.close()
+        log.close()
+    text = log_path.read_text()
+    assert "profile external: marker_tracker, arc_fitter, reference_generator, servo_controller" in text, text[:2000]
+    assert "external.yaml" not in text or str(overlay) in text
+    assert len(markers) >= 15, text[-3000:]
+    assert np.mean([m["base_detected"] and m["ee_detected"] for m in markers]) > 0.9
+    assert debug_publishers == 0 and image_publishers == 1    # no debug image unless asked; no simulator
+    # Without a tip-offset file the fitter says what to do instead of servoing.
+    assert "tip" in text and "click" in text, text[-3000:]
+    assert "Traceback" not in text, text[-3000:]
