@@ -7,6 +7,11 @@ with the control rate overridden, sends the S-shape goal, and for ``--seconds`` 
 frames it used (``measurement_stamp``) — this includes the simulated camera delivery latency
 (``latency_min_s``/``latency_max_s``), which is reported separately so the graph's own share is
 visible. CPU share per node is read from /proc (user + system time over the run).
+
+``--source images`` (the sim profile's default) runs the image path: arm_simulator renders
+1280x720 frames stamped when rendered, marker_tracker detects the markers, so the latency is render
+stamp → tendon command (no simulated delivery latency). ``--source markers`` publishes the marker
+poses directly (render_images false, marker_tracker skipped) with the simulated camera latency.
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def run(rate_hz: float, seconds: float, domain: int) -> dict:
+def run(rate_hz: float, seconds: float, domain: int, source: str = "images") -> dict:
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from std_msgs.msg import Float64MultiArray
@@ -57,15 +62,18 @@ def run(rate_hz: float, seconds: float, domain: int) -> dict:
     params = yaml.safe_load((ROOT / "config" / "params.yaml").read_text())
     for node in ("servo_controller", "reference_generator"):
         params[node]["ros__parameters"]["control_rate_hz"] = float(rate_hz)
-    cam_latency = 0.5 * (params["arm_simulator"]["ros__parameters"]["latency_min_s"]
-                         + params["arm_simulator"]["ros__parameters"]["latency_max_s"])
+    images = source == "images"
+    params["arm_simulator"]["ros__parameters"]["render_images"] = images
+    cam_latency = 0.0 if images else 0.5 * (params["arm_simulator"]["ros__parameters"]["latency_min_s"]
+                                            + params["arm_simulator"]["ros__parameters"]["latency_max_s"])
     tmp = tempfile.NamedTemporaryFile("w", suffix=f"_bench_{rate_hz:g}hz.yaml", delete=False)
     yaml.safe_dump(params, tmp)
     tmp.close()
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain),
                PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    skip = [] if images else ["--skip", "marker_tracker"]
     proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--params", tmp.name,
-                             "--domain-id", str(domain)], env=env, stdout=subprocess.DEVNULL,
+                             "--domain-id", str(domain)] + skip, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
     ctx = rclpy.context.Context()
     rclpy.init(context=ctx, domain_id=domain)
@@ -111,7 +119,7 @@ def run(rate_hz: float, seconds: float, domain: int) -> dict:
             os.killpg(proc.pid, signal.SIGKILL)
         os.unlink(tmp.name)
     d = np.array([s["stamp"] - s["measurement_stamp"] for s in lat if s["measurement_stamp"] > 0])
-    return {"rate_hz": rate_hz, "commands": len(lat), "with_measurement": int(d.size),
+    return {"source": source, "rate_hz": rate_hz, "commands": len(lat), "with_measurement": int(d.size),
             "latency_median_ms": 1000 * float(np.median(d)), "latency_p99_ms": 1000 * float(np.percentile(d, 99)),
             "camera_latency_ms": 1000 * cam_latency,
             "graph_median_ms": 1000 * (float(np.median(d)) - cam_latency),
@@ -124,10 +132,12 @@ def main(argv=None) -> int:
     ap.add_argument("--rates", default="10,30", help="control rates to measure (Hz), comma separated")
     ap.add_argument("--seconds", type=float, default=30.0, help="measurement time per rate (s)")
     ap.add_argument("--domain-id", type=int, default=77)
+    ap.add_argument("--source", choices=("images", "markers"), default="images",
+                    help="rendered images through marker_tracker (default) or direct marker poses")
     args = ap.parse_args(argv)
     for k, rate in enumerate(float(r) for r in args.rates.split(",")):
-        r = run(rate, args.seconds, args.domain_id + k)
-        print(f"{r['rate_hz']:g} Hz: {r['commands']} commands; measurement stamp -> command "
+        r = run(rate, args.seconds, args.domain_id + k, args.source)
+        print(f"{r['source']}, {r['rate_hz']:g} Hz: {r['commands']} commands; measurement stamp -> command "
               f"median {r['latency_median_ms']:.1f} ms, p99 {r['latency_p99_ms']:.1f} ms "
               f"(of which simulated camera delivery {r['camera_latency_ms']:.0f} ms: graph median "
               f"{r['graph_median_ms']:.1f} ms, p99 {r['graph_p99_ms']:.1f} ms); CPU % of one core: {r['cpu_percent']}",
