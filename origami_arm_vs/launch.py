@@ -2,7 +2,7 @@
 
 The pip ROS wheels have no ``ros2 launch`` (DESIGN §6). This console script
 (``origami_arm_vs_launch``, or ``python -m origami_arm_vs.launch``) runs each node as
-``<python> -m origami_arm_vs.nodes.<name> --ros-args --params-file <params>`` under
+``<python> -m origami_arm_vs.nodes.<name> --ros-args --params-file <params> [--params-file <yours> ...]`` under
 :class:`origami_arm_vs.supervisor.Supervisor`, which prefixes each output line with ``[name]``.
 
 Exit codes: 0 converged (``--until-converged``) or every node ended by itself; 1 a required node
@@ -40,16 +40,20 @@ ALL_NODES = ("camera_capture", "marker_tracker", "arc_fitter", "reference_genera
              "servo_controller", "tendon_driver", "arm_simulator", "reference_tool")
 
 PROFILES = {
-    # Simulated camera + arm on this machine.
-    "sim": ["arm_simulator", "arc_fitter", "reference_generator", "servo_controller", "reference_tool"],
+    # Simulated camera + arm on this machine: rendered images through the real ArUco tracker
+    # (arm_simulator's render_images; false = its direct marker poses, then skip marker_tracker).
+    "sim": ["arm_simulator", "marker_tracker", "arc_fitter", "reference_generator", "servo_controller",
+            "reference_tool"],
     # The real rig: camera and actuators attached to this machine.
     "rig": ["camera_capture", "marker_tracker", "arc_fitter", "reference_generator",
             "servo_controller", "tendon_driver", "reference_tool"],
-    # Images come from elsewhere (another machine's camera node, a bag): no camera, no driver.
+    # Images come from elsewhere (another machine's camera node, a bag, Gazebo) on camera/image_raw,
+    # commands go to any actuator on tendons/command: the processing nodes only. Marker ids, sizes
+    # and mounts from a params file (config/external.yaml is the template).
     "external": ["marker_tracker", "arc_fitter", "reference_generator", "servo_controller",
                  "reference_tool"],
     # Hardware in the loop: simulated camera, real actuators.
-    "hil": ["arm_simulator", "arc_fitter", "reference_generator", "servo_controller",
+    "hil": ["arm_simulator", "marker_tracker", "arc_fitter", "reference_generator", "servo_controller",
             "tendon_driver"],
 }
 #: Profiles that must keep DDS on loopback unless told otherwise (DESIGN §6).
@@ -121,15 +125,18 @@ def select_nodes(profile: str, only: Optional[str] = None, skip: Optional[str] =
     return nodes
 
 
-def tool_url(params: Path) -> str:
-    """The reference tool's page address as the params file sets it (the node logs the one it got)."""
+def tool_url(params) -> str:
+    """The reference tool's page address as the params file(s) set it (later files win; the node
+    logs the address it got)."""
     import yaml
 
-    try:
-        sect = (yaml.safe_load(Path(params).read_text()) or {}).get("reference_tool", {}) or {}
-        p = sect.get("ros__parameters", {}) or {}
-    except (OSError, yaml.YAMLError, AttributeError):
-        p = {}
+    p = {}
+    for path in ([params] if isinstance(params, (str, Path)) else params):
+        try:
+            sect = (yaml.safe_load(Path(path).read_text()) or {}).get("reference_tool", {}) or {}
+            p.update(sect.get("ros__parameters", {}) or {})
+        except (OSError, yaml.YAMLError, AttributeError):
+            continue
     address, port = str(p.get("address", "127.0.0.1")), int(p.get("port", 8080))
     host = "127.0.0.1" if address in ("0.0.0.0", "") else (f"[{address}]" if ":" in address else address)
     return f"http://{host}:{port}/" if port else "(a free port: see the reference_tool log line)"
@@ -148,6 +155,28 @@ def module_available(module: str) -> bool:
 
 def missing_nodes(nodes: Sequence[str]) -> list[str]:
     return [n for n in nodes if not module_available(node_module(n))]
+
+
+FASTDDS_KEY = "FASTRTPS_DEFAULT_PROFILES_FILE"   #: the variable rmw_fastrtps on Jazzy reads (not FASTDDS_...)
+
+
+def _fastdds_profile(env: dict) -> str:
+    """Point Fast DDS at the package's participant profile unless the user chose one.
+
+    The default 512 KiB shared-memory segment cannot hold one 1280x720 image, so images went over
+    fragmented UDP and best-effort subscribers lost most of them (README "Images over DDS").
+    ``fastdds_localhost.xml`` (discovery range LOCALHOST) also keeps UDP on 127.0.0.1."""
+    if env.get(FASTDDS_KEY):
+        return f"{FASTDDS_KEY}={env[FASTDDS_KEY]} (set by you; kept)"
+    rmw = env.get("RMW_IMPLEMENTATION", "")
+    if rmw and rmw != "rmw_fastrtps_cpp":
+        return f"RMW_IMPLEMENTATION={rmw}: no Fast DDS profile set"
+    local = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "") == "LOCALHOST"
+    path, tried = config_file("fastdds_localhost.xml" if local else "fastdds.xml")
+    if path is None:
+        return f"no Fast DDS profile found (tried {'; '.join(tried)}): large images may be dropped"
+    env[FASTDDS_KEY] = str(path)
+    return f"{FASTDDS_KEY}={path}"
 
 
 def build_env(profile: str, base_env: Mapping[str, str],
@@ -181,6 +210,7 @@ def build_env(profile: str, base_env: Mapping[str, str],
         notes.append(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (from your environment)")
     else:
         notes.append("ROS_DOMAIN_ID not set (domain 0)")
+    notes.append(_fastdds_profile(env))
     env["PYTHONUNBUFFERED"] = "1"
     # A source checkout run as `python -m origami_arm_vs.launch` from its top directory: let the
     # children find the package wherever their working directory is.
@@ -192,37 +222,53 @@ def build_env(profile: str, base_env: Mapping[str, str],
     return env, notes
 
 
-def default_params() -> Path:
-    """config/params.yaml of a source checkout, else of the installed share directory."""
-    source = Path(__file__).resolve().parents[1] / "config" / "params.yaml"
+def config_file(name: str) -> tuple[Optional[Path], list[str]]:
+    """``config/<name>`` of a source checkout, else of the installed share directory; the paths tried."""
+    source = Path(__file__).resolve().parents[1] / "config" / name
     if source.is_file():
-        return source
+        return source, [str(source)]
     tried = [str(source)]
     try:
         from ament_index_python.packages import get_package_share_directory
-        share = Path(get_package_share_directory(PACKAGE)) / "config" / "params.yaml"
+        share = Path(get_package_share_directory(PACKAGE)) / "config" / name
         if share.is_file():
-            return share
+            return share, tried + [str(share)]
         tried.append(str(share))
     except Exception:  # not importable, or the package is not in the ament index
         tried.append("ament_index share directory (not found)")
-    raise LaunchError("no params file found (tried " + "; ".join(tried) + "); pass --params FILE")
+    return None, tried
 
 
-def resolve_params(path: Optional[str]) -> Path:
+def default_params() -> Path:
+    """config/params.yaml of a source checkout, else of the installed share directory."""
+    path, tried = config_file("params.yaml")
     if path is None:
-        return default_params()
-    p = Path(path).expanduser()
-    if not p.is_file():
-        raise LaunchError(f"--params: no such file: {path}")
-    return p.resolve()
+        raise LaunchError("no params file found (tried " + "; ".join(tried) + "); pass --params FILE")
+    return path
 
 
-def build_specs(nodes: Sequence[str], params: Path, goal: Optional[tuple] = None,
+def resolve_params(paths) -> list[Path]:
+    """The package defaults, then each ``--params`` file on top (later files win, as
+    ``--params-file`` given twice does in ROS)."""
+    if paths is None or isinstance(paths, (str, Path)):
+        paths = [] if paths is None else [paths]
+    out = [default_params()]
+    for path in paths:
+        p = Path(path).expanduser()
+        if not p.is_file():
+            raise LaunchError(f"--params: no such file: {path}")
+        if p.resolve() not in out:
+            out.append(p.resolve())
+    return out
+
+
+def build_specs(nodes: Sequence[str], params, goal: Optional[tuple] = None,
                 watch: bool = False, python: str = sys.executable,
                 run_dir: Optional[str] = None, respawn: Sequence[str] = ()) -> list[NodeSpec]:
-    specs = [NodeSpec(name=n, argv=(python, "-m", node_module(n), "--ros-args",
-                                    "--params-file", str(params)), respawn=n in respawn)
+    """One spec per node (``params``: a file or a list of files, later ones win), plus the helpers."""
+    files = [params] if isinstance(params, (str, Path)) else list(params)
+    pargs = tuple(a for f in files for a in ("--params-file", str(f)))
+    specs = [NodeSpec(name=n, argv=(python, "-m", node_module(n), "--ros-args") + pargs, respawn=n in respawn)
              for n in nodes]
     if goal is not None:
         u, v, yaw = goal
@@ -273,9 +319,9 @@ def build_parser() -> argparse.ArgumentParser:
                + "; ".join(f"{k}: {', '.join(v)}" for k, v in PROFILES.items()) + ".")
     ap.add_argument("--profile", choices=sorted(PROFILES), default="sim",
                     help="node set to start (default: sim)")
-    ap.add_argument("--params", metavar="FILE",
-                    help="ROS parameter file for every node (default: the package's "
-                         "config/params.yaml)")
+    ap.add_argument("--params", metavar="FILE", action="append",
+                    help="ROS parameter file laid over the package's config/params.yaml for every "
+                         "node (repeatable; later files win), e.g. config/external.yaml")
     ap.add_argument("--goal", metavar="U,V,YAW_DEG", type=_goal_arg,
                     help="publish this goal pose (pixels, degrees) once the graph is up; "
                          "use --goal=-1,... when u is negative")
@@ -353,7 +399,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         respawn=respawn)
     sup = Supervisor(specs, env=env, log_dir=args.log_dir)
     sup.note(f"profile {args.profile}: {', '.join(nodes)}")
-    sup.note(f"params: {params}")
+    sup.note("params: " + " + ".join(str(p) for p in params))
     for line in notes:
         sup.note(line)
     if args.goal is not None:

@@ -301,14 +301,18 @@ def test_annotated_image_topic(graph, browser):
         (time.monotonic(), m.width, m.height, m.encoding, np.frombuffer(m.data, np.uint8).reshape(m.height, m.width, 3).copy())),
         SENSOR_QOS)
     try:
-        graph.wait("annotated images", lambda: len(got) >= 6, 20)
+        graph.wait("annotated images", lambda: len(got) >= 3, 20)
+        t0, n0 = time.monotonic(), len(got)
+        time.sleep(2.0)
+        rate = (len(got) - n0) / (time.monotonic() - t0)
     finally:
         graph.obs.node.destroy_subscription(sub)
     t, w, h, enc, img = got[-1]
     assert (w, h, enc) == (W, H, "bgr8")
     assert img[5:30, 2:6].max() < 10, "the black status bar of the overlay"
     assert img[H - 5, W - 5].min() > 150, "the camera's light background elsewhere"
-    print(f"\ncamera/image_annotated: {(len(got) - 1) / (got[-1][0] - got[0][0]):.1f} images/s")
+    print(f"\ncamera/image_annotated: {rate:.1f} images/s received over 2 s")
+    assert rate > 2.0
 
 
 def test_infeasible_goal_shows_its_reason_and_publishes_nothing(graph, browser):
@@ -402,15 +406,22 @@ def test_cross_origin_posts_are_refused(graph, browser):
 
 
 def test_stop_button_zeroes_the_command_within_one_control_period(graph, browser):
+    """Judged by the servo's own stamp of its STOPPED state (ROS time = this machine's wall clock):
+    the observer's receive times also carry this test process's own scheduling delays."""
     _, page = browser
     graph.wait("a moving command", lambda: any(max(map(abs, c)) > 0.0 for _, c in graph.items("command", time.monotonic() - 1.0)), 20)
-    t_click = time.monotonic()
+    t_click, wall_click = time.monotonic(), time.time()
     page.click("#stop")
     graph.wait("the stop service's answer on the page", lambda: page.inner_text("#message").startswith("stop:"), 5)
     time.sleep(1.0)
+    stopped = [s for _, s in graph.items("state", t_click) if s["status"] == 7]  # STATUS_STOPPED
+    assert stopped, "the servo never reported STOPPED"
+    zeroed_after = stopped[0]["stamp"] - wall_click
     after = graph.items("command", t_click)
     zeros = [t for t, c in after if max(map(abs, c)) == 0.0]
     assert zeros, "no zero command after STOP"
-    assert zeros[0] - t_click < 0.1, f"first zero command {zeros[0] - t_click:.3f} s after the click"
+    print(f"\nSTOP: the servo zeroed the command {1000 * zeroed_after:.0f} ms after the click "
+          f"(seen by the observer after {1000 * (zeros[0] - t_click):.0f} ms)")
+    assert -0.01 < zeroed_after < 0.1, f"the servo zeroed the command {zeroed_after:.3f} s after the click"
+    assert zeros[0] - t_click < 0.5
     assert all(max(map(abs, c)) == 0.0 for t, c in after if t >= zeros[0]), "non-zero command after the stop"
-    assert any(s["status"] == 7 for _, s in graph.items("state", t_click))
