@@ -1,7 +1,7 @@
 """The reference tool in a real headless Chromium (Debian chromium + PyPI playwright, DESIGN §6)
-against the simulated graph with rendered images (arm_simulator → marker_tracker → arc_fitter →
-reference_generator → servo_controller, and reference_tool), separate processes, private domain,
-LOCALHOST. A separate rclpy observer checks what the page makes the tool publish.
+while the launcher's ``sim`` profile runs (arm_simulator rendering images → marker_tracker →
+arc_fitter → reference_generator → servo_controller, and reference_tool), separate processes,
+private domain, LOCALHOST. A separate rclpy observer checks what the page makes the tool publish.
 
 The tests share one launch and one browser and run in file order: tip-offset click (the arm is
 still shrunk; the simulator's automatic click is off), then goals by click-and-drag at two window
@@ -46,7 +46,6 @@ from rosgraph import Observer, stop_group  # noqa: E402
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 185 + os.getpid() % 15
 W, H = 1280, 720
-NODES = "arm_simulator,marker_tracker,arc_fitter,reference_generator,servo_controller,reference_tool"
 GOAL_1 = (726.0, 450.0, math.radians(112.0))   # the S-shape of make demo
 GOAL_2 = (600.0, 430.0, math.radians(70.0))
 FAR = (100.0, 650.0, math.radians(180.0))      # beyond the arm's reach
@@ -82,7 +81,7 @@ class Graph:
         self.logpath = tmp / "launch.log"
         self.log = open(self.logpath, "w")
         self.proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--params", str(pfile),
-                                      "--domain-id", str(DOMAIN), "--only", NODES],
+                                      "--domain-id", str(DOMAIN), "--profile", "sim"],
                                      cwd=ROOT, env=env, stdout=self.log, stderr=subprocess.STDOUT,
                                      start_new_session=True)
         self.obs = Observer(DOMAIN, "reference_tool_probe")
