@@ -5,7 +5,8 @@ from setuptools import find_packages, setup
 
 PACKAGE = "origami_arm_vs"
 # The `ros2 run origami_arm_vs <node>` executables; each is origami_arm_vs/nodes/<node>.py.
-NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller", "marker_tracker")
+NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller", "marker_tracker",
+         "tendon_driver")
 
 setup(
     name=PACKAGE,
@@ -28,6 +29,7 @@ setup(
         "console_scripts": [
             f"origami_arm_vs_scenario = {PACKAGE}.scenario_cli:main",
             f"origami_arm_vs_launch = {PACKAGE}.launch:main",
+            f"origami_arm_vs_emulator = {PACKAGE}.emulator:main",
         ] + [f"{node} = {PACKAGE}.nodes.{node}:main" for node in NODES],
     },
 )

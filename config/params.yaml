@@ -89,3 +89,26 @@ servo_controller:
     tendon_offset_mm: 40.0
     initial_jacobian_gain: 1.0
     tendon_state_timeout_s: 0.5
+
+tendon_driver:
+  ros__parameters:
+    # A stable name (udev rule, /dev/serial/by-id/...): a bare /dev/ttyACMn can change on replug.
+    port: /dev/ttyACM0
+    baud: 115200
+    telemetry_period_ms: 20
+    telemetry_timeout_s: 0.3
+    command_timeout_s: 0.15
+    keepalive_s: 0.05
+    handshake_timeout_s: 0.5
+    retry_min_s: 0.25
+    retry_max_s: 2.0
+    poll_rate_hz: 100.0
+    diagnostics_rate_hz: 5.0
+    # Per channel, order [m1 tendon 1, m1 tendons 2+3, m2 tendon 1, m2 tendons 2+3].
+    channel_gain: [1.0, 1.0, 1.0, 1.0]
+    channel_sign: [1, 1, 1, 1]
+    zero_length_mm: [80.0, 80.0, 80.0, 80.0]
+    tendon_min_mm: [80.0, 80.0, 80.0, 80.0]
+    tendon_max_mm: [200.0, 200.0, 200.0, 200.0]
+    limit_lookahead_s: 0.3
+    joint_names: [m1_tendon1, m1_tendons23, m2_tendon1, m2_tendons23]

@@ -365,8 +365,8 @@ class TendonLink:
                 "crc_errors": str(self.crc_errors),
                 "frame_errors": ", ".join(f"{k}={v}" for k, v in self.decoder.errors.items() if v) or "none",
                 "device_rx_errors": str(t.rx_errors) if t else "n/a",
-                "faults": ",".join(wire.bit_names(t.faults, wire.FAULT_NAMES)) if t else "n/a",
-                "status": ",".join(wire.bit_names(t.status, wire.STATUS_NAMES)) if t else "n/a",
+                "faults": (",".join(wire.bit_names(t.faults, wire.FAULT_NAMES)) or "none") if t else "n/a",
+                "status": (",".join(wire.bit_names(t.status, wire.STATUS_NAMES)) or "none") if t else "n/a",
                 "firmware": self.info.firmware if self.info else "n/a",
                 "stopped": str(self.stopped).lower(),
                 "refused_channels": ",".join(str(i) for i in np.flatnonzero(self.refused)) or "none"}

@@ -1,0 +1,161 @@
+"""tendon_driver — the only thing that talks to the tendon actuator board (serial, pyserial).
+
+Protocol: msg_defs/tendon_wire_protocol.md. Link logic (connection, handshake, limits, staleness,
+keep-alive): :class:`origami_arm_vs.serial_link.TendonLink`; this node only adapts it to ROS. The
+port is read without blocking from a timer (``poll_rate_hz``).
+
+Subscribes
+  ``tendons/command``  std_msgs/Float64MultiArray, reliable: 4 tendon-length velocities (mm/s),
+                       [m1 tendon 1, m1 tendons 2+3, m2 tendon 1, m2 tendons 2+3]; + = lengthen.
+                       None for ``command_timeout_s`` → the motors are stopped.
+Publishes
+  ``tendons/state``    sensor_msgs/JointState, reliable: one joint per channel (``joint_names``),
+                       positions = tendon lengths (mm), velocities (mm/s); one message per fresh
+                       telemetry frame only (nothing while the board is silent or unplugged),
+                       stamped with the host time the frame arrived.
+  ``/diagnostics``     diagnostic_msgs/DiagnosticArray: one status "tendon_driver: board link"
+                       (hardware_id = port) — connection, last telemetry age, telemetry rate,
+                       faults, CRC error count, refusals, command round-trip time; at
+                       ``diagnostics_rate_hz`` and at once on every connection change.
+Services (std_srvs/Trigger)
+  ``~/stop``           brake now and ignore commands until ``~/resume`` (whatever the controller
+                       keeps publishing); ``~/resume``.
+Parameters (defaults in config/params.yaml, section tendon_driver)
+  port, baud, telemetry_period_ms, telemetry_timeout_s, command_timeout_s, keepalive_s,
+  handshake_timeout_s, retry_min_s, retry_max_s, poll_rate_hz, diagnostics_rate_hz,
+  channel_gain, channel_sign, zero_length_mm, tendon_min_mm, tendon_max_mm, limit_lookahead_s,
+  joint_names.
+Frames
+  none (tendon space, mm).
+"""
+
+from __future__ import annotations
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from ..errors import OrigamiArmError
+from ..serial_link import ERROR, WARN, LinkConfig, TendonLink
+from ..tendon_channels import ChannelMap
+from .common import RELIABLE_QOS, declare, now_s, s_to_stamp, spin
+
+JOINTS = ["m1_tendon1", "m1_tendons23", "m2_tendon1", "m2_tendons23"]
+
+
+class TendonDriverNode(Node):
+    def __init__(self):
+        super().__init__("tendon_driver")
+        p = lambda name, default, doc: declare(self, name, default, doc)  # noqa: E731
+        d = LinkConfig()
+        try:
+            cfg = LinkConfig(
+                port=p("port", d.port, "serial device of the tendon board (a stable udev name or symlink)"),
+                baud=p("baud", d.baud, "baud rate"),
+                telemetry_period_ms=p("telemetry_period_ms", d.telemetry_period_ms, "telemetry period asked of the board (ms)"),
+                telemetry_timeout_s=p("telemetry_timeout_s", d.telemetry_timeout_s, "no telemetry this long → link lost (s)"),
+                command_timeout_s=p("command_timeout_s", d.command_timeout_s, "no command this long → motors stopped (s)"),
+                keepalive_s=p("keepalive_s", d.keepalive_s, "heartbeat when nothing was sent this long (s)"),
+                handshake_timeout_s=p("handshake_timeout_s", d.handshake_timeout_s, "wait per HELLO (s)"),
+                retry_min_s=p("retry_min_s", d.retry_min_s, "first reconnect delay (s), doubling"),
+                retry_max_s=p("retry_max_s", d.retry_max_s, "longest reconnect delay (s)"))
+            n = 4
+            channels = ChannelMap(
+                gain=tuple(p("channel_gain", [1.0] * n, "motor mm per tendon mm, per channel")),
+                sign=tuple(p("channel_sign", [1] * n, "+1 or -1 per channel (motor direction)")),
+                zero_length_mm=tuple(p("zero_length_mm", [80.0] * n, "tendon length at encoder count 0 (mm)")),
+                min_mm=tuple(p("tendon_min_mm", [80.0] * n, "software lower limit per channel (mm), inside the hard stops")),
+                max_mm=tuple(p("tendon_max_mm", [200.0] * n, "software upper limit per channel (mm), inside the hard stops")),
+                lookahead_s=p("limit_lookahead_s", 0.3, "refuse a command that reaches a limit within this (s)"))
+            if channels.n != n:
+                raise OrigamiArmError(f"need {n} channels, got {channels.n}")
+        except OrigamiArmError as exc:
+            self.get_logger().fatal(f"bad tendon_driver parameters: {exc}")
+            raise SystemExit(2)
+        self.joint_names = list(p("joint_names", JOINTS, "JointState names of the 4 channels"))
+        poll_rate = p("poll_rate_hz", 100.0, "how often the port is read (Hz)")
+        diag_rate = p("diagnostics_rate_hz", 5.0, "diagnostics rate (Hz)")
+        if len(self.joint_names) != n or not poll_rate > 0 or not diag_rate > 0:
+            self.get_logger().fatal("joint_names needs 4 names; poll_rate_hz and diagnostics_rate_hz must be > 0")
+            raise SystemExit(2)
+        self.link = TendonLink(cfg, channels)
+        self._published = -1
+        self._state = None
+        self.state_pub = self.create_publisher(JointState, "tendons/state", RELIABLE_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(Float64MultiArray, "tendons/command", self.on_command, RELIABLE_QOS)
+        self.create_service(Trigger, "~/stop", self.on_stop)
+        self.create_service(Trigger, "~/resume", self.on_resume)
+        self.create_timer(1.0 / poll_rate, self.on_poll)
+        self.create_timer(1.0 / diag_rate, self.publish_diagnostics)
+        self.get_logger().info(f"tendon board on {cfg.port} at {cfg.baud} baud; telemetry every "
+                               f"{cfg.telemetry_period_ms} ms; limits {list(channels.min_mm)}..{list(channels.max_mm)} mm")
+
+    def _log(self, events) -> None:
+        log = self.get_logger()
+        for level, text in events:   # one call site per severity (rclpy requires it)
+            if level >= ERROR:
+                log.error(text)
+            elif level == WARN:
+                log.warn(text)
+            else:
+                log.info(text)
+
+    def on_command(self, msg: Float64MultiArray) -> None:
+        try:
+            self._log(self.link.command(msg.data, time.monotonic()))
+        except OrigamiArmError as exc:
+            self.get_logger().warn(f"ignored a tendon command: {exc}", throttle_duration_sec=2.0)
+
+    def on_poll(self) -> None:
+        self._log(self.link.poll(time.monotonic()))
+        if self.link.state != self._state:
+            self._state = self.link.state
+            self.publish_diagnostics()
+        if self.link.connected and self.link.telemetry_count != self._published and self.link.lengths_mm is not None:
+            self._published = self.link.telemetry_count
+            js = JointState()
+            s_to_stamp(now_s(self) - (time.monotonic() - self.link.telemetry_time), js.header.stamp)
+            js.name = self.joint_names
+            js.position = [float(x) for x in self.link.lengths_mm]
+            js.velocity = [float(x) for x in self.link.velocities_mm_s]
+            self.state_pub.publish(js)
+
+    def publish_diagnostics(self) -> None:
+        level, message, values = self.link.diagnostics(time.monotonic())
+        st = DiagnosticStatus(level=bytes([level]), name="tendon_driver: board link", message=message,
+                              hardware_id=self.link.cfg.port)
+        st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        arr = DiagnosticArray(status=[st])
+        s_to_stamp(now_s(self), arr.header.stamp)
+        self.diag_pub.publish(arr)
+
+    def on_stop(self, _req, res):
+        self._log(self.link.stop(time.monotonic()))
+        self.get_logger().warn("STOP: motors braked; commands ignored until ~/resume")
+        res.success = True
+        res.message = ("stopped: motors braked, commands ignored until resume" if self.link.connected
+                       else "stopped (board not connected): commands ignored until resume")
+        return res
+
+    def on_resume(self, _req, res):
+        was = self.link.stopped
+        self.link.resume(time.monotonic())
+        res.success, res.message = True, "resumed" if was else "was not stopped"
+        return res
+
+    def destroy_node(self):
+        self.link.close()   # brakes the motors on the way out
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    return spin(TendonDriverNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,214 @@
+"""The host link and the emulator over a real pseudo-terminal with pyserial (separate processes).
+
+Commands reach the emulator and telemetry comes back; a noisy line costs frames that are counted,
+not the link; killing the emulator is detected at once and a restart on the same (symlink) path
+reconnects by itself; a busy port is a clear error; the board's watchdog stops the motors within T
+when the host goes silent. Prints the measured numbers (run with -s to see them)."""
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+serial = pytest.importorskip("serial")
+
+from origami_arm_vs import wire  # noqa: E402
+from origami_arm_vs.serial_link import ERROR, LinkConfig, TendonLink  # noqa: E402
+from origami_arm_vs.tendon_channels import ChannelMap  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+class Emulator:
+    def __init__(self, link: Path, *extra: str):
+        self.proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.emulator", "--link", str(link), *extra],
+                                     cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     env=dict(os.environ, PYTHONPATH=str(REPO)), start_new_session=True)
+        ready, _, _ = select.select([self.proc.stdout], [], [], 15.0)
+        line = self.proc.stdout.readline().decode() if ready else ""
+        assert "emulated tendon device on /dev/pts/" in line, line
+        self.path = line.split(" on ")[1].split()[0]
+
+    def kill(self):
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        self.proc.wait(timeout=5)
+
+    def stop(self):
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGINT)
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.kill()
+        self.proc.stdout.close()
+
+
+@pytest.fixture()
+def emulator(tmp_path):
+    made = []
+
+    def start(*extra):
+        em = Emulator(tmp_path / "tendon_board", *extra)
+        made.append(em)
+        return em
+    yield start, tmp_path / "tendon_board"
+    for em in made:
+        em.stop()
+
+
+def pump(link, seconds, until=lambda: False, command=None, period=0.1, events=None):
+    """Poll the link every 2 ms (bounded by ``seconds``); optionally command every ``period``."""
+    end = time.monotonic() + seconds
+    next_cmd = time.monotonic()
+    while time.monotonic() < end and not until():
+        now = time.monotonic()
+        ev = link.poll(now)
+        if command is not None and now >= next_cmd:
+            ev += link.command(command(now), now)
+            next_cmd += period
+        if events is not None:
+            events.extend(ev)
+        time.sleep(0.002)
+
+
+def test_commands_reach_the_emulator_and_telemetry_comes_back(emulator):
+    start, path = emulator
+    em = start()
+    link = TendonLink(LinkConfig(port=str(path)), ChannelMap())
+    try:
+        pump(link, 10.0, lambda: link.connected)
+        assert link.connected and link.info.n_channels == 4
+        assert os.path.realpath(path) == em.path
+        pump(link, 1.0, command=lambda t: [4.0, -1.0, 2.0, 0.0])
+        v = link.velocities_mm_s
+        assert v[0] == pytest.approx(4.0 - 0.2, abs=0.05) and v[2] == pytest.approx(2.0 - 0.2, abs=0.05)
+        assert v[1] == 0.0 and link.refused[1]            # at 80 mm: shortening is refused
+        assert link.lengths_mm[0] > 82.0
+        rate = link.telemetry_rate_hz(time.monotonic())
+        # Command-to-telemetry round trip, commands at random phases of the telemetry period.
+        rng = np.random.default_rng(1)
+        link.rtt_s.clear()
+        for _ in range(120):
+            pump(link, rng.uniform(0.02, 0.06), command=lambda t: [1.0, 1.0, 1.0, 1.0], period=10.0)
+        pump(link, 0.1)
+        rtt = 1000 * np.asarray(link.rtt_s)
+        assert len(rtt) >= 100 and np.median(rtt) < 25.0
+        per_cycle = link.counters["bytes_sent"], link.counters["bytes_received"]
+        print(f"\ntelemetry {rate:.1f} Hz; command→telemetry RTT median {np.median(rtt):.2f} ms, "
+              f"p99 {np.percentile(rtt, 99):.2f} ms (n={len(rtt)}, 20 ms telemetry); bytes sent/received {per_cycle}")
+        assert 45.0 < rate < 55.0
+        assert link.crc_errors == 0
+    finally:
+        link.close()
+
+
+def test_noisy_line_costs_frames_not_the_link(emulator):
+    start, path = emulator
+    start("--corrupt-every", "4")
+    link = TendonLink(LinkConfig(port=str(path)), ChannelMap())
+    try:
+        pump(link, 10.0, lambda: link.connected)
+        n0, e0, t0 = link.telemetry_count, link.crc_errors, time.monotonic()
+        pump(link, 2.0, command=lambda t: [1.0, 1.0, 1.0, 1.0])
+        got, errors = link.telemetry_count - n0, link.crc_errors - e0
+        dt = time.monotonic() - t0
+        print(f"\nnoisy line (1 bit flipped in every 4th chunk): {got} telemetry frames in {dt:.2f} s, "
+              f"{errors} rejected ({link.decoder.errors})")
+        assert link.connected and errors >= 15 and got >= 0.6 * 50 * dt
+        assert link.diagnostics(time.monotonic())[2]["crc_errors"] == str(link.crc_errors)
+    finally:
+        link.close()
+
+
+def test_emulator_killed_is_detected_and_a_restart_on_the_same_path_reconnects(emulator):
+    start, path = emulator
+    em = start()
+    link = TendonLink(LinkConfig(port=str(path)), ChannelMap())
+    try:
+        pump(link, 10.0, lambda: link.connected)
+        assert link.connected
+        pump(link, 0.3, command=lambda t: [2.0, 2.0, 2.0, 2.0])
+        n_before = link.telemetry_count
+        t_kill = time.monotonic()
+        em.kill()
+        ev = []
+        pump(link, 1.0, lambda: not link.connected, events=ev)
+        t_lost = time.monotonic() - t_kill
+        assert not link.connected and t_lost < 1.0
+        assert ev and ev[0][0] == ERROR and "link lost" in ev[0][1]
+        assert link.diagnostics(time.monotonic())[0] == ERROR
+        pump(link, 1.0)
+        assert link.telemetry_count <= n_before + 1        # nothing fresh while it is gone
+        t_start = time.monotonic()
+        em2 = start()
+        pump(link, 10.0, lambda: link.connected and link.telemetry is not None)
+        t_back = time.monotonic() - t_start
+        assert link.connected and link.counters["reconnects"] == 1
+        assert os.path.realpath(path) == em2.path
+        print(f"\nkill → link lost after {1000 * t_lost:.1f} ms; restart → reconnected after "
+              f"{1000 * t_back:.0f} ms (incl. emulator start-up, back-off ≤ 2 s)")
+        pump(link, 0.5, command=lambda t: [2.0, 0.0, 0.0, 0.0])
+        assert link.velocities_mm_s[0] == pytest.approx(2.0 - 0.2, abs=0.05)   # dead band 0.2 mm/s
+    finally:
+        link.close()
+
+
+def test_busy_port_is_a_clear_error_and_retried(emulator):
+    start, path = emulator
+    start()
+    first = TendonLink(LinkConfig(port=str(path)), ChannelMap())
+    second = TendonLink(LinkConfig(port=str(path)), ChannelMap())
+    try:
+        pump(first, 10.0, lambda: first.connected)
+        ev = []
+        pump(second, 1.5, events=ev)
+        assert not second.connected
+        errors = [t for lvl, t in ev if lvl == ERROR]
+        assert len(errors) == 1 and "another program holds the port" in errors[0], ev
+        first.close()
+        pump(second, 5.0, lambda: second.connected)
+        assert second.connected
+    finally:
+        first.close()
+        second.close()
+
+
+def test_board_watchdog_stops_the_motors_within_T_when_the_host_goes_silent(emulator):
+    start, path = emulator
+    start("--watchdog-ms", "200")
+    port = serial.Serial(str(path), 115200, timeout=0.02)
+    dec = wire.FrameDecoder()
+    seq = iter(range(1, 200))
+    try:
+        for msg in (wire.Hello(), wire.ClearFaults(), wire.SetTelemetry(5), wire.SetVelocity((500, 500, 500, 500))):
+            port.write(wire.encode_frame(msg, next(seq)))
+        t_last = time.monotonic()
+        moving_seen, stopped_at, tel = False, None, None
+        for _ in range(400):                    # ≤ 400 reads of ≤ 20 ms
+            for msg, _s in dec.feed(port.read(4096)):
+                if isinstance(msg, wire.Telemetry):
+                    tel = msg
+                    if all(v > 0 for v in msg.velocities):
+                        moving_seen = True
+                    if moving_seen and all(v == 0 for v in msg.velocities) and msg.faults & wire.FAULT_WATCHDOG:
+                        stopped_at = time.monotonic() - t_last
+            if stopped_at is not None or time.monotonic() - t_last > 2.0:
+                break
+        assert moving_seen and stopped_at is not None, tel
+        print(f"\nboard watchdog: motors stopped and fault latched {1000 * stopped_at:.0f} ms after the last host frame (T = 200 ms)")
+        assert 0.2 <= stopped_at < 0.2 + 0.1     # T, plus a margin for ticks, telemetry and scheduling
+        port.write(wire.encode_frame(wire.SetVelocity((500, 0, 0, 0)), next(seq)))
+        errs = []
+        for _ in range(50):
+            errs += [m for m, _s in dec.feed(port.read(4096)) if isinstance(m, wire.Error)]
+            if errs:
+                break
+        assert errs and errs[0].code == wire.ERR_FAULT_LATCHED
+    finally:
+        port.close()
