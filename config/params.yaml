@@ -18,6 +18,8 @@ arm_simulator:
     tip_click_delay_s: 1.5
     frame_id: camera_color_optical_frame
     render_images: false
+    # command: simulated actuators integrate tendons/command; state: follow tendons/state (hil)
+    tendon_source: command
     camera_tilt_deg: 15.0
     camera_distance_mm: 650.0
     pixel_noise_px: 0.5

@@ -47,7 +47,9 @@ PROFILES = {
             "servo_controller", "tendon_driver"],
     # Images come from elsewhere (another machine's camera node, a bag): no camera, no driver.
     "external": ["marker_tracker", "arc_fitter", "reference_generator", "servo_controller"],
-    # Hardware in the loop: simulated camera, real actuators.
+    # Hardware in the loop: simulated camera + arm, actuators behind the serial driver. The
+    # launcher also starts the board emulator (EMULATOR_CHILD) on a private pty link, and the
+    # arm simulator follows the driver's tendons/state (see hil_setup).
     "hil": ["arm_simulator", "arc_fitter", "reference_generator", "servo_controller",
             "tendon_driver"],
 }
@@ -57,6 +59,7 @@ LOCALHOST_PROFILES = ("sim", "hil")
 #: Names of the helper children; kept apart from the node names.
 GOAL_CHILD = "send_goal"
 WATCH_CHILD = "converge_watch"
+EMULATOR_CHILD = "tendon_emulator"
 
 DEFAULT_CONVERGE_TIMEOUT_S = 300.0
 HOLD_S = 2.0                 #: how long PHASE_HOLDING must last to count as converged
@@ -334,6 +337,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         run_dir = args.run_dir or str(Path("runs") / time.strftime("launch_%Y%m%d-%H%M%S"))
     specs = build_specs(nodes, params, goal=args.goal, watch=args.until_converged, run_dir=run_dir,
                         respawn=respawn)
+    hil_dir = None
+    if args.profile == "hil" and "tendon_driver" in nodes:
+        import tempfile
+
+        hil_dir = Path(tempfile.mkdtemp(prefix="origami_arm_vs_hil_"))
+        specs = hil_setup(specs, hil_dir)
     sup = Supervisor(specs, env=env, log_dir=args.log_dir)
     sup.note(f"profile {args.profile}: {', '.join(nodes)}")
     sup.note(f"params: {params}")
@@ -351,7 +360,36 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             sup.note("converged")
             return 0
         return None
-    return sup.run(until=converged if args.until_converged else None, timeout_s=timeout)
+    try:
+        return sup.run(until=converged if args.until_converged else None, timeout_s=timeout)
+    finally:
+        if hil_dir is not None:
+            import shutil
+
+            shutil.rmtree(hil_dir, ignore_errors=True)
+
+
+def hil_setup(specs: Sequence[NodeSpec], directory: Path, python: str = sys.executable) -> list[NodeSpec]:
+    """The hil profile's loop: tendon_driver → serial → emulator → simulated arm → camera → ….
+
+    Starts the board emulator (``origami_arm_vs.emulator``) first, with its pty linked at
+    ``directory/tendon_board``, and gives every node a second parameter file (it overrides the
+    first) that points tendon_driver at that link and switches arm_simulator to
+    ``tendon_source: state``, so the arm follows the emulated actuators instead of its own."""
+    link = directory / "tendon_board"
+    overlay = directory / "hil_params.yaml"
+    overlay.write_text("# written by origami_arm_vs_launch --profile hil\n"
+                       f"tendon_driver:\n  ros__parameters:\n    port: {str(link)!r}\n"
+                       "arm_simulator:\n  ros__parameters:\n    tendon_source: state\n")
+    emulator = NodeSpec(name=EMULATOR_CHILD, argv=(python, "-m", f"{PACKAGE}.emulator", "--link", str(link)))
+    out = [emulator]
+    for spec in specs:
+        if spec.name in ALL_NODES:
+            spec = NodeSpec(name=spec.name, argv=spec.argv + ("--params-file", str(overlay)),
+                            respawn=spec.respawn, required=spec.required, env=spec.env,
+                            max_respawns=spec.max_respawns, oneshot=spec.oneshot)
+        out.append(spec)
+    return out
 
 
 # --------------------------------------------------------------------------- ROS helpers

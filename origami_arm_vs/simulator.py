@@ -221,6 +221,33 @@ class ArmSimulator:
         self._advance(target, t_end - self._t)
         self._t = t_end
 
+    def follow(self, lengths_mm, velocities_mm_s, dt_s: float) -> None:
+        """Advance ``dt_s`` with the tendon lengths measured outside (hardware in the loop: the
+        actuators are real or emulated, this simulates only the arm and the camera).
+
+        The lengths move linearly from the current ones to ``lengths_mm`` (2 per module, clipped
+        to the geometry limits) over the step; frames captured inside it see the interpolated
+        state. Raises :class:`InvalidInputError` (state untouched) on a wrong shape or non-finite values.
+        """
+        c = 2 * self.config.n_modules
+        L1 = np.asarray(lengths_mm, dtype=float).reshape(-1)
+        V1 = np.asarray(velocities_mm_s, dtype=float).reshape(-1)
+        if L1.shape != (c,) or V1.shape != (c,) or not (np.all(np.isfinite(L1)) and np.all(np.isfinite(V1))):
+            raise InvalidInputError(f"tendon state needs {c} finite lengths (mm) and velocities (mm/s)")
+        dt = float(dt_s)
+        if not math.isfinite(dt) or dt < 0:
+            raise InvalidInputError(f"dt_s must be finite and >= 0, got {dt_s}")
+        L1 = np.clip(L1, self._lo, self._hi)
+        L0, t0, t_end = self._L.copy(), self._t, self._t + dt
+        rate = self.config.camera_rate_hz
+        while self._next_capture / rate <= t_end + _TIME_EPS:
+            tc = self._next_capture / rate
+            frac = min(max((tc - t0) / dt, 0.0), 1.0) if dt > 0 else 1.0
+            self._L = L0 + (L1 - L0) * frac
+            self._t = max(self._t, tc)
+            self._capture()
+        self._L, self._V, self._t = L1, V1.copy(), t_end
+
     def _actuator_target(self, v: np.ndarray) -> np.ndarray:
         cfg = self.config
         dead_zoned = np.sign(v) * np.maximum(np.abs(v) - cfg.dead_band_mm_s, 0.0)

@@ -8,7 +8,10 @@ Publishes
                        and end-effector marker corners and poses (px), stamped with its capture
                        time, delivered after the simulated latency; drops as configured.
   ``tendons/state``    sensor_msgs/JointState, reliable: tendon lengths (mm) and velocities (mm/s),
-                       joint names ``m<i>_tendon1``, ``m<i>_tendons23``.
+                       joint names ``m<i>_tendon1``, ``m<i>_tendons23``. With
+                       ``tendon_source: state`` (hardware in the loop) it is *subscribed* instead:
+                       the actuators are real or emulated (tendon_driver publishes their state),
+                       the arm follows those lengths, and ``tendons/command`` is not used here.
   ``sim/ground_truth`` ModuleArcs (msg_defs), reliable: the true image arcs of all modules (for
                        tests and plots only — nothing in the loop may use them).
   ``camera/image_raw`` sensor_msgs/Image bgr8, sensor-data QoS, instead of ``markers`` when
@@ -17,7 +20,7 @@ Publishes
   ``tip_click``        geometry_msgs/PointStamped, reliable: once, the simulated user's click on
                        module 1's tip in the shrunk state (``auto_tip_click``).
 Parameters (units in the names; defaults in config/params.yaml)
-  step_rate_hz, state_rate_hz, command_timeout_s, auto_tip_click, tip_click_delay_s,
+  tendon_source (command | state), step_rate_hz, state_rate_hz, command_timeout_s, auto_tip_click, tip_click_delay_s,
   camera_tilt_deg, camera_distance_mm, pixel_noise_px, drop_probability, latency_min_s,
   latency_max_s, camera_rate_hz, dead_band_mm_s, offset_error, actuator_gain_error,
   actuator_tau_s, actuator_vmax_mm_s, marker_side_mm, seed, frame_id.
@@ -63,6 +66,11 @@ class ArmSimulatorNode(Node):
         self.auto_click = p("auto_tip_click", True, "publish the simulated tip click once")
         self.click_delay = p("tip_click_delay_s", 1.5, "delay of the simulated tip click after start (s)")
         self.frame_id = p("frame_id", "camera_color_optical_frame", "frame id of the image")
+        self.tendon_source = p("tendon_source", "command", "command: integrate tendons/command with the "
+                               "simulated actuators; state: follow tendons/state of real/emulated actuators (hil)")
+        if self.tendon_source not in ("command", "state"):
+            self.get_logger().fatal(f"tendon_source must be 'command' or 'state', got {self.tendon_source!r}")
+            raise SystemExit(2)
         self.render = p("render_images", False, "publish rendered camera/image_raw for marker_tracker "
                         "instead of the markers topic directly")
         n = 2
@@ -94,10 +102,15 @@ class ArmSimulatorNode(Node):
         self.markers_pub = None if self.render else self.create_publisher(Float64MultiArray, "markers", SENSOR_QOS)
         self.image_pub = self.create_publisher(Image, "camera/image_raw", SENSOR_QOS) if self.render else None
         self.render_cfg = RenderConfig(width=cfg.intrinsics.width, height=cfg.intrinsics.height)
-        self.state_pub = self.create_publisher(JointState, "tendons/state", RELIABLE_QOS)
+        self.follow = self.tendon_source == "state"
+        self.followed = None   # (lengths, velocities) of the newest tendons/state, in hil mode
+        self.state_pub = None if self.follow else self.create_publisher(JointState, "tendons/state", RELIABLE_QOS)
         self.truth_pub = self.create_publisher(Float64MultiArray, "sim/ground_truth", RELIABLE_QOS)
         self.click_pub = self.create_publisher(PointStamped, "tip_click", RELIABLE_QOS)
-        self.create_subscription(Float64MultiArray, "tendons/command", self.on_command, RELIABLE_QOS)
+        if self.follow:
+            self.create_subscription(JointState, "tendons/state", self.on_tendon_state, RELIABLE_QOS)
+        else:
+            self.create_subscription(Float64MultiArray, "tendons/command", self.on_command, RELIABLE_QOS)
         self.create_timer(1.0 / self.step_rate, self.on_step)
         self.create_timer(1.0 / state_rate, self.on_state)
         self.clicked = not self.auto_click
@@ -114,6 +127,20 @@ class ArmSimulatorNode(Node):
             return
         self.cmd, self.cmd_time = v, now_s(self)
 
+    def on_tendon_state(self, msg: JointState) -> None:
+        names = [f"m{i + 1}_{c}" for i in range(self.n) for c in ("tendon1", "tendons23")]
+        try:
+            idx = [list(msg.name).index(n) for n in names] if list(msg.name) != names and msg.name else list(range(2 * self.n))
+            L = np.array([msg.position[i] for i in idx], dtype=float)
+            V = np.array([msg.velocity[i] for i in idx], dtype=float) if len(msg.velocity) == len(msg.position) else np.zeros(2 * self.n)
+        except (ValueError, IndexError):
+            L = np.array([])
+        if L.shape != (2 * self.n,) or not np.all(np.isfinite(L)) or not np.all(np.isfinite(V)):
+            self.get_logger().warn(f"ignored a tendon state without {2 * self.n} finite positions named {names}",
+                                   throttle_duration_sec=2.0)
+            return
+        self.followed = (L, V)
+
     def on_step(self) -> None:
         t = now_s(self) - self.t0
         dt = t - self.sim.t
@@ -121,7 +148,11 @@ class ArmSimulatorNode(Node):
             return
         # A stale command stream stops the motors, as the firmware watchdog would.
         cmd = self.cmd if now_s(self) - self.cmd_time <= self.command_timeout else np.zeros(2 * self.n)
-        self.sim.step(cmd, min(dt, 0.2))
+        if self.follow:   # hil: the arm holds its last measured lengths until a state arrives
+            L, V = self.followed if self.followed is not None else (self.sim.tendon_lengths(), np.zeros(2 * self.n))
+            self.sim.follow(L, V, min(dt, 0.2))
+        else:
+            self.sim.step(cmd, min(dt, 0.2))
         side = self.sim.config.marker_side_mm
         frames = self.sim.poll_frames()
         if self.render:
@@ -156,7 +187,8 @@ class ArmSimulatorNode(Node):
         js.name = [f"m{i + 1}_{c}" for i in range(self.n) for c in ("tendon1", "tendons23")]
         js.position = [float(x) for x in self.sim.tendon_lengths().ravel()]
         js.velocity = [float(x) for x in self.sim.tendon_velocities().ravel()]
-        self.state_pub.publish(js)
+        if self.state_pub is not None:
+            self.state_pub.publish(js)
         gt = self.sim.ground_truth()
         self.truth_pub.publish(encode("ModuleArcs", {
             "stamp": stamp, "n_modules": self.n, "active": 0,

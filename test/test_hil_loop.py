@@ -1,0 +1,104 @@
+"""The launcher's hil profile as one loop — servo_controller → tendon_driver → serial (pty) →
+emulated board → arm_simulator (following the board's tendons/state) → camera → arc_fitter → … —
+grows the arm to a goal, seen from a separate rclpy node. Bounded in time; leaves no process behind."""
+import math
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+if os.environ.get("CI"):
+    import rclpy  # CI must never skip the ROS tests silently
+else:
+    rclpy = pytest.importorskip("rclpy")
+
+from rosgraph import Observer, stop_group  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+DOMAIN = 170 + (os.getpid() + 7) % 15
+
+
+def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from origami_arm_vs.codec import codec_for
+    from origami_arm_vs.nodes.common import RELIABLE_QOS, SENSOR_QOS, decode
+
+    params = tmp_path / "hil_params_under_test.yaml"
+    shutil.copy(ROOT / "config" / "params.yaml", params)
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN),
+               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    logfile = tmp_path / "launch.log"
+    log = open(logfile, "w")
+    proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--profile", "hil",
+                             "--params", str(params), "--domain-id", str(DOMAIN)],
+                            cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    holding = codec_for("Reference").constants["PHASE_HOLDING"]
+    obs = Observer(DOMAIN, "hil_observer")
+    node = obs.node
+    seen = {"features": [], "reference": [], "status": [], "state": [], "diag": []}
+    node.create_subscription(Float64MultiArray, "features", lambda m: seen["features"].append(decode("Features", m)), SENSOR_QOS)
+    node.create_subscription(Float64MultiArray, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))), RELIABLE_QOS)
+    node.create_subscription(Float64MultiArray, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)), RELIABLE_QOS)
+    node.create_subscription(JointState, "tendons/state", lambda m: seen["state"].append(m), RELIABLE_QOS)
+    node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: seen["diag"].append(m.status[0]), 10)
+    goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
+
+    def spin_for(seconds, stop=lambda: False):
+        obs.spin_for(seconds, stop, alive=proc, log=logfile)
+
+    try:
+        spin_for(60, lambda: bool(seen["features"]) and bool(seen["diag"]) and seen["diag"][-1].level == b"\x00")
+        assert seen["features"], "no features within 60 s:\n" + logfile.read_text()[-3000:]
+        assert seen["diag"] and seen["diag"][-1].level == b"\x00", seen["diag"][-1:] 
+        # tendons/state has exactly one publisher: the driver (the simulator follows it).
+        assert node.count_publishers("tendons/state") == 1
+        goal = PoseStamped()
+        goal.pose.position.x, goal.pose.position.y = 726.0, 450.0
+        yaw = math.radians(110.0)
+        goal.pose.orientation.z, goal.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        spin_for(20, lambda: goal_pub.get_subscription_count() > 0 and node.count_publishers("goal_status") > 0)
+        obs.send_until_accepted(goal_pub, goal, seen["status"], 10, alive=proc, log=logfile)
+        assert seen["status"] and seen["status"][-1]["accepted"] == 1, seen["status"]
+
+        def holding_for(seconds):
+            refs = [(t, r) for t, r in seen["reference"] if r["phase"] == holding]
+            return refs and time.monotonic() - refs[0][0] > seconds
+
+        t0 = time.monotonic()
+        spin_for(180, lambda: holding_for(3.0))
+        assert holding_for(3.0), "never held the final shape:\n" + logfile.read_text()[-3000:]
+        print(f"\nhil: goal accepted → holding the final shape after {time.monotonic() - t0:.0f} s")
+    finally:
+        obs.close()
+        stop_group(proc)
+        log.close()
+    # Converged: both modules' features at their final references (mean of the last frames).
+    refs = {}
+    for _, r in seen["reference"]:
+        if r["phase"] in (2, 4):
+            refs[r["active"]] = (r["s_ref"], r["kappa_ref"])
+    feats = {}
+    for f in seen["features"]:
+        feats.setdefault(f["active"], []).append((f["s"], f["kappa"]))
+    assert set(refs) == {0, 1}
+    for i in (0, 1):
+        s_star, k_star = refs[i]
+        f = np.mean(np.array(feats[i][-10:]), axis=0)
+        assert abs(f[0] - s_star) / s_star < 0.02, (i, f, s_star)
+        assert abs(f[1] - k_star) * s_star < 0.04, (i, f, k_star)
+    # The arm grew through the board: the driver's state shows tendons well beyond the shrunk 80 mm.
+    L = np.array(seen["state"][-1].position)
+    assert L.max() > 100.0 and np.all(L >= 80.0) and np.all(L <= 200.0), L
+    text = logfile.read_text()
+    assert "[tendon_emulator] emulated tendon device on /dev/pts/" in text
+    assert "connected to tendon board" in text and "Traceback" not in text
+    assert proc.returncode in (0, 130), proc.returncode
