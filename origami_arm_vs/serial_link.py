@@ -116,7 +116,7 @@ class TendonLink:
         self._rtt_seen = -1
         self.rtt_s: deque = deque(maxlen=500)
         self._rate_window: deque = deque(maxlen=100)
-        self._crc_base = 0
+        self._offsets: deque = deque(maxlen=250)   # host arrival − board time, newest 250 frames
 
     # ------------------------------------------------------------------------- public API
     @property
@@ -329,6 +329,9 @@ class TendonLink:
             if self.info is None or len(msg.positions) != self.channels.n:
                 return
             first = self.telemetry is None
+            if first:
+                self._offsets.clear()
+            self._offsets.append(now - msg.time_ms / 1000.0)
             self.telemetry, self.telemetry_time = msg, now
             self.telemetry_count += 1
             self._rate_window.append(now)
@@ -349,6 +352,16 @@ class TendonLink:
             self.counters["device_errors"] += 1
             self.device_error = f"{msg.name} (type 0x{msg.offending_type:02x}, seq {seq})"
             ev.append((WARN, f"board refused a frame: {self.device_error}"))
+
+    def sample_time(self) -> float:
+        """Host time (same clock as ``now``) at which the newest telemetry was sampled on the board.
+
+        Board clock + the smallest arrival − board-time offset of the last 250 frames: the least
+        delayed frame bounds the transfer delay, so this removes the serial and polling latency
+        (and follows a slow drift of the board's crystal)."""
+        if self.telemetry is None:
+            return -math.inf
+        return self.telemetry.time_ms / 1000.0 + min(self._offsets)
 
     # ------------------------------------------------------------------------ reporting
     def telemetry_rate_hz(self, now: float) -> float:

@@ -277,3 +277,12 @@ def test_random_command_streams_never_leave_the_software_limits(stream, start_mm
                 L = 80.0 + fw.motors.pos / CPM     # the true tendon lengths, not the telemetry
                 lo_seen, hi_seen = np.minimum(lo_seen, L), np.maximum(hi_seen, L)
     assert np.all(lo_seen >= LIMITS[0] - 1e-9) and np.all(hi_seen <= LIMITS[1] + 1e-9), (lo_seen, hi_seen)
+
+
+def test_state_is_stamped_with_the_board_sample_time_not_the_arrival():
+    clock, fw, link = rig()
+    run(clock, link, 0.5, dt=0.01)             # polls every 10 ms: arrivals lag samples by 0..10 ms
+    sample = link.sample_time()
+    assert link.telemetry_time - 0.0101 <= sample <= link.telemetry_time
+    board_t = link.telemetry.time_ms / 1000.0   # the firmware booted at clock 0: board time = clock time
+    assert sample == pytest.approx(board_t, abs=0.0011)

@@ -12,7 +12,8 @@ Publishes
   ``tendons/state``    sensor_msgs/JointState, reliable: one joint per channel (``joint_names``),
                        positions = tendon lengths (mm), velocities (mm/s); one message per fresh
                        telemetry frame only (nothing while the board is silent or unplugged),
-                       stamped with the host time the frame arrived.
+                       stamped with the time the board sampled it (board clock mapped to host
+                       time by the least-delayed recent frame).
   ``/diagnostics``     diagnostic_msgs/DiagnosticArray: one status "tendon_driver: board link"
                        (hardware_id = port) — connection, last telemetry age, telemetry rate,
                        faults, CRC error count, refusals, command round-trip time; at
@@ -119,7 +120,7 @@ class TendonDriverNode(Node):
         if self.link.connected and self.link.telemetry_count != self._published and self.link.lengths_mm is not None:
             self._published = self.link.telemetry_count
             js = JointState()
-            s_to_stamp(now_s(self) - (time.monotonic() - self.link.telemetry_time), js.header.stamp)
+            s_to_stamp(now_s(self) - (time.monotonic() - self.link.sample_time()), js.header.stamp)
             js.name = self.joint_names
             js.position = [float(x) for x in self.link.lengths_mm]
             js.velocity = [float(x) for x in self.link.velocities_mm_s]
