@@ -46,9 +46,9 @@ PACKAGE = "origami_arm_vs"
 NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller", "marker_tracker")
 EXECUTABLES = NODES + ("camera_capture", "tendon_driver")
 TOOLS = ("origami_arm_vs_launch", "origami_arm_vs_scenario", "origami_arm_vs_emulator")
-#: This module's private ROS domain, by pid, in 200..231 (test_node_robustness uses 1..39,
+#: This module's private ROS domain, by pid, in 200..219 (test_node_robustness uses 1..39,
 #: test_graph_integration 40..99).
-DOMAIN = 200 + os.getpid() % 32
+DOMAIN = 200 + os.getpid() % 20
 BUILD_TIMEOUT_S = 300
 RUN_S = 3.0
 
