@@ -8,6 +8,9 @@
     base_mount_angle_rad: 0.0
     ee_mount_offset_mm: [-20.0, 0.0]
     ee_mount_angle_rad: 0.0
+    # Obstacles in the image as u, v, r triples (px, floats): rendered by arm_simulator, kept
+    # clear of (clearance_px) by the reference generator's IK. None by default:
+    # obstacle_circles_px: [650.0, 300.0, 25.0]
 
 arm_simulator:
   ros__parameters:
@@ -20,6 +23,8 @@ arm_simulator:
     render_images: true
     # command: simulated actuators integrate tendons/command; state: follow tendons/state (hil)
     tendon_source: command
+    image_noise_sigma: 0.0
+    image_blur_sigma_px: 0.0
     camera_tilt_deg: 15.0
     camera_distance_mm: 650.0
     pixel_noise_px: 0.5

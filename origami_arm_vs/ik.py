@@ -221,6 +221,21 @@ class CircleObstacle:
         return np.hypot(p[..., 0] - self.centre[0], p[..., 1] - self.centre[1]) - self.radius
 
 
+def circles_from_flat(values) -> tuple[CircleObstacle, ...]:
+    """Circle obstacles from a flat parameter list ``[u, v, r, u, v, r, ...]`` (px).
+
+    Raises :class:`ConfigurationError` naming the problem (length not a multiple of 3, a radius
+    <= 0, non-finite numbers)."""
+    vals = [] if values is None else list(values)
+    if len(vals) % 3:
+        raise ConfigurationError(f"obstacle circles are u, v, r triples (px); got {len(vals)} numbers")
+    try:
+        return tuple(CircleObstacle((float(vals[i]), float(vals[i + 1])), float(vals[i + 2]))
+                     for i in range(0, len(vals), 3))
+    except (InvalidInputError, TypeError, ValueError) as exc:
+        raise ConfigurationError(f"bad obstacle circle in {vals}: {exc}") from exc
+
+
 def _segments_cross(a, b, c, d, eps):
     """Closed segments a-b and c-d (arrays (..., 2)) touch or cross."""
     def orient(p, q, r):

@@ -25,7 +25,8 @@ Parameters (units in the names; defaults in config/params.yaml)
   tendon_source (command | state), step_rate_hz, state_rate_hz, command_timeout_s, auto_tip_click, tip_click_delay_s,
   camera_tilt_deg, camera_distance_mm, pixel_noise_px, drop_probability, latency_min_s,
   latency_max_s, camera_rate_hz, dead_band_mm_s, offset_error, actuator_gain_error,
-  actuator_tau_s, actuator_vmax_mm_s, marker_side_mm, seed, frame_id.
+  actuator_tau_s, actuator_vmax_mm_s, marker_side_mm, seed, frame_id; rendering: render_images,
+  image_noise_sigma (grey levels), image_blur_sigma_px, obstacle_circles_px (shared, u v r px).
 Frames
   image pixels of ``frame_id`` (u right, v down); tendon space in mm.
 """
@@ -46,7 +47,8 @@ from ..errors import OrigamiArmError
 from ..image import from_array
 from ..render import RenderConfig, render_frame
 from ..simulator import ArmSimulator, SimConfig
-from .common import (RELIABLE_QOS, SENSOR_QOS, camera_info_msg, declare, encode, image_msg, marker_poses_values,
+from .common import (RELIABLE_QOS, SENSOR_QOS, camera_info_msg, declare, declare_obstacles, encode, image_msg,
+                     marker_poses_values,
                      now_s, s_to_stamp, spin)
 
 
@@ -105,7 +107,16 @@ class ArmSimulatorNode(Node):
         self.image_pub = self.create_publisher(Image, "camera/image_raw", SENSOR_QOS) if self.render else None
         self.info_pub = self.create_publisher(CameraInfo, "camera/camera_info", SENSOR_QOS) if self.render else None
         self.camera_info = from_intrinsics(cfg.intrinsics)
-        self.render_cfg = RenderConfig(width=cfg.intrinsics.width, height=cfg.intrinsics.height)
+        try:
+            self.render_cfg = RenderConfig(
+                width=cfg.intrinsics.width, height=cfg.intrinsics.height,
+                noise_sigma=p("image_noise_sigma", 0.0, "σ of the rendered image's pixel noise (grey levels)"),
+                blur_sigma_px=p("image_blur_sigma_px", 0.0, "σ of the rendered image's Gaussian blur (px)"),
+                obstacles=tuple((o.centre[0], o.centre[1], o.radius) for o in declare_obstacles(self)))
+        except OrigamiArmError as exc:
+            self.get_logger().fatal(f"bad rendering parameters: {exc}")
+            raise SystemExit(2)
+        self.image_rng = np.random.default_rng(cfg.seed + 1)
         self.follow = self.tendon_source == "state"
         self.followed = None   # (lengths, velocities) of the newest tendons/state, in hil mode
         self.state_pub = None if self.follow else self.create_publisher(JointState, "tendons/state", RELIABLE_QOS)
@@ -177,7 +188,7 @@ class ArmSimulatorNode(Node):
             self.get_logger().info(f"simulated tip click at ({click.point.x:.1f}, {click.point.y:.1f}) px")
 
     def _publish_image(self, stamp: float) -> None:
-        f = from_array(render_frame(self.sim, self.render_cfg), "bgr8")
+        f = from_array(render_frame(self.sim, self.render_cfg, rng=self.image_rng), "bgr8")
         self.image_pub.publish(image_msg(f, stamp, self.frame_id))
         self.info_pub.publish(camera_info_msg(self.camera_info, stamp, self.frame_id))
 

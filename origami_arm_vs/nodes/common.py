@@ -86,6 +86,30 @@ def declare_mounts(node) -> tuple[MarkerMount, MarkerMount]:
     return base, ee
 
 
+def declare_obstacles(node):
+    """The shared ``obstacle_circles_px`` parameter ([u, v, r, ...] px floats; absent = none) as
+    :class:`ik.CircleObstacle` s; a malformed list ends the node with one clear line (exit 2)."""
+    from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException  # noqa: PLC0415
+
+    from ..ik import circles_from_flat  # noqa: PLC0415
+
+    name = "obstacle_circles_px"
+    try:
+        node.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
+            description="obstacles in the image as u, v, r triples (px); rendered by arm_simulator, avoided by the IK"))
+        values = node.get_parameter(name).value
+    except ParameterUninitializedException:
+        values = []
+    except InvalidParameterTypeException as exc:
+        node.get_logger().fatal(f"{name} must be a list of floats (write 650.0, not 650): {exc}")
+        raise SystemExit(2)
+    try:
+        return circles_from_flat(values)
+    except OrigamiArmError as exc:
+        node.get_logger().fatal(f"{name}: {exc}")
+        raise SystemExit(2)
+
+
 def marker_poses_values(stamp: float, side_mm: float, base, ee) -> dict:
     """MarkerPoses fields; ``base``/``ee`` are ``(MarkerPose, corners (4, 2))`` or ``None`` when the
     marker was not detected (flag 0 and zeros: a lost marker is explicit, never a stale pose)."""
@@ -170,5 +194,5 @@ def spin(node_factory, args=None) -> int:
         rclpy.try_shutdown()
 
 
-__all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "encode", "decode", "decode_or_warn", "declare_mounts", "marker_poses_values", "image_msg", "camera_info_msg", "now_s", "stamp_to_s",
+__all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "encode", "decode", "decode_or_warn", "declare_mounts", "declare_obstacles", "marker_poses_values", "image_msg", "camera_info_msg", "now_s", "stamp_to_s",
            "s_to_stamp", "declare", "spin", "Parameter", "marker_frame_problem"]

@@ -15,7 +15,7 @@ Services (std_srvs/Trigger)
   ``grow/start`` (start, or resume after a pause), ``grow/pause``, ``grow/reset``.
 Parameters
   n_modules, control_rate_hz, auto_start, growth_speed_px_s, switch_tol_s, switch_tol_theta_rad,
-  switch_window, switch_settle_s, ik_margin, clearance_px, tendon_offset_mm,
+  switch_window, switch_settle_s, ik_margin, clearance_px, obstacle_circles_px (shared, u v r px), tendon_offset_mm,
   tendon_length_min_mm, tendon_length_max_mm, image_width_px, image_height_px, stall_time_s,
   replan_margin_step, max_replans, base_mount_offset_mm, base_mount_angle_rad,
   ee_mount_offset_mm, ee_mount_angle_rad.
@@ -41,7 +41,8 @@ from ..reference import ReferenceConfig
 from ..sequencer import GrowSequencer, Phase, SequencerConfig
 from ..shape import ShapeEstimator
 from ..tendon import TendonGeometry
-from .common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, decode_or_warn, encode,
+from .common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, declare_obstacles,
+                     decode_or_warn, encode,
                      marker_frame_problem, now_s, spin)
 
 REASONS = {"too_far": "REASON_TOO_FAR", "too_close": "REASON_TOO_CLOSE", "bending_limit": "REASON_BENDING_LIMIT",
@@ -78,6 +79,7 @@ class ReferenceGeneratorNode(Node):
         self.seq = GrowSequencer(SequencerConfig(ref_cfg, p("switch_settle_s", 2.0, "stop and measure at a switch (s)")))
         self.margin = p("ik_margin", 0.08, "fraction of the tendon range kept free at each end by the IK")
         self.clearance = p("clearance_px", 0.0, "obstacle clearance (px)")
+        self.obstacles = declare_obstacles(self)
         self.geometry = TendonGeometry(p("tendon_offset_mm", 40.0, "nominal tendon offset (mm)"),
                                        p("tendon_length_min_mm", 80.0, "shortest tendon (mm)"),
                                        p("tendon_length_max_mm", 200.0, "longest tendon (mm)"))
@@ -159,7 +161,8 @@ class ReferenceGeneratorNode(Node):
         start = self.estimator.base_pose(self.base_view)
         p_ref = self.base_view.pose_at((0.0, 0.0)).position
         ik, scales = plan_shape(start, goal, self.geometry, self.margins[first:], self.estimator.plane, p_ref,
-                                float(np.mean(self.base_scale)), clearance_px=self.clearance)
+                                float(np.mean(self.base_scale)), obstacles=self.obstacles,
+                                clearance_px=self.clearance)
         return ik, scales
 
     def on_goal(self, msg: PoseStamped) -> None:

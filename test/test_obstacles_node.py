@@ -1,0 +1,68 @@
+"""The shared obstacle_circles_px parameter as users set it (real processes): arm_simulator draws the
+obstacles into its camera images; a malformed list ends the node with one clear line."""
+import os
+import pathlib
+
+import numpy as np
+import pytest
+
+if os.environ.get("CI"):
+    import rclpy
+else:
+    rclpy = pytest.importorskip("rclpy")
+
+from rosgraph import Observer, stop_group  # noqa: E402
+from test_camera_capture_node import start  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+DOMAIN = 160 + os.getpid() % 10
+
+
+def test_obstacles_are_rendered(tmp_path, monkeypatch):
+    from sensor_msgs.msg import Image
+
+    import test_camera_capture_node as tcc
+    from origami_arm_vs.image import ImageFields, to_array
+    from origami_arm_vs.nodes.common import SENSOR_QOS
+    from origami_arm_vs.render import OBSTACLE_COLOUR
+
+    monkeypatch.setattr(tcc, "DOMAIN", DOMAIN)
+    log_path = tmp_path / "sim.log"
+    log = open(log_path, "w")
+    obs = Observer(DOMAIN, "obstacle_probe")
+    images = []
+    obs.node.create_subscription(Image, "camera/image_raw", images.append, SENSOR_QOS)
+    sim = start("arm_simulator", {"auto_tip_click": False, "obstacle_circles_px": [200.0, 150.0, 30.0,
+                                                                                   1100.0, 600.0, 20.0]},
+                tmp_path, log)
+    try:
+        obs.spin_for(30.0, lambda: len(images) >= 2)
+    finally:
+        stop_group(sim)
+        obs.close()
+        log.close()
+    assert images, log_path.read_text()
+    m = images[-1]
+    img = to_array(ImageFields(m.height, m.width, m.encoding, m.is_bigendian, m.step, bytes(m.data)))
+    for (u, v, r) in ((200, 150, 30), (1100, 600, 20)):
+        assert tuple(img[v, u]) == tuple(OBSTACLE_COLOUR)                  # inside
+        assert tuple(img[v, u + r + 3]) != tuple(OBSTACLE_COLOUR)          # just outside
+    assert tuple(img[400, 100]) != tuple(OBSTACLE_COLOUR)
+
+
+@pytest.mark.parametrize("value, message", [([1.0, 2.0], "u, v, r triples"),
+                                            ([300.0, 200.0, -5.0], "radius must be > 0"),
+                                            ([300, 200, 5], "list of floats")])
+def test_bad_obstacles_end_the_node_with_one_line(tmp_path, monkeypatch, value, message):
+    import test_camera_capture_node as tcc
+
+    monkeypatch.setattr(tcc, "DOMAIN", DOMAIN)
+    log_path = tmp_path / "node.log"
+    with open(log_path, "w") as log:
+        proc = start("reference_generator", {"obstacle_circles_px": value}, tmp_path, log)
+        try:
+            rc = proc.wait(timeout=30)
+        finally:
+            stop_group(proc)
+    text = log_path.read_text()
+    assert rc == 2 and message in text and "Traceback" not in text, text
