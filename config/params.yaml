@@ -8,6 +8,9 @@
     base_mount_angle_rad: 0.0
     ee_mount_offset_mm: [-20.0, 0.0]
     ee_mount_angle_rad: 0.0
+    # Obstacles in the image as u, v, r triples (px, floats): rendered by arm_simulator, kept
+    # clear of (clearance_px) by the reference generator's IK. None by default:
+    # obstacle_circles_px: [650.0, 300.0, 25.0]
 
 arm_simulator:
   ros__parameters:
@@ -18,6 +21,10 @@ arm_simulator:
     tip_click_delay_s: 1.5
     frame_id: camera_color_optical_frame
     render_images: true
+    # command: simulated actuators integrate tendons/command; state: follow tendons/state (hil)
+    tendon_source: command
+    image_noise_sigma: 0.0
+    image_blur_sigma_px: 0.0
     camera_tilt_deg: 15.0
     camera_distance_mm: 650.0
     pixel_noise_px: 0.5
@@ -107,6 +114,29 @@ servo_controller:
     tendon_offset_mm: 40.0
     initial_jacobian_gain: 1.0
     tendon_state_timeout_s: 0.5
+
+tendon_driver:
+  ros__parameters:
+    # A stable name (udev rule, /dev/serial/by-id/...): a bare /dev/ttyACMn can change on replug.
+    port: /dev/ttyACM0
+    baud: 115200
+    telemetry_period_ms: 20
+    telemetry_timeout_s: 0.3
+    command_timeout_s: 0.15
+    keepalive_s: 0.05
+    handshake_timeout_s: 0.5
+    retry_min_s: 0.25
+    retry_max_s: 2.0
+    poll_rate_hz: 100.0
+    diagnostics_rate_hz: 5.0
+    # Per channel, order [m1 tendon 1, m1 tendons 2+3, m2 tendon 1, m2 tendons 2+3].
+    channel_gain: [1.0, 1.0, 1.0, 1.0]
+    channel_sign: [1, 1, 1, 1]
+    zero_length_mm: [80.0, 80.0, 80.0, 80.0]
+    tendon_min_mm: [80.0, 80.0, 80.0, 80.0]
+    tendon_max_mm: [200.0, 200.0, 200.0, 200.0]
+    limit_lookahead_s: 0.3
+    joint_names: [m1_tendon1, m1_tendons23, m2_tendon1, m2_tendons23]
 
 reference_tool:
   ros__parameters:

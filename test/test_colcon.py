@@ -42,11 +42,14 @@ from rclpy.signals import SignalHandlerOptions  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "origami_arm_vs"
-NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller", "reference_tool")
-TOOLS = ("origami_arm_vs_launch", "origami_arm_vs_scenario")
-#: This module's private ROS domain, by pid, in 200..231 (test_node_robustness uses 1..39,
+#: Started together by the run test (camera_capture and tendon_driver need a device or port).
+NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller", "marker_tracker",
+         "reference_tool")
+EXECUTABLES = NODES + ("camera_capture", "tendon_driver")
+TOOLS = ("origami_arm_vs_launch", "origami_arm_vs_scenario", "origami_arm_vs_emulator")
+#: This module's private ROS domain, by pid, in 200..219 (test_node_robustness uses 1..39,
 #: test_graph_integration 40..99).
-DOMAIN = 200 + os.getpid() % 32
+DOMAIN = 200 + os.getpid() % 20
 BUILD_TIMEOUT_S = 300
 RUN_S = 3.0
 
@@ -154,7 +157,10 @@ def test_console_scripts_land_in_lib_package(workspace):
     ep = configparser.ConfigParser()
     ep.read(entry_points[0])
     scripts = set(ep["console_scripts"])
-    assert set(NODES + TOOLS) <= scripts, f"setup.py's console_scripts {sorted(scripts)} lack some of {NODES + TOOLS}"
+    assert set(EXECUTABLES + TOOLS) <= scripts, \
+        f"setup.py's console_scripts {sorted(scripts)} lack some of {EXECUTABLES + TOOLS}"
+    for name in ("params.yaml", "external.yaml", "fastdds.xml", "fastdds_localhost.xml"):
+        assert (workspace.share / "config" / name).is_file(), f"config/{name} is not installed"
     assert workspace.lib.is_dir(), f"{workspace.lib} does not exist:\n{_tail(workspace.build_log)}"
     for name in sorted(scripts):
         exe = workspace.lib / name
@@ -240,7 +246,7 @@ def _stop(proc: subprocess.Popen) -> int:
 
 
 def test_node_executables_run_and_stop_cleanly(workspace):
-    """All four installed node executables start together, join the ROS graph, live ~3 s and exit 0
+    """The installed node executables start together, join the ROS graph, live ~3 s and exit 0
     on SIGINT (common.spin returns 0 on Ctrl-C)."""
     env = workspace.env()
     params = workspace.share / "config" / "params.yaml"

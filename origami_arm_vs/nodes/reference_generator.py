@@ -17,7 +17,7 @@ Services (std_srvs/Trigger)
   ``grow/start`` (start, or resume after a pause), ``grow/pause``, ``grow/reset``.
 Parameters
   n_modules, control_rate_hz, auto_start, growth_speed_px_s, switch_tol_s, switch_tol_theta_rad,
-  switch_window, switch_settle_s, ik_margin, clearance_px, tendon_offset_mm,
+  switch_window, switch_settle_s, ik_margin, clearance_px, obstacle_circles_px (shared, u v r px), tendon_offset_mm,
   tendon_length_min_mm, tendon_length_max_mm, image_width_px, image_height_px, stall_time_s,
   replan_margin_step, max_replans, base_mount_offset_mm, base_mount_angle_rad,
   ee_mount_offset_mm, ee_mount_angle_rad.
@@ -44,7 +44,8 @@ from ..reference import ReferenceConfig
 from ..sequencer import GrowSequencer, Phase, SequencerConfig
 from ..shape import ShapeEstimator
 from ..tendon import TendonGeometry
-from .common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, decode_or_warn, encode,
+from .common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, declare_obstacles,
+                     decode_or_warn, encode,
                      marker_frame_problem, now_s, spin)
 
 REASONS = {"too_far": "REASON_TOO_FAR", "too_close": "REASON_TOO_CLOSE", "bending_limit": "REASON_BENDING_LIMIT",
@@ -81,6 +82,7 @@ class ReferenceGeneratorNode(Node):
         self.seq = GrowSequencer(SequencerConfig(ref_cfg, p("switch_settle_s", 2.0, "stop and measure at a switch (s)")))
         self.margin = p("ik_margin", 0.08, "fraction of the tendon range kept free at each end by the IK")
         self.clearance = p("clearance_px", 0.0, "obstacle clearance (px)")
+        self.obstacles = declare_obstacles(self)
         self.geometry = TendonGeometry(p("tendon_offset_mm", 40.0, "nominal tendon offset (mm)"),
                                        p("tendon_length_min_mm", 80.0, "shortest tendon (mm)"),
                                        p("tendon_length_max_mm", 200.0, "longest tendon (mm)"))
@@ -110,7 +112,7 @@ class ReferenceGeneratorNode(Node):
         self.create_subscription(Float64MultiArray, "markers", self.on_markers, SENSOR_QOS)
         self.create_subscription(Float64MultiArray, "features", self.on_features, SENSOR_QOS)
         self.create_subscription(Float64MultiArray, "controller_state", self.on_controller_state, RELIABLE_QOS)
-        self.obstacles: tuple = ()
+        self.drawn_obstacles: tuple = ()  # from the obstacles topic (the click tool), beside the parameter's
         self.create_subscription(Float64MultiArray, "obstacles", self.on_obstacles, LATCHED_QOS)
         self.create_service(Trigger, "grow/start", self.on_start)
         self.create_service(Trigger, "grow/pause", self.on_pause)
@@ -164,8 +166,8 @@ class ReferenceGeneratorNode(Node):
         except OrigamiArmError as exc:
             self.get_logger().warn(f"ignored an obstacle set: {exc}")
             return
-        self.obstacles = rects
-        self.get_logger().info(f"{len(rects)} obstacle(s) for the next plan")
+        self.drawn_obstacles = rects
+        self.get_logger().info(f"{len(rects)} obstacle rectangle(s) for the next plan")
 
     def _status(self, accepted: bool, reason: str, goal) -> None:
         consts = codec_for("GoalStatus").constants
@@ -177,7 +179,7 @@ class ReferenceGeneratorNode(Node):
         start = self.estimator.base_pose(self.base_view)
         p_ref = self.base_view.pose_at((0.0, 0.0)).position
         ik, scales = plan_shape(start, goal, self.geometry, self.margins[first:], self.estimator.plane, p_ref,
-                                float(np.mean(self.base_scale)), obstacles=self.obstacles,
+                                float(np.mean(self.base_scale)), obstacles=tuple(self.obstacles) + self.drawn_obstacles,
                                 clearance_px=self.clearance)
         return ik, scales
 

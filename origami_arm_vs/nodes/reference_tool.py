@@ -30,7 +30,7 @@ Parameters
   address, port, allowed_hosts, image_topic, annotated_topic, jpeg_quality, image_width_px,
   image_height_px, service_timeout_s, plot_window_s, n_modules, ik_margin, clearance_px,
   tendon_offset_mm, tendon_length_min_mm, tendon_length_max_mm (keep the IK ones equal to
-  reference_generator's), base/ee mount parameters.
+  reference_generator's), base/ee mount parameters, obstacle_circles_px (shared).
 Frames
   image pixels of the camera frame (u right, v down); goal headings psi = atan2(dv, du), rad.
 """
@@ -61,7 +61,8 @@ from ..image import ImageFields, from_array, to_array, to_bgr
 from ..preview import GoalPreview, rectangle
 from ..tendon import TendonGeometry
 from ..webtool import App, FrameSlot, ToolServer, allowed_host_set
-from .common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, decode_or_warn, encode, now_s,
+from .common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, declare_obstacles, decode_or_warn,
+                     encode, now_s,
                      s_to_stamp, spin, stamp_to_s)
 
 IMAGE_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=1)
@@ -93,6 +94,7 @@ class ReferenceToolNode(Node):
                                   p("tendon_length_min_mm", 80.0, "shortest tendon (mm)"),
                                   p("tendon_length_max_mm", 200.0, "longest tendon (mm)"))
         base_mount, ee_mount = declare_mounts(self)
+        self.param_obstacles = tuple(declare_obstacles(self))  # obstacle_circles_px, as the generator's
         self.preview = GoalPreview(n, base_mount, ee_mount, geometry,
                                    p("ik_margin", 0.08, "IK margin (as reference_generator's)"),
                                    p("clearance_px", 0.0, "obstacle clearance (px, as reference_generator's)"))
@@ -256,7 +258,7 @@ class ReferenceToolNode(Node):
 
     def _plan(self, u: float, v: float, psi: float):
         with self.lock:
-            obstacles = [rectangle(*r) for r in self.obstacles]
+            obstacles = list(self.param_obstacles) + [rectangle(*r) for r in self.obstacles]
         return self.preview.plan(Pose(u, v, psi), obstacles)
 
     def act_preview(self, body: dict) -> dict:
