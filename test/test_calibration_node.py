@@ -1,5 +1,6 @@
 """arc_fitter keeps its tip-offset calibration across a restart and refuses to servo without one
-(real processes, private domain, LOCALHOST)."""
+(real processes, private domain, LOCALHOST). The simulator publishes marker poses directly
+(render_images false): this is about the calibration file, not the image path."""
 import os
 import pathlib
 import subprocess
@@ -55,14 +56,15 @@ def test_written_reloaded_after_restart_and_missing_refused(tmp_path):
     procs = []
     try:
         # 1. Missing file, no click: refused (no features) and said so.
-        sim = start("arm_simulator", {"auto_tip_click": False}, log, tmp_path)
+        sim = start("arm_simulator", {"auto_tip_click": False, "render_images": False}, log, tmp_path)
         fit = start("arc_fitter", {"tip_offset_file": str(calib)}, log, tmp_path)
         procs += [sim, fit]
         assert features_within(8.0) == 0
         stop_group(fit)
         # 2. With the simulated click: features flow and the file is written.
         stop_group(sim)
-        sim = start("arm_simulator", {"auto_tip_click": True, "tip_click_delay_s": 2.0}, log, tmp_path)
+        sim = start("arm_simulator", {"auto_tip_click": True, "tip_click_delay_s": 2.0, "render_images": False},
+                    log, tmp_path)
         fit = start("arc_fitter", {"tip_offset_file": str(calib)}, log, tmp_path)
         procs += [sim, fit]
         assert features_within(20.0) >= 5
@@ -70,7 +72,7 @@ def test_written_reloaded_after_restart_and_missing_refused(tmp_path):
         # 3. Restart without a click: the saved calibration is reloaded.
         stop_group(fit)
         stop_group(sim)
-        sim = start("arm_simulator", {"auto_tip_click": False}, log, tmp_path)
+        sim = start("arm_simulator", {"auto_tip_click": False, "render_images": False}, log, tmp_path)
         fit = start("arc_fitter", {"tip_offset_file": str(calib)}, log, tmp_path)
         procs += [sim, fit]
         assert features_within(15.0) >= 5

@@ -171,6 +171,18 @@ def declare(node, name: str, default, description: str):
     return node.get_parameter(name).value
 
 
+SHUTDOWN_GRACE_S = 1.0   #: how long a RuntimeError may precede the signal's context shutdown (s)
+
+
+def _context_goes_down(within_s: float) -> bool:
+    end = time.monotonic() + within_s
+    while rclpy.ok():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.01)
+    return True
+
+
 def spin(node_factory, args=None) -> int:
     """Run one node until Ctrl-C or shutdown; clean teardown on every path (Jazzy idiom)."""
     rclpy.init(args=args if args is not None else sys.argv)
@@ -182,12 +194,13 @@ def spin(node_factory, args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
     except RuntimeError:
-        # Ctrl-C can shut the context down while the executor is inside take_message, which
-        # then raises (rclpy under load, seen in joint_state_publisher too). That is a clean
-        # shutdown; a RuntimeError while the context is still up is a real error.
-        if rclpy.ok():
-            raise
-        return 0
+        # Ctrl-C can interrupt take_message while it converts a large message (a camera image),
+        # which then raises RuntimeError instead of KeyboardInterrupt (rclpy under load, seen in
+        # joint_state_publisher too); rclpy's signal thread shuts the context down a moment
+        # later. That is a clean shutdown; a RuntimeError while the context stays up is a real one.
+        if _context_goes_down(SHUTDOWN_GRACE_S):
+            return 0
+        raise
     finally:
         if node is not None:
             node.destroy_node()
