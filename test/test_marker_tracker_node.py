@@ -111,3 +111,25 @@ def test_external_profile_tracks_another_image_source(tmp_path, monkeypatch):
     # Without a tip-offset file the fitter says what to do instead of servoing.
     assert "tip" in text and "click" in text, text[-3000:]
     assert "Traceback" not in text, text[-3000:]
+
+
+def test_a_lost_marker_is_explicit_never_a_stale_pose():
+    """The tracker's message fields: a marker missing from this image (or degenerate) has flag 0
+    and zeros, stamped with this image's stamp — the other marker is still reported."""
+    from origami_arm_vs import aruco
+    from origami_arm_vs.nodes.marker_tracker import marker_values
+    from origami_arm_vs.render import RenderConfig, render_frame
+    from origami_arm_vs.simulator import ArmSimulator, SimConfig
+
+    sim = ArmSimulator(SimConfig())
+    found = aruco.make_detector().detect(render_frame(sim, RenderConfig()))
+    assert set(found) == {0, 1}
+    both = marker_values(found, 0, 1, 30.0, 12.5)
+    assert both["base_detected"] == 1 and both["ee_detected"] == 1 and both["ee_px_per_mm"] > 0
+    only_base = marker_values({0: found[0]}, 0, 1, 30.0, 13.0)
+    assert only_base["stamp"] == 13.0 and only_base["base_detected"] == 1 and only_base["ee_detected"] == 0
+    assert only_base["ee_corners"] == (0.0,) * 8 and only_base["ee_u"] == only_base["ee_psi"] == 0.0
+    assert only_base["base_u"] == both["base_u"]
+    collapsed = {0: found[0], 1: np.repeat(found[1][:1], 4, axis=0)}
+    assert marker_values(collapsed, 0, 1, 30.0, 14.0)["ee_detected"] == 0
+    assert marker_values({}, 0, 1, 30.0, 15.0)["base_detected"] == 0
