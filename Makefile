@@ -10,7 +10,7 @@ GOAL ?= 726,450,112
 # DDS must stay on loopback and off other people's domains (DESIGN §6).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: demo scenario test venv clean
+.PHONY: demo scenario test venv clean bench
 
 venv: $(STAMP)
 
@@ -37,6 +37,11 @@ scenario: $(STAMP)
 # pytest exits 5 when it collects nothing; make treats any non-zero exit as failure.
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+# Benchmarks (issue 7): ours vs baselines on random goals, obstacles, pipeline timings → doc/bench/
+# (report.md, PNG figures, results.json) and the README's headline table. Prints numbers; ~10 min on 2 cores.
+bench: $(STAMP)
+	$(BIN)/python -m origami_arm_vs.bench --out doc/bench --update-readme README.md
 
 clean:
 	rm -rf $(VENV) build install log runs

@@ -134,14 +134,21 @@ def main(argv=None) -> int:
     ap.add_argument("--domain-id", type=int, default=77)
     ap.add_argument("--source", choices=("images", "markers"), default="images",
                     help="rendered images through marker_tracker (default) or direct marker poses")
+    ap.add_argument("--json", metavar="FILE", help="also write the results (a list, one per rate) to FILE")
     args = ap.parse_args(argv)
+    results = []
     for k, rate in enumerate(float(r) for r in args.rates.split(",")):
         r = run(rate, args.seconds, args.domain_id + k, args.source)
+        results.append(r)
         print(f"{r['source']}, {r['rate_hz']:g} Hz: {r['commands']} commands; measurement stamp -> command "
               f"median {r['latency_median_ms']:.1f} ms, p99 {r['latency_p99_ms']:.1f} ms "
               f"(of which simulated camera delivery {r['camera_latency_ms']:.0f} ms: graph median "
               f"{r['graph_median_ms']:.1f} ms, p99 {r['graph_p99_ms']:.1f} ms); CPU % of one core: {r['cpu_percent']}",
               flush=True)
+    if args.json:
+        import json
+
+        pathlib.Path(args.json).write_text(json.dumps(results, indent=2))
     return 0
 
 

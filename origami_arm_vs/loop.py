@@ -75,6 +75,8 @@ class RunRecord:
     deviation_px: np.ndarray = None      #: (n,) max distance of the grown body to the desired shape
     noise: np.ndarray = None             #: (n, 2) servo's feature-noise estimate [σ_s / L, σ_kappa L]
     tendon_mm: np.ndarray = None         #: (n, M, 2) true tendon lengths
+    clearance_px: np.ndarray = None      #: (n,) least signed distance of the whole true backbone to the obstacles (px; NaN without obstacles)
+    clearance_grown_px: np.ndarray = None  #: (n,) the same for modules 1..active only (the still-shrunk ones left out)
     switch_times: list = field(default_factory=list)  #: activation time of each module (s)
     done_time: float | None = None       #: when the last module's switch rule fired (s)
     snapshots: list = field(default_factory=list)     #: [(t, body_px (k, 2), module index per point)]
@@ -245,9 +247,10 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
         gt = sim.ground_truth()
         grown = [sim.project(gt.arcs_mm[m].points(64)) for m in range(i + 1)]
         dev = float(np.max(distance_to_chain(np.vstack(grown), record.desired)))
+        clear = (_clearance(sim, gt.arcs_mm, obstacles), _clearance(sim, gt.arcs_mm[:i + 1], obstacles))
         rows.append((t, i, meas.f if meas is not None else (np.nan, np.nan), state.f_ref, state.fdot_ref,
                      out.error, cmd, out.jacobian, out.updated, out.saturated, out.status,
-                     state.phase == Phase.GROWING, gt.features_px, dev, gt.tendon_lengths_mm, ctl.servo.noise()))
+                     state.phase == Phase.GROWING, gt.features_px, dev, gt.tendon_lengths_mm, ctl.servo.noise(), clear))
         if t >= next_snapshot - 1e-9:
             record.snapshots.append((t, [g.tolist() for g in _all_modules_px(sim, gt)]))
             next_snapshot += snapshot_every_s
@@ -259,6 +262,14 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
     if record.done_time is None and record.failure is None:
         record.failure = f"did not converge within {cfg.max_time_s} s (module {seq.active + 1} active)"
     return _finish(record, rows, wall0)
+
+
+def _clearance(sim: ArmSimulator, arcs_mm, obstacles) -> float:
+    """Ground truth: least signed distance (px) of the true backbone of ``arcs_mm`` to any obstacle."""
+    if not obstacles:
+        return float("nan")
+    body = np.vstack([sim.project(a.points(64)) for a in arcs_mm])
+    return min(float(np.min(ob.distance(body))) for ob in obstacles)
 
 
 def _all_modules_px(sim: ArmSimulator, gt) -> list[np.ndarray]:
@@ -284,5 +295,7 @@ def _finish(record: RunRecord, rows: list, wall0: float) -> RunRecord:
         record.deviation_px = np.array(cols[13])
         record.tendon_mm = np.array(cols[14])
         record.noise = np.array(cols[15])
+        record.clearance_px = np.array([c[0] for c in cols[16]], dtype=float)
+        record.clearance_grown_px = np.array([c[1] for c in cols[16]], dtype=float)
     record.wall_time_s = time.perf_counter() - wall0
     return record

@@ -26,6 +26,9 @@ features the servo saw are reported beside them where they exist.
   ``i`` — from the first cycle at which the active module's true curvature matches its reference
   (``|kappa - kappa*| s* <= band_theta_rad``; a shrunk module cannot bend, so before that the body is
   *necessarily* off the curve) until the module switch. Max and mean over those cycles.
+  ``deviation_phase_max_pct`` is the same maximum over the whole phase, from the activation on:
+  a controller that leaves the curvature for later (direct shape servoing) is judged on its path
+  too, not only once it has bent.
 * **Converged**: every module's switch rule fired within the time limit, and every module's
   steady-state error is inside the band.
 """
@@ -146,6 +149,8 @@ def compute_metrics(record: RunRecord, cfg: MetricConfig | None = None) -> dict:
         m["deviation_mean_px"] = _finite_or_none(np.mean(dev))
         m["deviation_max_pct"] = _finite_or_none(100.0 * np.max(dev) / total_len)
         m["deviation_mean_pct"] = _finite_or_none(100.0 * np.mean(dev) / total_len)
+        dev_phase = record.deviation_px[phase] if np.any(phase) else np.array([np.nan])
+        m["deviation_phase_max_pct"] = _finite_or_none(100.0 * np.max(dev_phase) / total_len)
         m["curvature_matched_at_s"] = _finite_or_none(t[np.argmax(matched)] - start) if np.any(matched) else None
         out["modules"].append(m)
 
@@ -162,7 +167,7 @@ def compute_metrics(record: RunRecord, cfg: MetricConfig | None = None) -> dict:
 #: Per-module metrics summarised over runs, and whether "worst" means largest magnitude.
 SUMMARY_KEYS = ("steady_state_error_s_pct", "steady_state_error_theta_rad", "overshoot_s_pct",
                 "overshoot_kappa_pct", "settling_time_s", "deviation_max_pct", "deviation_mean_pct",
-                "deviation_max_px")
+                "deviation_max_px", "deviation_phase_max_pct")
 
 
 def summarize(results: list[dict]) -> dict:
@@ -182,3 +187,37 @@ def summarize(results: list[dict]) -> dict:
             "undefined": int(sum(v is None for v in vals)),
         }
     return out
+
+
+#: Half the width the body is drawn with (``render.RenderConfig.body_width_px`` = 10 px): a backbone
+#: point closer than this to an obstacle means the body touches it.
+BODY_RADIUS_PX = 5.0
+
+
+def collision_metrics(record: RunRecord, body_radius_px: float = BODY_RADIUS_PX) -> dict:
+    """Whole-body collisions of one run, from the ground truth (``record.clearance_px``: the least
+    signed distance of every module's true backbone to any obstacle, per control cycle).
+
+    A cycle is *in contact* when that distance is below ``body_radius_px``. Reported: whether the
+    run touched an obstacle at all, the number of contact episodes (runs of consecutive contact
+    cycles), the time in contact (s) and the least clearance (px, negative = the backbone inside an
+    obstacle). ``judged`` is false for a run without obstacles or without cycles. The same for the
+    grown part only (modules 1..active, ``record.clearance_grown_px``) under ``"grown"``: a module
+    still shrunk is carried along straight and is no controller's doing.
+    """
+    out = _contacts(record.t, record.clearance_px, body_radius_px)
+    out["grown"] = _contacts(record.t, record.clearance_grown_px, body_radius_px)
+    return out
+
+
+def _contacts(t, c, body_radius_px: float) -> dict:
+    if c is None or len(c) == 0 or not np.any(np.isfinite(c)):
+        return {"judged": False, "collided": None, "episodes": None, "contact_time_s": None,
+                "min_clearance_px": None}
+    c = np.where(np.isfinite(c), c, np.inf)
+    hit = c < float(body_radius_px)
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    episodes = int(hit[0]) + int(np.sum(hit[1:] & ~hit[:-1]))
+    return {"judged": True, "collided": bool(hit.any()), "episodes": episodes,
+            "contact_time_s": float(hit.sum() * dt), "min_clearance_px": float(np.min(c)),
+            "body_radius_px": float(body_radius_px)}

@@ -38,6 +38,10 @@ class ReferenceConfig:
     tol_s: float = 0.004         #: switch when mean |e_s| / s* is below this (fraction)
     tol_theta_rad: float = 0.008  #: ... and mean |e_kappa| s* below this (rad)
     window: int = 10             #: number of fresh measurements averaged for the switch rule
+    #: Baseline only (``baselines.py``: direct shape servoing, the authors' previous approach): the
+    #: reference stands at the final target from the moment a module is activated — no growth, no
+    #: feed-forward. The module sequencing and the switch rule are unchanged.
+    jump: bool = False
 
     def __post_init__(self):
         if not (math.isfinite(self.speed_px_s) and self.speed_px_s > 0):
@@ -102,6 +106,8 @@ class GrowingReference:
             raise InvalidInputError("the reference has not been started")
         s_star, k_star = self.targets[i]
         if i < self.active or self.done:
+            return np.array([s_star, k_star]), np.zeros(2), False
+        if self.config.jump:
             return np.array([s_star, k_star]), np.zeros(2), False
         span = s_star - self._s0
         travelled = self.config.speed_px_s * max(0.0, t - self._t0)
