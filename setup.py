@@ -30,6 +30,7 @@ setup(
             f"origami_arm_vs_scenario = {PACKAGE}.scenario_cli:main",
             f"origami_arm_vs_launch = {PACKAGE}.launch:main",
             f"origami_arm_vs_emulator = {PACKAGE}.emulator:main",
+            f"origami_arm_vs_record_plot = {PACKAGE}.record_plot:main",
         ] + [f"{node} = {PACKAGE}.nodes.{node}:main" for node in NODES],
     },
 )

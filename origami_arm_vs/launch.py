@@ -63,6 +63,7 @@ LOCALHOST_PROFILES = ("sim", "hil")
 GOAL_CHILD = "send_goal"
 WATCH_CHILD = "converge_watch"
 EMULATOR_CHILD = "tendon_emulator"
+RECORD_CHILD = "recorder"
 
 DEFAULT_CONVERGE_TIMEOUT_S = 300.0
 HOLD_S = 2.0                 #: how long PHASE_HOLDING must last to count as converged
@@ -321,6 +322,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="restart these nodes when they die (bounded: 5 times each) instead of stopping the launch")
     ap.add_argument("--log-dir", metavar="DIR", help="also write each node's output to DIR/<name>.log")
     ap.add_argument("--domain-id", metavar="N", type=int, help="ROS_DOMAIN_ID for the nodes")
+    ap.add_argument("--record", metavar="DIR",
+                    help="record every topic but raw images into a rosbag2 (MCAP storage) at DIR (must not "
+                         "exist); plot it with `python -m origami_arm_vs.record_plot DIR`")
+    ap.add_argument("--record-images", metavar="N", type=int, default=0,
+                    help="with --record: also record every N-th raw image (default 0: none)")
     helpers = ap.add_argument_group("helpers (run as children of a launch; usable on their own)")
     helpers.add_argument("--send-goal", metavar="U,V,YAW_DEG", type=_goal_arg,
                          help="publish a goal on goal_pose once the reference generator "
@@ -367,6 +373,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             raise LaunchError(f"rclpy is not importable by {sys.executable}; install the ROS "
                               "wheels (DESIGN §6) or run with the Python that has them")
         params = resolve_params(args.params)
+        if args.record_images < 0:
+            raise LaunchError(f"--record-images must be >= 0, got {args.record_images}")
+        if args.record and Path(args.record).exists():
+            raise LaunchError(f"--record: {args.record} exists already; give a new directory")
         env, notes = build_env(args.profile, os.environ, args.domain_id)
     except LaunchError as exc:
         return _error(str(exc))
@@ -379,6 +389,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         run_dir = args.run_dir or str(Path("runs") / time.strftime("launch_%Y%m%d-%H%M%S"))
     specs = build_specs(nodes, params, goal=args.goal, watch=args.until_converged, run_dir=run_dir,
                         respawn=respawn)
+    if args.record:
+        specs.insert(0, record_spec(args.record, args.record_images))
     hil_dir = None
     if args.profile == "hil" and "tendon_driver" in nodes:
         import tempfile
@@ -392,6 +404,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         sup.note(line)
     if args.goal is not None:
         sup.note("goal (u, v, yaw_deg) = ({:g}, {:g}, {:g})".format(*args.goal))
+    if args.record:
+        sup.note(f"recording into {Path(args.record).resolve()} (rosbag2, MCAP)")
     if timeout is not None:
         sup.note(f"timeout: {timeout:g} s")
     if args.log_dir:
@@ -409,6 +423,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             import shutil
 
             shutil.rmtree(hil_dir, ignore_errors=True)
+
+
+def record_spec(directory: str, image_every: int = 0, python: str = sys.executable) -> NodeSpec:
+    """The recorder child (:mod:`origami_arm_vs.nodes.recorder`): started first, so it is
+    subscribed by the time the nodes publish; on the stop signal it drains and closes the bag."""
+    return NodeSpec(name=RECORD_CHILD, argv=(python, "-m", f"{NODE_PACKAGE}.recorder",
+                                             f"--out={Path(directory).resolve()}", f"--image-every={int(image_every)}"))
 
 
 def hil_setup(specs: Sequence[NodeSpec], directory: Path, python: str = sys.executable) -> list[NodeSpec]:
