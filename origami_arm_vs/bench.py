@@ -75,11 +75,11 @@ SUMMARY_OF_INTEREST = ("steady_state_error_s_pct", "steady_state_error_theta_rad
 
 @dataclass(frozen=True)
 class BenchConfig:
-    goals: int = 60
+    goals: int = 50
     seed: int = 2024
     speeds: tuple[float, ...] = (1.0, 1.5, 2.0)
     workers: int = 2
-    obstacle_goals: int = 60          #: how many of the goals also get the obstacle runs
+    obstacle_goals: int = 30          #: how many of the goals (the first ones) also get the obstacle runs
     timing_goals: int = 10            #: closed-loop runs timed stage by stage in the main process
     vision_frames: int = 150
     graph_seconds: float = 20.0       #: per control rate; 0 skips the node-graph measurement
@@ -680,8 +680,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="doc/bench", help="report folder (default doc/bench)")
     ap.add_argument("--goals", type=int, default=d.goals, help=f"random reachable goals (default {d.goals})")
     ap.add_argument("--seed", type=int, default=d.seed)
-    ap.add_argument("--obstacle-goals", type=int, default=None,
-                    help="goals that also get the obstacle runs (default: all)")
+    ap.add_argument("--obstacle-goals", type=int, default=d.obstacle_goals,
+                    help=f"how many of the goals also get the obstacle runs (default {d.obstacle_goals})")
     ap.add_argument("--workers", type=int, default=d.workers, help=f"processes for the closed-loop runs (default {d.workers})")
     ap.add_argument("--timing-goals", type=int, default=d.timing_goals)
     ap.add_argument("--vision-frames", type=int, default=d.vision_frames)
@@ -694,7 +694,7 @@ def main(argv=None) -> int:
         print("bench: --goals and --workers must be >= 1", file=sys.stderr)
         return 2
     cfg = BenchConfig(goals=args.goals, seed=args.seed, workers=args.workers,
-                      obstacle_goals=args.goals if args.obstacle_goals is None else args.obstacle_goals,
+                      obstacle_goals=args.obstacle_goals,
                       timing_goals=args.timing_goals, vision_frames=args.vision_frames,
                       graph_seconds=args.graph_seconds, domain_id=args.domain_id)
     out = pathlib.Path(args.out)
