@@ -39,7 +39,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest
 
 # Benchmarks (issue 7): ours vs baselines on random goals, obstacles, pipeline timings → doc/bench/
-# (report.md, PNG figures, results.json) and the README's headline table. Prints numbers; ~10 min on 2 cores.
+# (report.md, PNG figures, results.json) and the README's headline table. Prints numbers; ~5-6 min on 2 cores.
 bench: $(STAMP)
 	$(BIN)/python -m origami_arm_vs.bench --out doc/bench --update-readme README.md
 

@@ -453,7 +453,7 @@ def headline_table(control: dict, speeds, n_goals: int) -> str:
     """The README's table: per growth speed and variant, the worst case over all goals and modules."""
     lines = ["| growth speed | controller | converged | worst \\|e_s\\| (%) | worst \\|e_κ\\|·s* (rad) | "
              "worst overshoot s (%) | overshoot κ median / worst (%) | κ overshoots > 7 % | "
-             "worst deviation while growing (% of length) |",
+             "worst deviation while growing, after κ matched / whole phase (% of length) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for f in speeds:
         for v in VARIANTS:
@@ -464,13 +464,24 @@ def headline_table(control: dict, speeds, n_goals: int) -> str:
                 f"| ×{f:g} | {LABELS[v]}{same} | {s['converged']}/{n_goals} | "
                 f"{_f(s['steady_state_error_s_pct']['worst'])} | {_f(s['steady_state_error_theta_rad']['worst'], '.3f')} | "
                 f"{_f(s['overshoot_s_pct']['worst'], '.1f')} | {_f(ok['median'], '.1f')} / {_f(ok['worst'], '.1f')} | "
-                f"{ok['above_7pct']}/{ok['judged']} | {_f(s['deviation_phase_max_pct']['worst'], '.1f')} |")
+                f"{ok['above_7pct']}/{ok['judged']} | {_f(s['deviation_max_pct']['worst'], '.1f')} / "
+                f"{_f(s['deviation_phase_max_pct']['worst'], '.1f')} |")
     lines.append("| paper (published, not computed here) | grow-to-shape, adaptive | 8/8 | — | — | "
                  "< 7 at ×1, within 10 at ×1.5 and ×2 | < 7 at ×1, within 10 faster | — | — |")
     return "\n".join(lines)
 
 
-def _control_detail(control: dict, speeds, n_goals: int) -> str:
+def _failure_kinds(goal_results: list[dict], key: str) -> str:
+    """'reason ×count' of the failed runs of one variant@speed (the text before the first colon)."""
+    kinds: dict[str, int] = {}
+    for r in goal_results:
+        f = r["runs"][key].get("failure")
+        if f:
+            kinds[f.split(":")[0]] = kinds.get(f.split(":")[0], 0) + 1
+    return "; ".join(f"{k} ×{n}" for k, n in sorted(kinds.items())) or "—"
+
+
+def _control_detail(control: dict, speeds, n_goals: int, goal_results: list[dict]) -> str:
     lines = ["| speed | controller | converged | e_s % median / worst | e_θ rad median / worst | "
              "overshoot s % median / worst (>7 %) | overshoot κ % median / worst (>7 %, >10 %, judged) | "
              "settling s median / worst | deviation after κ match % median / worst | deviation whole phase % median / worst | failures |",
@@ -488,7 +499,7 @@ def _control_detail(control: dict, speeds, n_goals: int) -> str:
                 f"{mw('overshoot_kappa_pct', '.1f')} ({os_k['above_7pct']}, {os_k['above_10pct']}, {os_k['judged']}) | "
                 f"{mw('settling_time_s', '.1f')} ({s['settling_time_s']['undefined']} never) | "
                 f"{mw('deviation_max_pct')} | {mw('deviation_phase_max_pct')} | "
-                f"{'; '.join(s['failures']) or '—'} |")
+                f"{_failure_kinds(goal_results, (f'{v}@{speeds[0]:g}' if v in SPEED_INDEPENDENT else f'{v}@{f:g}'))} |")
     return "\n".join(lines)
 
 
@@ -560,7 +571,11 @@ above 5× its noise, see the metric definition; the count is of judged features)
 
 ## Control quality in detail
 
-{_control_detail(ctl, speeds, n)}
+{_control_detail(ctl, speeds, n, doc['goals'])}
+
+A goal the IK cannot plan (the random goals are reachable by the *true* arm; the IK plans with the
+nominal geometry and an 8 % margin from the estimated px limits) fails for every controller alike;
+those are the failures listed.
 
 ![steady-state errors](fig8_steady_state.png)
 
@@ -689,7 +704,19 @@ def main(argv=None) -> int:
                     help="node-graph measurement per rate (s); 0 skips it (no ROS needed)")
     ap.add_argument("--domain-id", type=int, default=d.domain_id, help="ROS_DOMAIN_ID of the node-graph run")
     ap.add_argument("--update-readme", metavar="FILE", help="replace the headline table in FILE")
+    ap.add_argument("--render-only", action="store_true",
+                    help="rewrite report.md (and the README table) from OUT/results.json of an earlier run; "
+                         "no run, the numbers are that run's")
     args = ap.parse_args(argv)
+    if args.render_only:
+        out = pathlib.Path(args.out)
+        doc = json.loads((out / "results.json").read_text())
+        doc["headline"] = write_report(doc, out, [])
+        (out / "results.json").write_text(json.dumps(doc, indent=1, allow_nan=False))
+        print(doc["headline"])
+        if args.update_readme and not update_readme(pathlib.Path(args.update_readme), doc["headline"]):
+            return 1
+        return 0
     if args.goals < 1 or args.workers < 1:
         print("bench: --goals and --workers must be >= 1", file=sys.stderr)
         return 2
