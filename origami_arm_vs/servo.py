@@ -61,6 +61,7 @@ class ServoConfig:
     noise_s_px: float = 1.0              #: floor of the feature noise of s (px)
     noise_theta_rad: float = 0.01        #: floor of the feature noise of kappa*L (rad)
     noise_factor: float = 3.0            #: a change below this many noise σ is "inside the noise"
+    noise_warmup_frames: int = 20        #: no Broyden update before the noise estimate has this many samples
     observer_gain: float = 0.35          #: weight of a new frame in the feature estimate (1 = raw)
     max_measurement_age_s: float = 0.5   #: older newest frame → stop
     max_update_interval_s: float = 2.0   #: longest baseline between two frames paired for an update (s)
@@ -73,7 +74,7 @@ class ServoConfig:
     def __post_init__(self):
         for name in ("gain", "integral_gain", "integral_limit", "mu", "damping", "v_max_mm_s",
                      "min_update_speed_mm_s", "noise_s_px", "noise_theta_rad", "noise_factor",
-                     "max_measurement_age_s", "max_update_interval_s", "limit_margin_mm"):
+                     "max_measurement_age_s", "max_update_interval_s", "limit_margin_mm", "noise_warmup_frames"):
             x = getattr(self, name)
             if not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0):
                 raise ConfigurationError(f"servo parameter {name} must be a finite number >= 0, got {x!r}")
@@ -172,6 +173,7 @@ class AdaptiveServo:
         self._x_stamp = -math.inf
         self._raw: deque = deque(maxlen=3)           # last raw frames, for the noise estimate
         self._noise_var = np.zeros(2)                # running noise variance (scaled units²)
+        self._noise_samples = 0
         self.reset_count = 0
 
     # -- scaling ------------------------------------------------------------------------------
@@ -214,6 +216,7 @@ class AdaptiveServo:
         self._x_stamp = -math.inf
         self._raw.clear()
         self._noise_var = np.zeros(2)
+        self._noise_samples = 0
         self._active = True
         self.reset_count += 1
 
@@ -241,6 +244,7 @@ class AdaptiveServo:
         if len(self._raw) == 3:
             d2 = self._raw[2] - 2.0 * self._raw[1] + self._raw[0]
             sample = d2 * d2 / 6.0
+            self._noise_samples += 1
             if not np.any(self._noise_var):
                 self._noise_var = sample
             else:
@@ -268,14 +272,24 @@ class AdaptiveServo:
         if prev is None or not (0.0 < m.stamp - prev.stamp <= cfg.max_update_interval_s):
             self._last_pair = m  # first frame, or too long a gap: start a new baseline here
             return False
+        if self._noise_samples < cfg.noise_warmup_frames:
+            # The gate below compares a change with the noise: until the noise is known, a single
+            # noisy frame passes it (one 0.09 rad kappa outlier 0.3 s into a module flattened a
+            # Jacobian column to its bound and bent the module 30 % past its target).
+            self._last_pair = m
+            return False
         dt = m.stamp - prev.stamp
         v_mean = self._history.integral(prev.stamp, m.stamp) / dt
         df = self._to_scaled(m.f) - self._to_scaled(prev.f)
         noise = cfg.noise_factor * math.sqrt(2.0) * self.noise()  # two frames' noise in a difference
         predicted = self._J @ v_mean * dt
-        # Both the measured and the expected change still inside the noise: keep the older frame
-        # as the baseline so that a slow motion is learnt over a longer interval, not skipped.
-        if np.all(np.abs(df) < noise) and np.all(np.abs(predicted) < noise):
+        # Learn only from an interval whose commanded motion is expected to move a feature by
+        # more than the noise: until then keep the older frame as the baseline, so a slow motion is
+        # learnt over a longer interval. The gate is the expected change, not the measured one: a
+        # noisy frame alone must not trigger an update (on the acceptance set a measured-change
+        # gate let kappa outliers through and bent 8 of 38 modules > 7 % past their targets; 2
+        # with this gate, both within 0.014 rad, i.e. at the noise level).
+        if np.all(np.abs(predicted) < noise):
             return False
         self._last_pair = m
         if float(np.linalg.norm(v_mean)) < cfg.min_update_speed_mm_s:

@@ -55,9 +55,9 @@ def test_arc_length_overshoot_below_paper_baseline(acceptance):
             assert mm["overshoot_s_pct"] is not None and mm["overshoot_s_pct"] < 7.0, (k, mm)
 
 
-@pytest.mark.xfail(strict=True, reason="known shortfall, reported on the core issue: the curvature of a "
-                   "module with a small bending step (theta* < ~0.3 rad) overshoots by 0.02-0.1 rad, "
-                   "which is > 7 % of such a step")
+@pytest.mark.xfail(strict=True, reason="known shortfall, reported on the core issue: 2 of 38 modules with "
+                   "a small bending step (theta* 0.11-0.13 rad) overshoot by ~0.014 rad, the noise "
+                   "level, which is 10-12 % of such a step")
 def test_curvature_overshoot_below_paper_baseline(acceptance):
     runs, _ = acceptance
     worst = max(mm["overshoot_kappa_pct"] for _, m in runs for mm in m["modules"]

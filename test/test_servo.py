@@ -152,3 +152,31 @@ def test_bad_config_and_activation():
     with pytest.raises(InvalidInputError):
         servo.activate(J_TRUE, -1.0, 0.0)
     assert servo.step(0.0, None, (1, 0), (0, 0), (100, 100)).status == "inactive"
+
+
+def test_a_noisy_frame_alone_never_updates_the_jacobian():
+    """A slow motion (expected change per frame well inside the noise) and one wild frame: the
+    outlier must not trigger an update — the gate is the change the command is expected to make,
+    not the measured one — and the Jacobian stays near the truth."""
+    servo = AdaptiveServo(ServoConfig(require_tendon_state=False, noise_warmup_frames=0, gain=0.2))
+    servo.activate(J_TRUE, L, 0.0)
+    f = np.array([100.0, 0.002])
+    goal = f + np.array([10.0, 0.0])                                  # ~1 mm/s of command
+    t, flags = 0.0, []
+    for k in range(40):
+        jump = np.array([8.0, 0.003]) if k == 25 else np.zeros(2)    # one wild frame
+        out = servo.step(t, Measurement(t, tuple(f + jump)), goal, np.zeros(2), None, 1 / 30)
+        assert np.linalg.norm(out.v) > ServoConfig().min_update_speed_mm_s
+        flags.append(out.updated)
+        f = f + J_TRUE @ out.v / 30
+        t += 1 / 30
+    assert not flags[25]
+    assert np.allclose(servo.jacobian, J_TRUE, rtol=0.2, atol=0)
+
+
+def test_no_update_before_the_noise_estimate_has_warmed_up():
+    cfg = ServoConfig(require_tendon_state=False, noise_warmup_frames=20)
+    servo, _, trace = run_linear(1.5 * J_TRUE, [80.0, 0.0], [120.0, 0.004], steps=60, cfg=cfg, noise=0.5)
+    first = next(t for t, _, out in trace if out.updated)
+    assert first >= 20 / 30, first        # frames every 33 ms: 20 noise samples need > 0.66 s
+    assert any(out.updated for _, _, out in trace)
