@@ -558,9 +558,9 @@ of {cfg['base_speed_px_s']:g} px/s. Metrics as defined in `origami_arm_vs/metric
 the ground-truth features. Controllers (`origami_arm_vs/baselines.py`), all with the same plant, IK,
 module sequencing and switch rule:
 
-- **(a)** {LABELS['frozen_jacobian']}: the servo with `eta = 0`, J stays its 50 %-off initial guess;
-- **(b)** {LABELS['direct']}: the reference stands at the final features from each module's activation;
-- **(c)** {LABELS['ours']}.
+- **{LABELS['frozen_jacobian']}**: the servo with `eta = 0`, J stays its 50 %-off initial guess;
+- **{LABELS['direct']}**: the reference stands at the final features from each module's activation;
+- **{LABELS['ours']}**.
 
 ## Headline
 
