@@ -94,6 +94,8 @@ def test_external_profile_tracks_another_image_source(tmp_path, monkeypatch):
         obs.spin_for(30.0, lambda: obs.node.count_subscribers("camera/image_raw") >= 1, alive=launcher, log=log_path)
         cap = start("camera_capture", {"video_device": str(video), "framerate": 10.0, "loop_file": True}, tmp_path, log)
         obs.spin_for(30.0, lambda: len(markers) >= 15, alive=launcher, log=log_path)
+        # The observer's own view of the graph may trail the tracker's by a moment.
+        obs.spin_for(10.0, lambda: obs.node.count_publishers("camera/image_raw") >= 1, alive=launcher, log=log_path)
         debug_publishers = obs.node.count_publishers("markers/debug_image")
         image_publishers = obs.node.count_publishers("camera/image_raw")
     finally:
