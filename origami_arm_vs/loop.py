@@ -62,6 +62,8 @@ class RunRecord:
     t: np.ndarray = None                 #: (n,) s
     active: np.ndarray = None            #: (n,) active module index
     f_meas: np.ndarray = None            #: (n, 2) measured features of the active module (NaN: none)
+    meas_stamp: np.ndarray = None        #: (n,) capture stamp of that measurement (s; NaN: none), to
+                                         #: compare it with the ground truth of its own moment
     f_ref: np.ndarray = None             #: (n, 2)
     fdot_ref: np.ndarray = None          #: (n, 2)
     error: np.ndarray = None             #: (n, 2) servo error, predicted to now (px, 1/px)
@@ -250,7 +252,7 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
         clear = (_clearance(sim, gt.arcs_mm, obstacles), _clearance(sim, gt.arcs_mm[:i + 1], obstacles))
         rows.append((t, i, meas.f if meas is not None else (np.nan, np.nan), state.f_ref, state.fdot_ref,
                      out.error, cmd, out.jacobian, out.updated, out.saturated, out.status,
-                     state.phase == Phase.GROWING, gt.features_px, dev, gt.tendon_lengths_mm, ctl.servo.noise(), clear))
+                     state.phase == Phase.GROWING, gt.features_px, dev, gt.tendon_lengths_mm, ctl.servo.noise(), clear, meas.stamp if meas is not None else np.nan))
         if t >= next_snapshot - 1e-9:
             record.snapshots.append((t, [g.tolist() for g in _all_modules_px(sim, gt)]))
             next_snapshot += snapshot_every_s
@@ -297,5 +299,6 @@ def _finish(record: RunRecord, rows: list, wall0: float) -> RunRecord:
         record.noise = np.array(cols[15])
         record.clearance_px = np.array([c[0] for c in cols[16]], dtype=float)
         record.clearance_grown_px = np.array([c[1] for c in cols[16]], dtype=float)
+        record.meas_stamp = np.array(cols[17], dtype=float)
     record.wall_time_s = time.perf_counter() - wall0
     return record

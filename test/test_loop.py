@@ -99,3 +99,12 @@ def test_unreachable_goal_is_reported_not_raised():
     rec = run_closed_loop(sim, Pose(640.0, 715.0, 1.57), LoopConfig())
     assert rec.failure and "too_far" in rec.failure
     assert compute_metrics(rec)["converged"] is False
+
+
+def test_measurement_stamps_trail_the_control_time_by_the_camera_latency(acceptance):
+    rec, _ = acceptance[0][0]
+    ok = np.isfinite(rec.meas_stamp)
+    lag = rec.t[ok] - rec.meas_stamp[ok]
+    assert ok.mean() > 0.5 and np.all(lag >= 0.0)
+    # 100 ms delivery latency plus up to a frame (33 ms) and a control period of frame averaging.
+    assert 0.09 < np.median(lag) < 0.25, np.median(lag)
