@@ -57,6 +57,7 @@ def run(rate_hz: float, seconds: float, domain: int, source: str = "images") -> 
     from geometry_msgs.msg import PoseStamped
     from std_msgs.msg import Float64MultiArray
 
+    from .launch import yaw_quaternion
     from .nodes.common import RELIABLE_QOS, decode
 
     params = yaml.safe_load((ROOT / "config" / "params.yaml").read_text())
@@ -95,7 +96,8 @@ def run(rate_hz: float, seconds: float, domain: int, source: str = "images") -> 
             ex.spin_once(timeout_sec=0.05)
         goal = PoseStamped()
         goal.pose.position.x, goal.pose.position.y = 726.0, 450.0
-        goal.pose.orientation.z, goal.pose.orientation.w = math.sin(math.radians(56)), math.cos(math.radians(56))
+        q = goal.pose.orientation
+        q.x, q.y, q.z, q.w = yaw_quaternion(112.0)
         pub.publish(goal)
         status = []
         node.create_subscription(Float64MultiArray, "goal_status", lambda m: status.append(decode("GoalStatus", m)), RELIABLE_QOS)

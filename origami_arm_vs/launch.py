@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 from typing import Mapping, Optional, Sequence
 
+from .gesture import yaw_quaternion as gesture_yaw_quaternion
 from .supervisor import NodeSpec, Supervisor
 
 PACKAGE = "origami_arm_vs"
@@ -97,9 +98,9 @@ def parse_goal(text: str) -> tuple[float, float, float]:
 
 
 def yaw_quaternion(yaw_deg: float) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of the rotation about z by ``yaw_deg`` degrees."""
-    half = math.radians(yaw_deg) / 2.0
-    return (0.0, 0.0, math.sin(half), math.cos(half))
+    """(x, y, z, w) of the rotation about z by ``yaw_deg`` degrees (the goal_pose convention,
+    :func:`origami_arm_vs.gesture.yaw_quaternion`, which takes radians)."""
+    return gesture_yaw_quaternion(math.radians(yaw_deg))
 
 
 def _name_list(text: Optional[str]) -> list[str]:
