@@ -17,7 +17,6 @@ poses directly (render_images false, marker_tracker skipped) with the simulated 
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import pathlib
 import signal
