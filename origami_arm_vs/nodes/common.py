@@ -125,8 +125,9 @@ def marker_poses_values(stamp: float, side_mm: float, base, ee) -> dict:
     return vals
 
 
-def image_msg(fields, stamp_s: float, frame_id: str):
-    """A sensor_msgs/Image from :class:`image.ImageFields`, stamped ``stamp_s`` (s) in ``frame_id``."""
+def image_msg(fields, stamp_s: float = 0.0, frame_id: str = "", header=None):
+    """A sensor_msgs/Image from :class:`image.ImageFields`, stamped ``stamp_s`` (s) in ``frame_id``,
+    or carrying ``header`` as it is (an image derived from another keeps its stamp exactly)."""
     import array  # noqa: PLC0415
 
     from sensor_msgs.msg import Image  # noqa: PLC0415
@@ -135,8 +136,11 @@ def image_msg(fields, stamp_s: float, frame_id: str):
                 is_bigendian=fields.is_bigendian, step=fields.step)
     # array('B') is rclpy's fast path for uint8[] (a bytes object is checked element by element).
     msg.data = array.array("B", fields.data)
-    s_to_stamp(stamp_s, msg.header.stamp)
-    msg.header.frame_id = frame_id
+    if header is not None:
+        msg.header = header
+    else:
+        s_to_stamp(stamp_s, msg.header.stamp)
+        msg.header.frame_id = frame_id
     return msg
 
 

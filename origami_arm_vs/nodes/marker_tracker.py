@@ -30,7 +30,7 @@ from ..aruco import make_detector
 from ..errors import OrigamiArmError
 from ..image import ImageFields, from_array, to_array, to_bgr
 from ..marker import pose_from_corners
-from .common import SENSOR_QOS, declare, encode, marker_poses_values, spin, stamp_to_s
+from .common import SENSOR_QOS, declare, encode, image_msg, marker_poses_values, spin, stamp_to_s
 
 
 def marker_values(found: dict, base_id: int, ee_id: int, side_mm: float, stamp: float) -> dict:
@@ -92,11 +92,7 @@ class MarkerTrackerNode(Node):
             for mid, c in found.items():
                 cv2.polylines(img, [np.round(c).astype(np.int32)], True, (0, 200, 0), 2)
                 cv2.putText(img, str(mid), tuple(int(x) for x in c[0]), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 255), 2)
-            out = from_array(img, "bgr8")
-            dbg = Image(height=out.height, width=out.width, encoding=out.encoding, is_bigendian=out.is_bigendian,
-                        step=out.step, data=out.data)
-            dbg.header = msg.header
-            self.debug_pub.publish(dbg)
+            self.debug_pub.publish(image_msg(from_array(img, "bgr8"), header=msg.header))
 
 
 def main(args=None) -> int:

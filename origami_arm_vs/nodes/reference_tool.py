@@ -37,7 +37,6 @@ Frames
 
 from __future__ import annotations
 
-import array
 import errno
 import math
 import threading
@@ -62,7 +61,7 @@ from ..preview import GoalPreview, rectangle
 from ..tendon import TendonGeometry
 from ..webtool import App, FrameSlot, ToolServer, allowed_host_set
 from .common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, declare_obstacles, decode_or_warn,
-                     encode, now_s,
+                     encode, image_msg, now_s,
                      s_to_stamp, spin, stamp_to_s)
 
 IMAGE_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=1)
@@ -232,14 +231,7 @@ class ReferenceToolNode(Node):
         out = draw(bgr, self._overlay())
         self.frames.put(out, stamp)
         if listeners:
-            f = from_array(out, "bgr8")
-            img = Image(height=f.height, width=f.width, encoding=f.encoding, is_bigendian=f.is_bigendian, step=f.step)
-            img.data = array.array("B", f.data)
-            if header is not None:
-                img.header = header
-            else:
-                s_to_stamp(stamp, img.header.stamp)
-            self.annot_pub.publish(img)
+            self.annot_pub.publish(image_msg(from_array(out, "bgr8"), stamp, header=header))
 
     def on_rqt_click(self, msg: Point) -> None:
         try:
