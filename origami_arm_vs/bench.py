@@ -49,6 +49,7 @@ from .baselines import LABELS, SPEED_INDEPENDENT, VARIANTS, variant_config
 from .ik import CircleObstacle
 from .loop import LoopConfig, run_closed_loop
 from .metrics import BODY_RADIUS_PX, collision_metrics, compute_metrics, summarize
+from .plots import pyplot
 from .scenario import load_scenario, random_reachable_goals
 from .simulator import ArmSimulator, SimConfig
 
@@ -316,18 +317,9 @@ def measure_graph(cfg: BenchConfig) -> dict:
 
 
 # --------------------------------------------------------------------------- figures
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_fig8(goal_results, speeds, out: pathlib.Path) -> pathlib.Path:
     """Box plot of the steady-state errors per module and variant at the baseline speed (Fig. 8)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     colours = {"ours": "tab:green", "frozen_jacobian": "tab:orange", "direct": "tab:blue"}
     f0 = speeds[0]
@@ -365,7 +357,7 @@ def plot_fig8(goal_results, speeds, out: pathlib.Path) -> pathlib.Path:
 
 def plot_speed(goal_results, speeds, out: pathlib.Path) -> pathlib.Path:
     """Curvature overshoot and whole-body deviation against the growth speed, per variant."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
     colours = {"ours": "tab:green", "frozen_jacobian": "tab:orange", "direct": "tab:blue"}
     keys = (("overshoot_s_pct", "arc-length overshoot (%)"), ("overshoot_kappa_pct", "curvature overshoot (%)"),
@@ -407,7 +399,7 @@ def plot_obstacle_example(goal_results, out: pathlib.Path, image_size=(1280, 720
         return None
     pick = next((r for r in cands if r["obstacles"]["runs"]["direct"]["collision"]["collided"]
                  and not r["obstacles"]["runs"]["ours"]["collision"]["collided"]), cands[0])
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(10, 6), sharey=True)
     for ax, variant in zip(axes, ("direct", "ours")):
         m = pick["obstacles"]["runs"][variant]

@@ -17,7 +17,8 @@ from .arc import chain_points
 from .loop import RunRecord
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (files only: no display here or on a headless rig)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -27,7 +28,7 @@ def _pyplot():
 
 
 def plot_features(record: RunRecord, out_dir: pathlib.Path) -> list[pathlib.Path]:
-    plt = _pyplot()
+    plt = pyplot()
     paths = []
     t = record.t
     for i in range(record.targets.shape[0]):
@@ -61,7 +62,7 @@ def _save_feature_figure(plt, fig, axes, out_dir, i, title) -> pathlib.Path:
 
 def plot_shapes(record: RunRecord, out_dir: pathlib.Path, image_size=(1280, 720),
                 obstacles=()) -> pathlib.Path:
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.8))
     if record.desired:
         d = chain_points(record.desired, 2.0)
@@ -100,21 +101,26 @@ def plot_shapes(record: RunRecord, out_dir: pathlib.Path, image_size=(1280, 720)
     return p
 
 
-def plot_commands(record: RunRecord, out_dir: pathlib.Path) -> pathlib.Path:
-    plt = _pyplot()
+def plot_command_series(t, v, out_dir: pathlib.Path, xlabel: str = "time (s)") -> pathlib.Path:
+    """``commands.png``: each tendon channel's velocity command (mm/s, columns of ``v``) over ``t`` (s)."""
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 3))
     names = ("m1 tendon 1", "m1 tendons 2+3", "m2 tendon 1", "m2 tendons 2+3")
-    for j in range(record.v.shape[1]):
-        ax.plot(record.t, record.v[:, j], lw=0.9, label=names[j] if j < len(names) else f"ch {j}")
-    ax.set_xlabel("time (s)")
+    for j in range(v.shape[1]):
+        ax.plot(t, v[:, j], lw=0.9, label=names[j] if j < len(names) else f"ch {j}")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel("tendon velocity (mm/s)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    p = out_dir / "commands.png"
+    p = pathlib.Path(out_dir) / "commands.png"
     fig.savefig(p, dpi=110)
     plt.close(fig)
     return p
+
+
+def plot_commands(record: RunRecord, out_dir: pathlib.Path) -> pathlib.Path:
+    return plot_command_series(record.t, record.v, out_dir)
 
 
 def plot_run(record: RunRecord, out_dir, image_size=(1280, 720), obstacles=()) -> list[pathlib.Path]:
@@ -132,7 +138,7 @@ def plot_run(record: RunRecord, out_dir, image_size=(1280, 720), obstacles=()) -
 def plot_streams(features: list, references: list, out_dir) -> list[pathlib.Path]:
     """Features against the reference per module from the topic streams of a node-graph run
     (decoded Features and Reference dicts, stamps in ROS seconds)."""
-    plt = _pyplot()
+    plt = pyplot()
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if not features or not references:

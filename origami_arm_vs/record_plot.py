@@ -51,19 +51,13 @@ def load_streams(path) -> dict:
     return out
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
 
 def plot_final_shape(streams: dict, out_dir: pathlib.Path, image_size=(1280, 720)) -> pathlib.Path | None:
     if not streams["ModuleArcs"] and not streams["DesiredShape"]:
         return None
-    plt = _pyplot()
+    from .plots import pyplot
+
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.8))
     img = streams.get("image")
     if img is not None:
@@ -98,25 +92,14 @@ def plot_final_shape(streams: dict, out_dir: pathlib.Path, image_size=(1280, 720
 
 
 def plot_commands(streams: dict, out_dir: pathlib.Path) -> pathlib.Path | None:
+    from .plots import plot_command_series
+
     cmds = [c for c in streams["commands"] if len(c) >= 2]
     if not cmds:
         return None
-    plt = _pyplot()
     n = max(len(c) for c in cmds) - 1
     a = np.array([c + [np.nan] * (n + 1 - len(c)) for c in cmds])
-    fig, ax = plt.subplots(figsize=(7, 3))
-    names = ("m1 tendon 1", "m1 tendons 2+3", "m2 tendon 1", "m2 tendons 2+3")
-    for j in range(n):
-        ax.plot(a[:, 0] - a[0, 0], a[:, j + 1], lw=0.9, label=names[j] if j < len(names) else f"ch {j}")
-    ax.set_xlabel("time since the first command (s)")
-    ax.set_ylabel("tendon velocity (mm/s)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    p = out_dir / "commands.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return p
+    return plot_command_series(a[:, 0] - a[0, 0], a[:, 1:], out_dir, "time since the first command (s)")
 
 
 def plot_record(path, out_dir=None) -> list[pathlib.Path]:
