@@ -186,8 +186,13 @@ class CaptureLoop:
     def stop(self) -> None:
         self._stop.set()
 
-    def _wait(self, seconds: float) -> bool:
-        """Sleep unless stopped; True if stopped."""
+    @property
+    def stopped(self) -> bool:
+        """:meth:`stop` was called (as opposed to the source ending by itself)."""
+        return self._stop.is_set()
+
+    def wait(self, seconds: float) -> bool:
+        """Sleep ``seconds`` unless stopped first; True if stopped."""
         return self._stop.wait(seconds)
 
     def _open(self):
@@ -207,7 +212,7 @@ class CaptureLoop:
             delay = self.backoff.next_delay()
             self.log("error", f"cannot open {self.source}{why} (attempt {self.open_attempts}); "
                               f"retrying in {delay:.1f} s")
-            if self._wait(delay):
+            if self.wait(delay):
                 return None
         return None
 
@@ -253,7 +258,7 @@ class CaptureLoop:
                     delay = self.backoff.next_delay()
                     self.log("error", f"{self.source} delivered no frame (unplugged or stopped?); "
                                       f"reopening in {delay:.1f} s")
-                    if self._wait(delay):
+                    if self.wait(delay):
                         return
                     continue
                 t = self.clock()
@@ -264,7 +269,7 @@ class CaptureLoop:
                     next_t += period
                     lag = next_t - time.monotonic()
                     if lag > 0:
-                        if self._wait(lag):
+                        if self.wait(lag):
                             return
                     else:
                         next_t = time.monotonic()   # behind: don't burst to catch up

@@ -108,7 +108,7 @@ class CameraCaptureNode(Node):
             return
         deadline = time.monotonic() + self.wait_timeout
         while self.image_pub.get_subscription_count() < self.wait_subs and time.monotonic() < deadline:
-            if self.loop._stop.wait(0.05):
+            if self.loop.wait(0.05):
                 return
         n = self.image_pub.get_subscription_count()
         if n < self.wait_subs:
@@ -122,7 +122,7 @@ class CameraCaptureNode(Node):
         except CaptureError as exc:
             self.failed = exc
             self.get_logger().fatal(str(exc))
-        if not self.loop._stop.is_set():
+        if not self.loop.stopped:
             # The source ended (file, loop off) or failed for good: end the node, as a finished
             # recording would; the exit code says which.
             rclpy.try_shutdown(context=self.context)
