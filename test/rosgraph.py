@@ -3,9 +3,34 @@ and an observer rclpy participant with its own context on a private domain."""
 import os
 import signal
 import subprocess
+import sys
 import time
+from pathlib import Path
 
 import rclpy
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def ros_env(domain_id: int, **extra) -> dict:
+    """A child process's environment: DDS on loopback, a private domain, this checkout importable."""
+    return dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id),
+                PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""), **extra)
+
+
+def start_node(node: str, overrides: dict, tmp: Path, log, domain_id: int) -> subprocess.Popen:
+    """Start one node with config/params.yaml plus node-specific overrides. A ``-p`` override
+    counts as a wildcard and loses against the file's node section, so the overrides go into a
+    params file of their own under ``tmp``."""
+    import yaml
+
+    params = yaml.safe_load((ROOT / "config" / "params.yaml").read_text())
+    params.setdefault(node, {"ros__parameters": {}})["ros__parameters"].update(overrides)
+    path = tmp / f"{node}_{len(list(tmp.glob(node + '_*')))}.yaml"
+    path.write_text(yaml.safe_dump(params))
+    return subprocess.Popen([sys.executable, "-m", f"origami_arm_vs.nodes.{node}", "--ros-args",
+                             "--params-file", str(path)], env=ros_env(domain_id), stdout=log,
+                            stderr=subprocess.STDOUT, start_new_session=True)
 
 
 def stop_group(proc: subprocess.Popen, timeout_s: float = 20.0) -> None:

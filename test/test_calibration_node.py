@@ -2,9 +2,6 @@
 (real processes, private domain, LOCALHOST). The simulator publishes marker poses directly
 (render_images false): this is about the calibration file, not the image path."""
 import os
-import pathlib
-import subprocess
-import sys
 
 import pytest
 
@@ -13,26 +10,14 @@ if os.environ.get("CI"):
 else:
     rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import Observer, stop_group  # noqa: E402
+from rosgraph import Observer, start_node, stop_group  # noqa: E402
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 100 + os.getpid() % 20
 
 
 def start(node, overrides: dict, log, tmp):
-    """Start a node with config/params.yaml plus node-specific overrides (a ``-p`` override counts
-    as a wildcard and loses against the file's node section, so the overrides go into a file)."""
-    import yaml
-
-    params = yaml.safe_load((ROOT / "config" / "params.yaml").read_text())
-    params.setdefault(node, {"ros__parameters": {}})["ros__parameters"].update(overrides)
-    path = tmp / f"{node}_{len(list(tmp.glob(node + '_*')))}.yaml"
-    path.write_text(yaml.safe_dump(params))
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN),
-               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.Popen([sys.executable, "-m", f"origami_arm_vs.nodes.{node}", "--ros-args",
-                             "--params-file", str(path)], env=env, stdout=log, stderr=subprocess.STDOUT,
-                            start_new_session=True)
+    """One node with config/params.yaml plus ``overrides``, on this module's domain."""
+    return start_node(node, overrides, tmp, log, DOMAIN)
 
 
 def features_within(seconds):

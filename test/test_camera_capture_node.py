@@ -1,9 +1,6 @@
 """camera_capture as users run it (separate processes, real rclpy + Fast DDS, real OpenCV VideoCapture):
 a video file written from the simulator's rendered camera, its end, a missing device, a missing file."""
 import os
-import pathlib
-import subprocess
-import sys
 import time
 
 import pytest
@@ -15,25 +12,15 @@ else:
     cv2 = pytest.importorskip("cv2")
     rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import Observer, stop_group  # noqa: E402
+from rosgraph import Observer, start_node, stop_group  # noqa: E402
 from test_capture import write_rendered_video  # noqa: E402
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 120 + os.getpid() % 10
 
 
 def start(node, overrides: dict, tmp, log):
-    import yaml
-
-    params = yaml.safe_load((ROOT / "config" / "params.yaml").read_text())
-    params.setdefault(node, {"ros__parameters": {}})["ros__parameters"].update(overrides)
-    path = tmp / f"{node}_{len(list(tmp.glob(node + '_*')))}.yaml"
-    path.write_text(yaml.safe_dump(params))
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN),
-               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.Popen([sys.executable, "-m", f"origami_arm_vs.nodes.{node}", "--ros-args",
-                             "--params-file", str(path)], env=env, stdout=log, stderr=subprocess.STDOUT,
-                            start_new_session=True)
+    """One node with config/params.yaml plus ``overrides``, on this module's domain."""
+    return start_node(node, overrides, tmp, log, DOMAIN)
 
 
 def test_video_file_to_tracker_then_end_of_file(tmp_path):

@@ -17,7 +17,7 @@ if os.environ.get("CI"):
 else:
     rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import Observer, stop_group  # noqa: E402
+from rosgraph import Observer, ros_env, stop_group  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 40 + os.getpid() % 60
@@ -42,8 +42,7 @@ def _alive_children(marker: str) -> list[int]:
 def launched(tmp_path):
     params = tmp_path / "params_under_test.yaml"
     shutil.copy(ROOT / "config" / "params.yaml", params)
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN),
-               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = ros_env(DOMAIN)
     log = open(tmp_path / "launch.log", "w")
     proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--profile", "sim",
                              "--params", str(params), "--domain-id", str(DOMAIN)],

@@ -17,7 +17,7 @@ if os.environ.get("CI"):
 else:
     rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import Observer, stop_group  # noqa: E402
+from rosgraph import Observer, ros_env, stop_group  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 170 + (os.getpid() + 7) % 15
@@ -34,8 +34,7 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
 
     params = tmp_path / "hil_params_under_test.yaml"
     shutil.copy(ROOT / "config" / "params.yaml", params)
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN),
-               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = ros_env(DOMAIN)
     logfile = tmp_path / "launch.log"
     log = open(logfile, "w")
     proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--profile", "hil",

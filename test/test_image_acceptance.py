@@ -21,7 +21,7 @@ else:
     pytest.importorskip("cv2")
     rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import Observer, stop_group  # noqa: E402
+from rosgraph import Observer, ros_env, stop_group  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 130 + os.getpid() % 30
@@ -44,8 +44,7 @@ def test_image_based_loop_reaches_goal(name, tmp_path):
 
     u, v, yaw = GOALS[name]
     domain = DOMAIN                    # the runs are sequential: one private domain serves all three
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain),
-               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = ros_env(domain)
     log_path = tmp_path / "launch.log"
     log = open(log_path, "w")
     proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--profile", "sim",

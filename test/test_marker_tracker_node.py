@@ -16,23 +16,25 @@ else:
     pytest.importorskip("cv2")
     rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import Observer, stop_group  # noqa: E402
-from test_camera_capture_node import start  # noqa: E402
+from rosgraph import Observer, ros_env, start_node, stop_group  # noqa: E402
 from test_capture import write_rendered_video  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 160 + os.getpid() % 10
 
 
-def test_debug_image_on_request(tmp_path, monkeypatch):
+def start(node, overrides: dict, tmp, log):
+    """One node with config/params.yaml plus ``overrides``, on this module\'s domain."""
+    return start_node(node, overrides, tmp, log, DOMAIN)
+
+
+def test_debug_image_on_request(tmp_path):
     from sensor_msgs.msg import Image
     from std_msgs.msg import Float64MultiArray
 
-    import test_camera_capture_node as tcc
     from origami_arm_vs.image import ImageFields, to_array
     from origami_arm_vs.nodes.common import SENSOR_QOS, decode, stamp_to_s
 
-    monkeypatch.setattr(tcc, "DOMAIN", DOMAIN)
     log_path = tmp_path / "nodes.log"
     log = open(log_path, "w")
     obs = Observer(DOMAIN, "debug_probe")
@@ -65,21 +67,18 @@ def test_debug_image_on_request(tmp_path, monkeypatch):
     assert green.sum() < 0.01 * green.size            # outlines, not a painted frame
 
 
-def test_external_profile_tracks_another_image_source(tmp_path, monkeypatch):
+def test_external_profile_tracks_another_image_source(tmp_path):
     """`--profile external --params config/external.yaml`: only the processing nodes; the images
     come from camera_capture replaying a file the simulator rendered; no debug image by default."""
     from std_msgs.msg import Float64MultiArray
 
-    import test_camera_capture_node as tcc
     from origami_arm_vs.nodes.common import SENSOR_QOS, decode
 
-    monkeypatch.setattr(tcc, "DOMAIN", DOMAIN)
     video = write_rendered_video(tmp_path / "arm.avi", n_frames=20, fps=10.0, size=(1280, 720))
     overlay = tmp_path / "my_rig.yaml"
     overlay.write_text((ROOT / "config" / "external.yaml").read_text().replace(
         "~/.ros/origami_arm_vs/tip_offset.yaml", str(tmp_path / "tip_offset.yaml")))
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN),
-               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = ros_env(DOMAIN)
     log_path = tmp_path / "launch.log"
     log = open(log_path, "w")
     launcher = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--profile", "external",

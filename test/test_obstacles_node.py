@@ -1,7 +1,6 @@
 """The shared obstacle_circles_px parameter as users set it (real processes): arm_simulator draws the
 obstacles into its camera images; a malformed list ends the node with one clear line."""
 import os
-import pathlib
 
 import numpy as np
 import pytest
@@ -11,22 +10,23 @@ if os.environ.get("CI"):
 else:
     rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import Observer, stop_group  # noqa: E402
-from test_camera_capture_node import start  # noqa: E402
+from rosgraph import Observer, start_node, stop_group  # noqa: E402
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 160 + os.getpid() % 10
 
 
-def test_obstacles_are_rendered(tmp_path, monkeypatch):
+def start(node, overrides: dict, tmp, log):
+    """One node with config/params.yaml plus ``overrides``, on this module\'s domain."""
+    return start_node(node, overrides, tmp, log, DOMAIN)
+
+
+def test_obstacles_are_rendered(tmp_path):
     from sensor_msgs.msg import Image
 
-    import test_camera_capture_node as tcc
     from origami_arm_vs.image import ImageFields, to_array
     from origami_arm_vs.nodes.common import SENSOR_QOS
     from origami_arm_vs.render import OBSTACLE_COLOUR
 
-    monkeypatch.setattr(tcc, "DOMAIN", DOMAIN)
     log_path = tmp_path / "sim.log"
     log = open(log_path, "w")
     obs = Observer(DOMAIN, "obstacle_probe")
@@ -53,10 +53,8 @@ def test_obstacles_are_rendered(tmp_path, monkeypatch):
 @pytest.mark.parametrize("value, message", [([1.0, 2.0], "u, v, r triples"),
                                             ([300.0, 200.0, -5.0], "radius must be > 0"),
                                             ([300, 200, 5], "list of floats")])
-def test_bad_obstacles_end_the_node_with_one_line(tmp_path, monkeypatch, value, message):
-    import test_camera_capture_node as tcc
+def test_bad_obstacles_end_the_node_with_one_line(tmp_path, value, message):
 
-    monkeypatch.setattr(tcc, "DOMAIN", DOMAIN)
     log_path = tmp_path / "node.log"
     with open(log_path, "w") as log:
         proc = start("reference_generator", {"obstacle_circles_px": value}, tmp_path, log)

@@ -41,7 +41,7 @@ else:
     if not os.access(CHROMIUM, os.X_OK):
         pytest.skip(f"{CHROMIUM} is not installed (apt-get install chromium)", allow_module_level=True)
 
-from rosgraph import Observer, stop_group  # noqa: E402
+from rosgraph import Observer, ros_env, stop_group  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 185 + os.getpid() % 15
@@ -76,8 +76,7 @@ class Graph:
         params["reference_tool"]["ros__parameters"]["port"] = self.port
         pfile = tmp / "params_reference_tool.yaml"
         pfile.write_text(yaml.safe_dump(params))
-        env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN),
-                   PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        env = ros_env(DOMAIN)
         self.logpath = tmp / "launch.log"
         self.log = open(self.logpath, "w")
         self.proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--params", str(pfile),
