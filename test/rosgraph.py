@@ -18,6 +18,19 @@ def ros_env(domain_id: int, **extra) -> dict:
                 PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""), **extra)
 
 
+def goal_pose(u: float, v: float, yaw_deg: float):
+    """A goal_pose message: pixel position (u, v), heading as a rotation about z (msg_defs/GoalPose.msg)."""
+    from geometry_msgs.msg import PoseStamped
+
+    from origami_arm_vs.launch import yaw_quaternion
+
+    msg = PoseStamped()
+    msg.pose.position.x, msg.pose.position.y = float(u), float(v)
+    q = msg.pose.orientation
+    q.x, q.y, q.z, q.w = yaw_quaternion(yaw_deg)
+    return msg
+
+
 def start_node(node: str, overrides: dict, tmp: Path, log, domain_id: int) -> subprocess.Popen:
     """Start one node with config/params.yaml plus node-specific overrides. A ``-p`` override
     counts as a wildcard and loses against the file's node section, so the overrides go into a

@@ -1,7 +1,6 @@
 """The node graph as a lab runs it: the launcher's sim profile (separate processes, real Fast DDS,
 private domain, LOCALHOST discovery), a goal from a separate rclpy node, convergence checked from
 that node. Bounded in time; leaves no process behind."""
-import math
 import os
 import pathlib
 import shutil
@@ -17,7 +16,7 @@ if os.environ.get("CI"):
 else:
     rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import Observer, ros_env, stop_group  # noqa: E402
+from rosgraph import Observer, goal_pose, ros_env, stop_group  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 40 + os.getpid() % 60
@@ -83,10 +82,7 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
         # The graph is up and calibrated once module 1's features flow (simulated tip click).
         spin_for(40, lambda: bool(seen["features"]))
         assert seen["features"], "no features within 40 s:\n" + logfile.read_text()[-3000:]
-        goal = PoseStamped()
-        goal.pose.position.x, goal.pose.position.y = 726.0, 450.0
-        yaw = math.radians(110.0)
-        goal.pose.orientation.z, goal.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        goal = goal_pose(726.0, 450.0, 110.0)
         # Discovery of the reference generator may still be under way: wait for it, and send
         # again (bounded) until it answers, as the launcher's --goal does.
         spin_for(20, lambda: goal_pub.get_subscription_count() > 0 and node.count_publishers("goal_status") > 0)
@@ -177,9 +173,7 @@ def test_services_pause_resume_stop_and_reset(launched):
         spin_for(40, lambda: bool(seen["features"]))
         assert not call("grow/start").success  # no goal yet: refused with a reason
         spin_for(20, lambda: goal_pub.get_subscription_count() > 0)
-        goal = PoseStamped()
-        goal.pose.position.x, goal.pose.position.y = 726.0, 450.0
-        goal.pose.orientation.z, goal.pose.orientation.w = math.sin(math.radians(56)), math.cos(math.radians(56))
+        goal = goal_pose(726.0, 450.0, 112.0)
         obs.send_until_accepted(goal_pub, goal, seen["status"], 10, alive=proc, log=logfile)
         spin_for(10, lambda: phase_now() == phases["PHASE_GROWING"])
         assert phase_now() == phases["PHASE_GROWING"]

@@ -1,7 +1,6 @@
 """The launcher's hil profile as one loop — servo_controller → tendon_driver → serial (pty) →
 emulated board → arm_simulator (following the board's tendons/state) → camera → arc_fitter → … —
 grows the arm to a goal, seen from a separate rclpy node. Bounded in time; leaves no process behind."""
-import math
 import os
 import pathlib
 import shutil
@@ -17,7 +16,7 @@ if os.environ.get("CI"):
 else:
     rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import Observer, ros_env, stop_group  # noqa: E402
+from rosgraph import Observer, goal_pose, ros_env, stop_group  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 170 + (os.getpid() + 7) % 15
@@ -60,10 +59,7 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
         assert seen["diag"] and seen["diag"][-1].level == b"\x00", seen["diag"][-1:] 
         # tendons/state has exactly one publisher: the driver (the simulator follows it).
         assert node.count_publishers("tendons/state") == 1
-        goal = PoseStamped()
-        goal.pose.position.x, goal.pose.position.y = 726.0, 450.0
-        yaw = math.radians(110.0)
-        goal.pose.orientation.z, goal.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        goal = goal_pose(726.0, 450.0, 110.0)
         spin_for(20, lambda: goal_pub.get_subscription_count() > 0 and node.count_publishers("goal_status") > 0)
         obs.send_until_accepted(goal_pub, goal, seen["status"], 10, alive=proc, log=logfile)
         assert seen["status"] and seen["status"][-1]["accepted"] == 1, seen["status"]

@@ -41,7 +41,7 @@ else:
     if not os.access(CHROMIUM, os.X_OK):
         pytest.skip(f"{CHROMIUM} is not installed (apt-get install chromium)", allow_module_level=True)
 
-from rosgraph import Observer, ros_env, stop_group  # noqa: E402
+from rosgraph import Observer, goal_pose, ros_env, stop_group  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 185 + os.getpid() % 15
@@ -330,8 +330,6 @@ def test_infeasible_goal_shows_its_reason_and_publishes_nothing(graph, browser):
 
 
 def test_obstacles_drawn_on_the_page_reach_the_reference_generators_ik(graph, browser):
-    from geometry_msgs.msg import PoseStamped
-
     _, page = browser
     u, v, psi = GOAL_1
     t0 = time.monotonic()
@@ -349,9 +347,7 @@ def test_obstacles_drawn_on_the_page_reach_the_reference_generators_ik(graph, br
     graph.wait("the preview's reason", lambda: page.is_visible("#reason") and "blocked by obstacle" in page.inner_text("#reason"), 10)
     # The reference generator plans with the same obstacles: the goal sent straight to it is refused.
     t1 = time.monotonic()
-    goal = PoseStamped()
-    goal.pose.position.x, goal.pose.position.y = u, v
-    goal.pose.orientation.z, goal.pose.orientation.w = math.sin(psi / 2), math.cos(psi / 2)
+    goal = goal_pose(u, v, math.degrees(psi))
     graph.goal_pub.publish(goal)
     status = graph.wait("the generator's verdict", lambda: graph.items("status", t1), 10)[0][1]
     assert not status["accepted"] and status["reason"] == 4, status  # REASON_BLOCKED_BY_OBSTACLE
