@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from typing import Iterator, Mapping, Sequence
 
 from .codec import codec_for
-from .errors import OrigamiArmError, ProtocolError
+from .errors import OrigamiArmError
 
 PACKAGE_LABEL = "origami_arm_vs/"
 IMAGE_TYPES = frozenset({"sensor_msgs/msg/Image"})

@@ -1,6 +1,5 @@
 """The pieces of the hil loop without ROS: the launcher's hil wiring and ArmSimulator.follow."""
 import math
-import sys
 
 import numpy as np
 import pytest

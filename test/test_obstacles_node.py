@@ -2,7 +2,6 @@
 obstacles into its camera images; a malformed list ends the node with one clear line."""
 import os
 
-import numpy as np
 import pytest
 
 if os.environ.get("CI"):

@@ -14,7 +14,6 @@ import pathlib
 import shutil
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -54,7 +53,6 @@ def _align(recorded, observed):
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from geometry_msgs.msg import PoseStamped
     from std_msgs.msg import UInt32
 
     tmp = tmp_path_factory.mktemp("record")
