@@ -15,3 +15,7 @@ settings.load_profile("ci" if os.environ.get("CI") else "default")
 os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE",
                       os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                    "config", "fastdds_localhost.xml"))
+
+# The in-process observers (rosgraph.Observer, colcon's probe) are ROS participants too: like every
+# child process (rosgraph.ros_env) they discover on loopback only, however pytest was started.
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
