@@ -19,7 +19,6 @@ import numpy as np
 
 from .arc import Arc, Pose, distance_to_chain
 from .errors import OrigamiArmError, UnreachableGoalError
-from .perspective import MarkerView
 from .planner import plan_shape
 from .reference import ReferenceConfig
 from .sequencer import GrowSequencer, Phase, SequencerConfig
@@ -148,8 +147,7 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
         base_v, _ = ctl.estimator.observe(f.base_corners_px, f.ee_corners_px)
     # The simulated user clicks on a still image of the shrunk arm; the EE view it is measured in is
     # the mean over the settle frames, so one frame's corner noise does not become a constant bias.
-    ee_v = MarkerView(np.mean([f.ee_corners_px for f in seen], axis=0), ctl.estimator.marker_side_mm,
-                      ctl.estimator.plane)
+    ee_v = ctl.estimator.ee_view(np.mean([f.ee_corners_px for f in seen], axis=0))
     ctl.px_per_mm = float(np.mean([f.base.px_per_mm for f in seen]))
     base_pose = ctl.estimator.base_pose(base_v)
     click = sim.shrunk_tip_click_px() + rng.normal(0.0, cfg.tip_click_noise_px, 2)

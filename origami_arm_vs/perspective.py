@@ -150,6 +150,54 @@ class PlaneScale:
         return ratio ** 1.5
 
 
+class MetricField:
+    """Running fit of a marker's map shape ``G`` (:attr:`MarkerView.metric`) as an affine function
+    of its image position: ``G(p) = G0 + (p - p_ref) · dG``, by exponentially forgetting least squares.
+
+    Why: the shape depends only on where the marker is in the plane (not on its heading), and one
+    frame's estimate is noisy; a plain running mean lags a moving marker (a 100-frame mean was
+    0.7 px off at module 1's tip after a 9 px/s move). The gradient term removes that lag, so the
+    memory can be long. ``memory_frames``: 1/e forgetting time in frames; ``spread_px``: ridge on
+    the gradient, as in :class:`PlaneScale` — a gradient is only believed where the marker moved.
+    """
+
+    def __init__(self, memory_frames: float = 100.0, spread_px: float = 5.0):
+        if not (math.isfinite(memory_frames) and memory_frames >= 1.0):
+            raise InvalidInputError(f"memory_frames must be >= 1, got {memory_frames}")
+        if not (math.isfinite(spread_px) and spread_px > 0):
+            raise InvalidInputError(f"spread_px must be > 0, got {spread_px}")
+        self.forget = 1.0 - 1.0 / memory_frames
+        self.spread_px = float(spread_px)
+        self._ref: np.ndarray | None = None
+        self._A = np.zeros((3, 3))
+        self._B = np.zeros((3, 3))   # columns: g11, g12, g22
+        self._n = 0.0
+
+    @property
+    def samples(self) -> float:
+        """Effective number of frames in the fit."""
+        return self._n
+
+    def add(self, p, G) -> None:
+        p = np.asarray(p, dtype=float).reshape(2)
+        if self._ref is None:
+            self._ref = p.copy()
+        phi = np.array([1.0, *(p - self._ref)])
+        y = np.array([G[0, 0], G[0, 1], G[1, 1]])
+        self._A = self.forget * self._A + np.outer(phi, phi)
+        self._B = self.forget * self._B + np.outer(phi, y)
+        self._n = self.forget * self._n + 1.0
+
+    def __call__(self, p) -> np.ndarray:
+        if self._ref is None:
+            raise DegenerateGeometryError("no marker shape has been seen yet")
+        p = np.asarray(p, dtype=float).reshape(2)
+        A = self._A + self._n * self.spread_px ** 2 * np.diag([0.0, 1.0, 1.0])
+        coef = np.linalg.solve(A, self._B)
+        g11, g12, g22 = np.array([1.0, *(p - self._ref)]) @ coef
+        return np.array([[g11, g12], [g12, g22]])
+
+
 def _diagonal_centre(q: np.ndarray) -> np.ndarray:
     d1, d2 = q[2] - q[0], q[3] - q[1]
     den = d1[0] * d2[1] - d1[1] * d2[0]
@@ -160,10 +208,55 @@ def _diagonal_centre(q: np.ndarray) -> np.ndarray:
     return q[0] + s * d1
 
 
-class MarkerView:
-    """One detected marker, as a map between its own plane frame (mm) and the image (px)."""
+def _free_fit(q: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(M, m0)`` of ``Y_i = M p_i + m0`` by least squares over the corners (8 equations, 6 unknowns)."""
+    A = np.zeros((8, 6))
+    A[0::2, 0:2] = q
+    A[0::2, 4] = 1.0
+    A[1::2, 2:4] = q
+    A[1::2, 5] = 1.0
+    try:
+        sol, *_ = np.linalg.lstsq(A, Y.reshape(-1), rcond=None)
+    except np.linalg.LinAlgError:
+        raise DegenerateGeometryError("marker corners do not define a plane map") from None
+    return sol[:4].reshape(2, 2), sol[4:]
 
-    def __init__(self, corners, side_mm: float, scale: PlaneScale | None = None):
+
+def _rigid_fit(q: np.ndarray, Y: np.ndarray, metric, handed: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(M, m0)`` with ``M = R G`` for the given metric ``G``: only ``R`` (orthogonal, ``det R =
+    handed``) and ``m0`` are fitted — a Procrustes problem from ``G p_i`` to ``Y_i``."""
+    G = np.asarray(metric, dtype=float)
+    if G.shape != (2, 2) or not np.all(np.isfinite(G)) or not np.allclose(G, G.T) or np.linalg.det(G) <= 0:
+        raise InvalidInputError("marker metric must be a finite, symmetric, positive definite 2x2 array")
+    P = q @ G.T
+    pm, ym = P.mean(axis=0), Y.mean(axis=0)
+    U, _, Vt = np.linalg.svd((P - pm).T @ (Y - ym))
+    d = handed * np.sign(np.linalg.det(Vt.T @ U.T))
+    R = Vt.T @ np.diag([1.0, d]) @ U.T
+    return R @ G, ym - R @ pm
+
+
+def _symmetric_metric(M: np.ndarray) -> np.ndarray:
+    """``G`` of the polar decomposition ``M = R G`` (``R`` orthogonal, ``G`` symmetric positive)."""
+    _, sv, Vt = np.linalg.svd(M)
+    return (Vt.T * sv) @ Vt
+
+
+class MarkerView:
+    """One detected marker, as a map between its own plane frame (mm) and the image (px).
+
+    ``metric``: if given, the local shape of the map (the symmetric ``G`` of ``M = R G``, see
+    :attr:`metric`) is taken from it and only the marker's rotation and position are fitted to the
+    corners. Why: four corners of a 30 mm marker carry ~0.5 px of noise each; a free fit of all six
+    parameters lets that noise shear and scale the map, and a point 100 mm out (module 1's tip)
+    then scatters by ~1.6 px in every direction. The shape of the map depends only on where the
+    marker is in the plane, which changes slowly, so an average over recent frames
+    (:class:`~origami_arm_vs.shape.ShapeEstimator`) is far less noisy; with it the scatter is
+    ~1.1 px across the lever (the rotation noise of four corners, the least possible) and ~0.4 px
+    along it (15° tilt, 40 px marker, 0.5 px corner noise).
+    """
+
+    def __init__(self, corners, side_mm: float, scale: PlaneScale | None = None, metric=None):
         q = checked_corners(corners)
         if not (math.isfinite(side_mm) and side_mm > 0):
             raise InvalidInputError(f"marker side must be > 0 mm, got {side_mm}")
@@ -172,21 +265,18 @@ class MarkerView:
         self._a, self._b = (scale or PlaneScale()).coefficients()
         X = marker_corners((0.0, 0.0), 0.0, self.side_mm)
         w = self._a + q @ self._b
-        # X_i w_i = M p_i + m0: rows for the x and the y equation of each corner.
-        A = np.zeros((8, 6))
-        A[0::2, 0:2] = q
-        A[0::2, 4] = 1.0
-        A[1::2, 2:4] = q
-        A[1::2, 5] = 1.0
-        rhs = (X * w[:, None]).reshape(-1)
-        try:
-            sol, *_ = np.linalg.lstsq(A, rhs, rcond=None)
-        except np.linalg.LinAlgError:
-            raise DegenerateGeometryError("marker corners do not define a plane map") from None
-        self._M = sol[:4].reshape(2, 2)
-        self._m0 = sol[4:]
+        Y = X * w[:, None]
+        self._M, self._m0 = _free_fit(q, Y)
         if abs(np.linalg.det(self._M)) < 1e-12 * max(1.0, float(np.max(np.abs(self._M)))) ** 2:
             raise DegenerateGeometryError("marker corners do not define a plane map")
+        if metric is not None:
+            handed = 1.0 if np.linalg.det(self._M) > 0 else -1.0  # a mirrored image stays mirrored
+            self._M, self._m0 = _rigid_fit(q, Y, metric, handed)
+
+    @property
+    def metric(self) -> np.ndarray:
+        """The local shape of the map: ``G`` of ``M = R G`` (symmetric positive; units of ``w``·mm/px)."""
+        return _symmetric_metric(self._M)
 
     def to_marker(self, p) -> np.ndarray:
         """Image point (px) → marker frame (mm)."""

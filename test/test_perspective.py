@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from origami_arm_vs.camera import CameraPose, PinholeCamera
 from origami_arm_vs.errors import CalibrationError, DegenerateGeometryError, InvalidInputError
 from origami_arm_vs.marker import marker_corners
-from origami_arm_vs.perspective import MarkerView, PlaneScale, quad_area
+from origami_arm_vs.perspective import MarkerView, MetricField, PlaneScale, quad_area
 from origami_arm_vs.shape import ShapeEstimator, calibrate_tip_offset
 from origami_arm_vs.simulator import ArmSimulator, SimConfig
 
@@ -84,3 +84,95 @@ def test_estimator_matches_ground_truth_under_tilt_without_noise():
     # Noise-free estimator bias: well under the 1 % / 0.02 rad acceptance bands.
     assert abs(arc.s - truth[0]) < 0.5
     assert abs(arc.kappa - truth[1]) * truth[0] < 2e-3
+
+
+def _tilted_marker(heading=0.7):
+    cam = PinholeCamera(pose=CameraPose(tilt_deg=15.0))
+    return cam, field_for(cam), cam.project(marker_corners((40, 250), heading, SIDE))
+
+
+def test_metric_view_with_the_free_views_own_metric_is_the_free_view():
+    _, plane, corners = _tilted_marker()
+    free = MarkerView(corners, SIDE, plane)
+    fixed = MarkerView(corners, SIDE, plane, metric=free.metric)
+    for X in ((-100.0, 0.0), (30.0, 60.0), (0.0, 0.0)):
+        assert np.allclose(fixed.to_image(X), free.to_image(X), atol=1e-9)
+
+
+def test_averaged_metric_scatters_a_far_point_less_than_a_free_fit():
+    """Module 1's tip is ~100 mm from the EE marker: with the map's shape averaged over 100 frames
+    the tip scatters less across the lever (rotation noise only) and far less along it."""
+    rng = np.random.default_rng(3)
+    _, plane, corners = _tilted_marker()
+    lever = (-100.0, 0.0)
+    truth = MarkerView(corners, SIDE, plane).to_image(lever)
+    noisy = lambda: corners + 0.5 * rng.standard_normal((4, 2))  # noqa: E731
+    metric = np.mean([MarkerView(noisy(), SIDE, plane).metric for _ in range(100)], axis=0)
+    free, fixed = [], []
+    for _ in range(600):
+        q = noisy()
+        free.append(MarkerView(q, SIDE, plane).to_image(lever) - truth)
+        fixed.append(MarkerView(q, SIDE, plane, metric=metric).to_image(lever) - truth)
+    along = truth - corners.mean(axis=0)
+    along /= np.linalg.norm(along)
+    across = np.array([-along[1], along[0]])
+    sd = lambda e, d: float(np.std(np.asarray(e) @ d))  # noqa: E731
+    assert sd(fixed, across) < 0.8 * sd(free, across), (sd(fixed, across), sd(free, across))
+    assert sd(fixed, along) < 0.4 * sd(free, along), (sd(fixed, along), sd(free, along))
+    # The mean's own noise is left in every tip: ~0.15 px per axis at 100 frames (no other bias).
+    assert np.linalg.norm(np.mean(fixed, axis=0)) < 0.45
+
+
+def test_metric_view_keeps_a_mirrored_image_mirrored_and_checks_its_metric():
+    _, plane, corners = _tilted_marker()
+    mirrored = corners * np.array([-1.0, 1.0])
+    free = MarkerView(mirrored, SIDE)
+    fixed = MarkerView(mirrored, SIDE, metric=free.metric)
+    assert np.allclose(fixed.to_image((-100.0, 20.0)), free.to_image((-100.0, 20.0)), atol=1e-9)
+    for bad in (np.eye(3), np.diag([1.0, -1.0]), np.array([[1.0, 0.5], [0.0, 1.0]]), np.full((2, 2), np.nan)):
+        with pytest.raises(InvalidInputError):
+            MarkerView(corners, SIDE, plane, metric=bad)
+
+
+def test_estimator_uses_the_averaged_metric_after_a_few_frames():
+    cfg = SimConfig(camera_pose=CameraPose(tilt_deg=15.0), latency_s=(0.0, 0.0), pixel_noise_px=0.5, seed=5)
+    sim = ArmSimulator(cfg)
+    sim.step(np.zeros(4), 2.0)
+    frames = [f for f in sim.poll_frames() if f.ee is not None]
+    true_corners = sim.ground_truth().ee_marker_corners_px  # the arm is at rest
+    for n_avg in (0, 100):
+        est = ShapeEstimator(2, cfg.base_mount, cfg.ee_mount, cfg.marker_side_mm, metric_average_frames=n_avg)
+        errs_view, errs_free = [], []
+        for k, f in enumerate(frames):
+            _, ee_v = est.observe(f.base_corners_px, f.ee_corners_px)
+            free = MarkerView(f.ee_corners_px, SIDE, est.plane)
+            if k < 4 or n_avg == 0:
+                assert np.allclose(ee_v.metric, free.metric, rtol=1e-9)
+            if k >= 30:
+                true_metric = MarkerView(true_corners, SIDE, est.plane).metric
+                errs_view.append(np.linalg.norm(ee_v.metric - true_metric))
+                errs_free.append(np.linalg.norm(free.metric - true_metric))
+        if n_avg:
+            assert np.mean(errs_view) < 0.5 * np.mean(errs_free)
+    with pytest.raises(InvalidInputError):
+        ShapeEstimator(2, cfg.base_mount, cfg.ee_mount, cfg.marker_side_mm, metric_average_frames=-1)
+
+
+def test_metric_field_follows_a_moving_marker_without_lag():
+    """A shape that changes linearly across the image is tracked where a running mean of the same
+    memory lags by half its window (the ridge on the gradient leaves a few % of that lag)."""
+    G = lambda p: np.array([[1.0 + 1e-3 * p[0], 2e-4 * p[1]], [2e-4 * p[1], 1.2 - 5e-4 * p[1]]])  # noqa: E731
+    field = MetricField(memory_frames=100)
+    path = [np.array([600.0 + 0.3 * k, 300.0 - 0.2 * k]) for k in range(300)]
+    for p in path:
+        field.add(p, G(p))
+    mean = np.mean([G(p) for p in path[-100:]], axis=0)
+    lag_mean = np.max(np.abs(mean - G(path[-1])))
+    lag_field = np.max(np.abs(field(path[-1]) - G(path[-1])))
+    assert lag_mean > 1e-2 and lag_field < 0.1 * lag_mean, (lag_field, lag_mean)
+    assert field.samples == pytest.approx(100.0, rel=0.06)
+    with pytest.raises(DegenerateGeometryError):
+        MetricField()((0.0, 0.0))
+    for bad in (dict(memory_frames=0.5), dict(spread_px=0.0), dict(memory_frames=math.nan)):
+        with pytest.raises(InvalidInputError):
+            MetricField(**bad)

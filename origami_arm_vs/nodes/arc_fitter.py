@@ -14,6 +14,7 @@ Parameters
   n_modules, base_mount_offset_mm, base_mount_angle_rad, ee_mount_offset_mm, ee_mount_angle_rad
   (marker → backbone point, in the marker's frame), coast_s (frames this soon after a switch stop
   are not "at rest"), calibration_frames (frames averaged for the tip-offset click),
+  ee_metric_frames (memory of the EE marker's map-shape fit, frames; 0 = fit it per frame),
   tip_offset_file (YAML the calibration is saved to on a click and reloaded from at start).
 Frames
   image pixels (u right, v down); marker frames in mm.
@@ -30,7 +31,6 @@ from std_msgs.msg import Float64MultiArray
 
 from ..calibration import load_tip_offsets, save_tip_offsets
 from ..errors import OrigamiArmError
-from ..perspective import MarkerView
 from ..sequencer import Phase
 from ..shape import ShapeEstimator, calibrate_tip_offset
 from .common import (RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, decode_or_warn, encode,
@@ -45,6 +45,8 @@ class ArcFitterNode(Node):
         self.base_mount, self.ee_mount = declare_mounts(self)
         self.coast_s = p("coast_s", 0.4, "frames captured this soon after a switch stop are ignored for the freeze (s)")
         self.calib_frames = int(p("calibration_frames", 30, "frames averaged for the tip-offset click"))
+        self.metric_frames = int(p("ee_metric_frames", 100, "memory (frames) of the fit of the EE marker's "
+                                   "map shape over the image (0 = a free fit per frame)"))
         self.calib_file = p("tip_offset_file", "", "YAML file the tip-offset calibration is saved to and "
                             "reloaded from at start ('' = keep it in memory only)")
         self.estimator: ShapeEstimator | None = None
@@ -60,7 +62,8 @@ class ArcFitterNode(Node):
 
     def _estimator(self, side_mm: float) -> ShapeEstimator:
         if self.estimator is None:
-            self.estimator = ShapeEstimator(self.n, self.base_mount, self.ee_mount, side_mm)
+            self.estimator = ShapeEstimator(self.n, self.base_mount, self.ee_mount, side_mm,
+                                            metric_average_frames=max(0, self.metric_frames))
             if self.calib_file:
                 try:
                     for off in load_tip_offsets(self.calib_file, side_mm):
@@ -119,7 +122,7 @@ class ArcFitterNode(Node):
         if self.estimator.frozen:
             self.get_logger().warn("tip click ignored: module 1 has already grown (click while fully shrunk)")
             return
-        ee = MarkerView(np.mean(list(self.recent_ee), axis=0), self.estimator.marker_side_mm, self.estimator.plane)
+        ee = self.estimator.ee_view(np.mean(list(self.recent_ee), axis=0))
         try:
             off = calibrate_tip_offset(0, ee, (msg.point.x, msg.point.y))
         except OrigamiArmError as exc:
