@@ -72,6 +72,9 @@ arc_fitter:
   ros__parameters:
     coast_s: 0.4
     calibration_frames: 30
+    # Memory (frames) of the fit of the EE marker's map shape (scale, shear from the tilt) over the
+    # image; each frame fits only its rotation and position. 0 = fit all of it per frame (noisier tip).
+    ee_metric_frames: 100
     # '' keeps the calibration in memory (the simulator clicks for you every run); on a rig set a
     # path such as ~/.ros/origami_arm_vs/tip_offset.yaml so it survives restarts.
     tip_offset_file: ""
@@ -111,6 +114,10 @@ servo_controller:
     limit_margin_mm: 0.5
     max_measurement_age_s: 0.5
     observer_gain: 0.35
+    # The curvature of a short module is measured poorly (tip scatter / s^2): its gain is scaled
+    # by (s_ref / s*)^this, full at the final length; 4 holds the noise-driven wander of kappa
+    # constant. 0 = the plain eq. 4 gain throughout (bends sooner, overshoots more).
+    kappa_gain_length_exponent: 4.0
     tendon_offset_mm: 40.0
     initial_jacobian_gain: 1.0
     tendon_state_timeout_s: 0.5

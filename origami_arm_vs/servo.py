@@ -70,11 +70,13 @@ class ServoConfig:
     limit_margin_mm: float = 0.5         #: stay this far inside the limits (mm)
     require_tendon_state: bool = True    #: without tendon lengths, stop rather than guess
     predict_latency: bool = True         #: predict the measured features forward to now
+    kappa_gain_length_exponent: float = 4.0  #: kappa gain x min(1, s_ref / s*)^this while the module is short (0 = off)
 
     def __post_init__(self):
         for name in ("gain", "integral_gain", "integral_limit", "mu", "damping", "v_max_mm_s",
                      "min_update_speed_mm_s", "noise_s_px", "noise_theta_rad", "noise_factor",
-                     "max_measurement_age_s", "max_update_interval_s", "limit_margin_mm", "noise_warmup_frames"):
+                     "max_measurement_age_s", "max_update_interval_s", "limit_margin_mm", "noise_warmup_frames",
+                     "kappa_gain_length_exponent"):
             x = getattr(self, name)
             if not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0):
                 raise ConfigurationError(f"servo parameter {name} must be a finite number >= 0, got {x!r}")
@@ -343,7 +345,15 @@ class AdaptiveServo:
             f_now = f_now + self._J @ self._history.integral(self._x_stamp, t)
         e = f_now - self._to_scaled(f_ref)
 
-        u = -cfg.gain * e - cfg.integral_gain * self._integral + self._to_scaled(fdot_ref)
+        # Curvature is measured through the tip position, whose scatter (~1 px) makes a kappa error
+        # ~ 1/s^2: the shrunk module (~0.4 s*) sees ~6x the noise it sees at full length, and at full
+        # gain it follows that noise (20 random goals: up to 0.03 rad of bending past the target).
+        # The noise-driven wander of kappa goes as sqrt(gain) x noise, so a gain ~ s^4 holds it
+        # constant over the growth; at s* it is the full gain. The price: a short module bends
+        # towards kappa* more slowly (README, "Curvature gain while short").
+        gain = np.array([cfg.gain, cfg.gain])
+        gain[1] *= min(1.0, max(0.0, float(f_ref[0] * self._scale[0]))) ** cfg.kappa_gain_length_exponent
+        u = -gain * e - cfg.integral_gain * self._integral + self._to_scaled(fdot_ref)
         v = damped_pinv(self._J, self._rho) @ u
         if not (np.all(np.isfinite(v)) and np.all(np.isfinite(e))):
             # Absurd but finite inputs can overflow; never pass a NaN on to the actuators.

@@ -55,14 +55,12 @@ def test_arc_length_overshoot_below_paper_baseline(acceptance):
             assert mm["overshoot_s_pct"] is not None and mm["overshoot_s_pct"] < 7.0, (k, mm)
 
 
-@pytest.mark.xfail(strict=True, reason="known shortfall, reported on the core issue: 2 of 38 modules with "
-                   "a small bending step (theta* 0.11-0.13 rad) overshoot by ~0.014 rad, the noise "
-                   "level, which is 10-12 % of such a step")
 def test_curvature_overshoot_below_paper_baseline(acceptance):
     runs, _ = acceptance
-    worst = max(mm["overshoot_kappa_pct"] for _, m in runs for mm in m["modules"]
-                if mm["overshoot_kappa_pct"] is not None)
-    assert worst < 7.0
+    judged = [mm["overshoot_kappa_pct"] for _, m in runs for mm in m["modules"] if mm["overshoot_kappa_pct"] is not None]
+    # Most modules bend far more than the noise: a test that judged none would prove nothing.
+    assert len(judged) >= 30, len(judged)
+    assert max(judged) < 7.0, max(judged)
 
 
 def test_whole_body_deviation_while_growing(acceptance):
@@ -80,7 +78,8 @@ def test_jacobian_resets_exactly_at_the_switch():
     k = int(np.argmax(rec.active == 1))
     assert rec.t[k] == pytest.approx(rec.switch_times[1])
     # The first cycle of module 2 runs on exactly its J0; the last cycle of module 1 had adapted.
-    assert np.array_equal(rec.jacobian[k], rec.initial_jacobians[1])
+    # (J is kept in scaled units; the round trip may cost the last bit, hence rtol 1e-12.)
+    assert np.allclose(rec.jacobian[k], rec.initial_jacobians[1], rtol=1e-12, atol=0) and not rec.updated[k]
     assert not np.allclose(rec.jacobian[k - 1], rec.initial_jacobians[0])
     # Module 1's channels are held while module 2 grows.
     assert np.all(rec.v[rec.active == 1][:, :2] == 0.0)

@@ -180,3 +180,19 @@ def test_no_update_before_the_noise_estimate_has_warmed_up():
     first = next(t for t, _, out in trace if out.updated)
     assert first >= 20 / 30, first        # frames every 33 ms: 20 noise samples need > 0.66 s
     assert any(out.updated for _, _, out in trace)
+
+
+def test_kappa_gain_grows_with_the_reference_length():
+    """Only the curvature part of the correction is scaled, by (s_ref / s*)^n; at s* it is the
+    plain eq. 4 gain."""
+    def v(frac, exponent, e):
+        servo = AdaptiveServo(ServoConfig(require_tendon_state=False, kappa_gain_length_exponent=exponent))
+        servo.activate(J_TRUE, L, 0.0)
+        ref = np.array([frac * L, 0.002])
+        return servo.step(0.0, Measurement(0.0, tuple(ref + e)), ref, np.zeros(2), None, 0.1).v
+    kappa_error, s_error = np.array([0.0, -1e-4]), np.array([-2.0, 0.0])  # unsaturated
+    assert np.allclose(v(0.5, 2.0, kappa_error), 0.25 * v(0.5, 0.0, kappa_error), rtol=1e-12, atol=0)
+    assert np.allclose(v(0.5, 2.0, s_error), v(0.5, 0.0, s_error), rtol=1e-12, atol=0)
+    assert np.allclose(v(1.0, 2.0, kappa_error), v(1.0, 0.0, kappa_error), rtol=1e-12, atol=0)
+    with pytest.raises(ConfigurationError):
+        ServoConfig(kappa_gain_length_exponent=-1.0)

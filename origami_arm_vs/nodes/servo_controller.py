@@ -17,7 +17,7 @@ Services (std_srvs/Trigger)
 Parameters
   control_rate_hz, gain, integral_gain, integral_limit, eta, mu, damping, v_max_mm_s,
   tendon_min_mm, tendon_max_mm, limit_margin_mm, max_measurement_age_s, observer_gain,
-  tendon_offset_mm, initial_jacobian_gain, tendon_state_timeout_s.
+  kappa_gain_length_exponent, tendon_offset_mm, initial_jacobian_gain, tendon_state_timeout_s.
 Frames
   image pixels; tendon space mm.
 """
@@ -61,7 +61,9 @@ class ServoControllerNode(Node):
                 tendon_max_mm=p("tendon_max_mm", 200.0, "software upper tendon limit (mm)"),
                 limit_margin_mm=p("limit_margin_mm", 0.5, "stay this far inside the limits (mm)"),
                 max_measurement_age_s=p("max_measurement_age_s", 0.5, "older features → stop (s)"),
-                observer_gain=p("observer_gain", 0.35, "weight of a new frame in the feature estimate"))
+                observer_gain=p("observer_gain", 0.35, "weight of a new frame in the feature estimate"),
+                kappa_gain_length_exponent=p("kappa_gain_length_exponent", 4.0,
+                                             "kappa gain x (s_ref / s*)^this while the module is short"))
         except OrigamiArmError as exc:
             self.get_logger().fatal(f"bad servo parameters: {exc}")
             raise SystemExit(2)
