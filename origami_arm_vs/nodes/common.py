@@ -8,7 +8,9 @@ reliable + transient local so a late subscriber still gets it.
 from __future__ import annotations
 
 import math
+import signal
 import sys
+import threading
 import time
 
 import numpy as np
@@ -187,8 +189,24 @@ def _context_goes_down(within_s: float) -> bool:
     return True
 
 
+def _shutdown_on_sigint() -> None:
+    """Make Ctrl-C a shutdown request instead of an exception raised wherever the main thread is.
+
+    A KeyboardInterrupt can land inside rclpy's executor, e.g. half-way through a Task's
+    ``__init__``, whose ``__del__`` then prints a traceback at exit (seen once in the suite, on
+    servo_controller). The context is shut down from a thread instead, as rclpy's own signal
+    thread does, so no lock the main thread holds is re-entered; spin then returns. Call it before
+    ``rclpy.init``: rclpy's C-level handler (which wakes a blocked executor) is installed over it
+    and chains to it; installed after, it would replace rclpy's and a blocked wait never wakes.
+    """
+    def request(signum, frame):
+        threading.Thread(target=rclpy.try_shutdown, name="sigint_shutdown", daemon=True).start()
+    signal.signal(signal.SIGINT, request)
+
+
 def spin(node_factory, args=None) -> int:
     """Run one node until Ctrl-C or shutdown; clean teardown on every path (Jazzy idiom)."""
+    _shutdown_on_sigint()
     rclpy.init(args=args if args is not None else sys.argv)
     node = None
     try:

@@ -1,0 +1,74 @@
+"""nodes/common.spin: Ctrl-C is a shutdown request, never an exception in the middle of a callback.
+
+A KeyboardInterrupt raised wherever the main thread happens to be can land inside rclpy's executor
+(once: half-way through a Task's __init__, whose __del__ then printed a traceback). A node whose
+timer callback keeps the main thread busy in Python is interrupted: the callback must run to its
+end, and the node must exit 0 without a traceback.
+"""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from rosgraph import ros_env
+
+DOMAIN = 232
+
+SCRIPT = r"""
+import sys, time
+from rclpy.node import Node
+from origami_arm_vs.nodes.common import spin
+
+class Busy(Node):
+    def __init__(self):
+        super().__init__("busy_probe")
+        self.create_timer(0.001, self.tick)
+        self.ticks = 0
+    def tick(self):
+        try:
+            t_end = time.monotonic() + 0.05
+            while time.monotonic() < t_end:   # the main thread is in Python bytecode almost always
+                pass
+            self.ticks += 1
+            if self.ticks == 5:
+                print("READY", flush=True)
+        except KeyboardInterrupt:
+            print("INTERRUPTED IN CALLBACK", flush=True)
+            raise
+
+sys.exit(spin(Busy))
+"""
+
+
+def _run_and_interrupt(n_sigint: int):
+    proc = subprocess.Popen([sys.executable, "-c", SCRIPT], env=ros_env(DOMAIN), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 20.0
+        line = ""
+        while time.monotonic() < deadline and "READY" not in line:
+            line = proc.stdout.readline()
+            if not line and proc.poll() is not None:
+                break
+        assert "READY" in line, line
+        for _ in range(n_sigint):
+            os.kill(proc.pid, signal.SIGINT)
+            time.sleep(0.02)
+        out, _ = proc.communicate(timeout=10.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=5.0)
+    return proc.returncode, out
+
+
+def test_ctrl_c_lets_a_busy_callback_finish_and_exits_cleanly():
+    # Where the old KeyboardInterrupt landed was chance (in the callback in about 1 run of 3), so
+    # three runs; each with a second Ctrl-C 20 ms after the first, as an impatient user does. (A
+    # third one after rclpy has shut down and restored the default handler ends the process at
+    # once, exit -2: no traceback either.)
+    for _ in range(3):
+        rc, out = _run_and_interrupt(2)
+        assert rc == 0, out
+        assert "INTERRUPTED IN CALLBACK" not in out and "Traceback" not in out, out
