@@ -16,7 +16,8 @@ from rosgraph import ros_env
 DOMAIN = 232
 
 SCRIPT = r"""
-import sys, time
+import atexit, sys, time
+atexit.register(lambda: print("ATEXIT", flush=True))   # runs after spin's teardown, before Python resets signals
 from rclpy.node import Node
 from origami_arm_vs.nodes.common import spin
 
@@ -65,10 +66,18 @@ def _run_and_interrupt(n_sigint: int):
 
 def test_ctrl_c_lets_a_busy_callback_finish_and_exits_cleanly():
     # Where the old KeyboardInterrupt landed was chance (in the callback in about 1 run of 3), so
-    # three runs; each with a second Ctrl-C 20 ms after the first, as an impatient user does. (A
-    # third one after rclpy has shut down and restored the default handler ends the process at
-    # once, exit -2: no traceback either.)
+    # three runs.
+    for _ in range(3):
+        rc, out = _run_and_interrupt(1)
+        assert rc == 0, out
+        assert "INTERRUPTED IN CALLBACK" not in out and "Traceback" not in out, out
+
+
+def test_a_second_ctrl_c_does_not_break_the_teardown():
+    """A second Ctrl-C 20 ms later, as an impatient user gives. If it arrives once Python is
+    finalizing (teardown and atexit done, default handlers back), the process ends at once with
+    -2; before that it is one more shutdown request."""
     for _ in range(3):
         rc, out = _run_and_interrupt(2)
-        assert rc == 0, out
+        assert rc == 0 or (rc == -signal.SIGINT and "ATEXIT" in out), (rc, out)
         assert "INTERRUPTED IN CALLBACK" not in out and "Traceback" not in out, out
