@@ -34,6 +34,7 @@ y = corner 0 → corner 3 (:mod:`origami_arm_vs.marker`).
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -265,13 +266,23 @@ class MarkerView:
         self._a, self._b = (scale or PlaneScale()).coefficients()
         X = marker_corners((0.0, 0.0), 0.0, self.side_mm)
         w = self._a + q @ self._b
-        Y = X * w[:, None]
-        self._M, self._m0 = _free_fit(q, Y)
+        self._Y = X * w[:, None]
+        self._M, self._m0 = _free_fit(q, self._Y)
         if abs(np.linalg.det(self._M)) < 1e-12 * max(1.0, float(np.max(np.abs(self._M)))) ** 2:
             raise DegenerateGeometryError("marker corners do not define a plane map")
         if metric is not None:
-            handed = 1.0 if np.linalg.det(self._M) > 0 else -1.0  # a mirrored image stays mirrored
-            self._M, self._m0 = _rigid_fit(q, Y, metric, handed)
+            self._M, self._m0 = self._rigid(metric)
+
+    def _rigid(self, metric) -> tuple[np.ndarray, np.ndarray]:
+        handed = 1.0 if np.linalg.det(self._M) > 0 else -1.0  # a mirrored image stays mirrored
+        return _rigid_fit(self.corners, self._Y, metric, handed)
+
+    def with_metric(self, metric) -> "MarkerView":
+        """This view with the map's shape ``metric``: only rotation and position refitted to the
+        corners, without a second free fit (what ``MarkerView(..., metric=metric)`` gives)."""
+        view = copy.copy(self)
+        view._M, view._m0 = self._rigid(metric)
+        return view
 
     @property
     def metric(self) -> np.ndarray:

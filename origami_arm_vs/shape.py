@@ -125,10 +125,10 @@ class ShapeEstimator:
     def ee_view(self, ee_corners, free: MarkerView | None = None) -> MarkerView:
         """The EE marker's view from its corners (px), with the map's shape from the recent frames
         (:class:`MarkerView` ``metric``) once there are a few of them, else a free fit."""
+        free = free or MarkerView(ee_corners, self.marker_side_mm, self.plane)
         if self._metric is None or self._metric.samples < min(5.0, self.metric_average_frames):
-            return free or MarkerView(ee_corners, self.marker_side_mm, self.plane)
-        q = checked_corners(ee_corners)
-        return MarkerView(q, self.marker_side_mm, self.plane, metric=self._metric(q.mean(axis=0)))
+            return free
+        return free.with_metric(self._metric(free.corners.mean(axis=0)))
 
     def set_tip_offset(self, offset: TipOffset) -> None:
         self.tip_offsets[offset.module] = offset
