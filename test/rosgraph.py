@@ -1,5 +1,5 @@
-"""Helpers shared by the tests that run the node graph as real processes: stopping a process group,
-and an observer rclpy participant with its own context on a private domain."""
+"""Helpers shared by the tests that run the node graph as real processes: starting the launcher or
+a node, stopping a process group, and an observer rclpy participant with its own context on a private domain."""
 import os
 import signal
 import subprocess
@@ -44,6 +44,14 @@ def start_node(node: str, overrides: dict, tmp: Path, log, domain_id: int) -> su
     return subprocess.Popen([sys.executable, "-m", f"origami_arm_vs.nodes.{node}", "--ros-args",
                              "--params-file", str(path)], env=ros_env(domain_id), stdout=log,
                             stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def start_launcher(profile: str, domain_id: int, log, *args: str) -> subprocess.Popen:
+    """``origami_arm_vs.launch --profile <profile> --domain-id <domain_id> <args>`` from this
+    checkout, as users run it, in its own process group (stop it with :func:`stop_group`)."""
+    return subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--profile", profile,
+                             "--domain-id", str(domain_id), *args], cwd=ROOT, env=ros_env(domain_id),
+                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
 
 
 def stop_group(proc: subprocess.Popen, timeout_s: float = 20.0) -> None:

@@ -4,8 +4,6 @@ that node. Bounded in time; leaves no process behind."""
 import os
 import pathlib
 import shutil
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -16,7 +14,7 @@ if os.environ.get("CI"):
 else:
     rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import Observer, goal_pose, ros_env, stop_group  # noqa: E402
+from rosgraph import Observer, goal_pose, start_launcher, stop_group  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 40 + os.getpid() % 60
@@ -41,11 +39,8 @@ def _alive_children(marker: str) -> list[int]:
 def launched(tmp_path):
     params = tmp_path / "params_under_test.yaml"
     shutil.copy(ROOT / "config" / "params.yaml", params)
-    env = ros_env(DOMAIN)
     log = open(tmp_path / "launch.log", "w")
-    proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--profile", "sim",
-                             "--params", str(params), "--domain-id", str(DOMAIN)],
-                            cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    proc = start_launcher("sim", DOMAIN, log, "--params", str(params))
     try:
         yield proc, tmp_path / "launch.log"
     finally:

@@ -4,8 +4,6 @@ grows the arm to a goal, seen from a separate rclpy node. Bounded in time; leave
 import os
 import pathlib
 import shutil
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -16,7 +14,7 @@ if os.environ.get("CI"):
 else:
     rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import Observer, goal_pose, ros_env, stop_group  # noqa: E402
+from rosgraph import Observer, goal_pose, start_launcher, stop_group  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 170 + (os.getpid() + 7) % 15
@@ -33,12 +31,9 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
 
     params = tmp_path / "hil_params_under_test.yaml"
     shutil.copy(ROOT / "config" / "params.yaml", params)
-    env = ros_env(DOMAIN)
     logfile = tmp_path / "launch.log"
     log = open(logfile, "w")
-    proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--profile", "hil",
-                             "--params", str(params), "--domain-id", str(DOMAIN)],
-                            cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    proc = start_launcher("hil", DOMAIN, log, "--params", str(params))
     holding = codec_for("Reference").constants["PHASE_HOLDING"]
     obs = Observer(DOMAIN, "hil_observer")
     node = obs.node

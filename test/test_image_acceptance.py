@@ -7,8 +7,6 @@ import json
 import math
 import os
 import pathlib
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -21,7 +19,7 @@ else:
     pytest.importorskip("cv2")
     rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import Observer, ros_env, stop_group  # noqa: E402
+from rosgraph import Observer, start_launcher, stop_group  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 130 + os.getpid() % 30
@@ -44,12 +42,9 @@ def test_image_based_loop_reaches_goal(name, tmp_path):
 
     u, v, yaw = GOALS[name]
     domain = DOMAIN                    # the runs are sequential: one private domain serves all three
-    env = ros_env(domain)
     log_path = tmp_path / "launch.log"
     log = open(log_path, "w")
-    proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--profile", "sim",
-                             "--domain-id", str(domain), f"--goal={u},{v},{yaw}"],
-                            cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    proc = start_launcher("sim", domain, log, f"--goal={u},{v},{yaw}")
     holding = codec_for("Reference").constants["PHASE_HOLDING"]
     obs = Observer(domain, f"image_acceptance_{name}")
     seen = {"markers": [], "reference": [], "truth": [], "desired": []}

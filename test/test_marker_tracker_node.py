@@ -2,8 +2,6 @@
 image on request, and the external profile fed by another image source (camera_capture on a file)."""
 import os
 import pathlib
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -15,7 +13,7 @@ else:
     pytest.importorskip("cv2")
     rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import Observer, ros_env, start_node, stop_group  # noqa: E402
+from rosgraph import Observer, start_launcher, start_node, stop_group  # noqa: E402
 from test_capture import write_rendered_video  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -77,12 +75,9 @@ def test_external_profile_tracks_another_image_source(tmp_path):
     overlay = tmp_path / "my_rig.yaml"
     overlay.write_text((ROOT / "config" / "external.yaml").read_text().replace(
         "~/.ros/origami_arm_vs/tip_offset.yaml", str(tmp_path / "tip_offset.yaml")))
-    env = ros_env(DOMAIN)
     log_path = tmp_path / "launch.log"
     log = open(log_path, "w")
-    launcher = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--profile", "external",
-                                 "--params", str(overlay), "--domain-id", str(DOMAIN)],
-                                cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    launcher = start_launcher("external", DOMAIN, log, "--params", str(overlay))
     obs = Observer(DOMAIN, "external_probe")
     markers = []
     obs.node.create_subscription(Float64MultiArray, "markers", lambda m: markers.append(decode("MarkerPoses", m)),

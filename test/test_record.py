@@ -22,18 +22,13 @@ if os.environ.get("CI"):
 else:
     rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import Observer, stop_group  # noqa: E402
+from rosgraph import Observer, ros_env, start_launcher, stop_group  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 220 + os.getpid() % 12
 PROBE_COUNT = 60
 RUN_S = 18.0
 STAMPED = ("/reference", "/controller_state", "/tendons/state")
-
-
-def _env():
-    return dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN),
-                PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 
 
 def _align(recorded, observed):
@@ -72,10 +67,8 @@ def recorded(tmp_path_factory):
     probe = node.create_publisher(UInt32, "record_probe", QoSProfile(
         history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE))
     log = open(tmp / "launch.log", "w")
-    proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--profile", "sim", "--params", str(params),
-                             "--domain-id", str(DOMAIN), "--goal", "726,450,112", "--record", str(bag),
-                             "--record-images", "30"],
-                            cwd=ROOT, env=_env(), stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    proc = start_launcher("sim", DOMAIN, log, "--params", str(params), "--goal", "726,450,112", "--record", str(bag),
+                          "--record-images", "30")
     published = 0
     try:
         # The recorder subscribes to the probe once it sees its publisher in the graph.
@@ -160,11 +153,11 @@ def test_an_independent_mcap_reader_decodes_every_message(recorded):
 def test_plot_command_draws_the_figures_from_the_record(recorded):
     out = recorded["tmp"] / "plots"
     p = subprocess.run([sys.executable, "-m", "origami_arm_vs.record_plot", str(recorded["bag"]), "--out", str(out)],
-                       cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=120)
+                       cwd=ROOT, env=ros_env(DOMAIN), capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     for name in ("features_module1.png", "final_shape.png", "commands.png"):
         assert (out / name).stat().st_size > 5000, name
     assert f"/record_probe: {PROBE_COUNT} messages" in p.stdout
     bad = subprocess.run([sys.executable, "-m", "origami_arm_vs.record_plot", str(recorded["tmp"])],
-                         cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=60)
+                         cwd=ROOT, env=ros_env(DOMAIN), capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "not a rosbag2 directory" in bad.stderr
