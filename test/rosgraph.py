@@ -84,8 +84,11 @@ class Observer:
                 assert alive.poll() is None, "the launcher exited:\n" + (log.read_text()[-3000:] if log else "")
 
     def send_until_accepted(self, pub, goal, statuses: list, tries: int, alive=None, log=None) -> None:
-        """Publish ``goal`` every 2 s (bounded) until a GoalStatus with accepted=1 arrives; discovery
-        of the reference generator may still be under way when the first one goes out."""
+        """Wait (up to 20 s) until the reference generator is discovered — it subscribes ``pub``
+        and publishes ``goal_status`` — then publish ``goal`` every 2 s (bounded) until a
+        GoalStatus with accepted=1 arrives: discovery may still be under way for the first one, as
+        the launcher's --goal also allows for."""
+        self.spin_for(20, lambda: pub.get_subscription_count() > 0 and self.node.count_publishers("goal_status") > 0)
         for _ in range(tries):
             pub.publish(goal)
             self.spin_for(2, lambda: any(st["accepted"] for st in statuses), alive, log)

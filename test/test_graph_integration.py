@@ -78,9 +78,6 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
         spin_for(40, lambda: bool(seen["features"]))
         assert seen["features"], "no features within 40 s:\n" + logfile.read_text()[-3000:]
         goal = goal_pose(726.0, 450.0, 110.0)
-        # Discovery of the reference generator may still be under way: wait for it, and send
-        # again (bounded) until it answers, as the launcher's --goal does.
-        spin_for(20, lambda: goal_pub.get_subscription_count() > 0 and node.count_publishers("goal_status") > 0)
         obs.send_until_accepted(goal_pub, goal, seen["status"], 10, alive=proc, log=logfile)
         assert seen["status"] and seen["status"][-1]["accepted"] == 1, seen["status"]
 
@@ -167,7 +164,6 @@ def test_services_pause_resume_stop_and_reset(launched):
     try:
         spin_for(40, lambda: bool(seen["features"]))
         assert not call("grow/start").success  # no goal yet: refused with a reason
-        spin_for(20, lambda: goal_pub.get_subscription_count() > 0)
         goal = goal_pose(726.0, 450.0, 112.0)
         obs.send_until_accepted(goal_pub, goal, seen["status"], 10, alive=proc, log=logfile)
         spin_for(10, lambda: phase_now() == phases["PHASE_GROWING"])

@@ -55,7 +55,6 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
         # tendons/state has exactly one publisher: the driver (the simulator follows it).
         assert node.count_publishers("tendons/state") == 1
         goal = goal_pose(726.0, 450.0, 110.0)
-        spin_for(20, lambda: goal_pub.get_subscription_count() > 0 and node.count_publishers("goal_status") > 0)
         obs.send_until_accepted(goal_pub, goal, seen["status"], 10, alive=proc, log=logfile)
         assert seen["status"] and seen["status"][-1]["accepted"] == 1, seen["status"]
 
