@@ -49,14 +49,22 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
         obs.spin_for(seconds, stop, alive=proc, log=logfile)
 
     try:
-        spin_for(60, lambda: bool(seen["features"]) and bool(seen["diag"]) and seen["diag"][-1].level == b"\x00")
+        # The link is up: OK, or the board's latched watchdog from a start-up stall of the host
+        # (seen under the full suite's load: 8 processes starting on 2 cores), which stays
+        # latched, by design, until the next non-zero command clears it — checked below.
+        def link_up():
+            d = seen["diag"][-1] if seen["diag"] else None
+            return d is not None and (d.level == b"\x00" or d.message.startswith("board watchdog tripped"))
+
+        spin_for(60, lambda: bool(seen["features"]) and link_up())
         assert seen["features"], "no features within 60 s:\n" + logfile.read_text()[-3000:]
-        assert seen["diag"] and seen["diag"][-1].level == b"\x00", seen["diag"][-1:] 
+        assert link_up(), seen["diag"][-1:]
         # tendons/state has exactly one publisher: the driver (the simulator follows it).
         assert node.count_publishers("tendons/state") == 1
         goal = goal_pose(726.0, 450.0, 110.0)
         obs.send_until_accepted(goal_pub, goal, seen["status"], 10, alive=proc, log=logfile)
         assert seen["status"] and seen["status"][-1]["accepted"] == 1, seen["status"]
+        n_diag = len(seen["diag"])
 
         def holding_for(seconds):
             refs = [(t, r) for t, r in seen["reference"] if r["phase"] == holding]
@@ -65,6 +73,8 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
         t0 = time.monotonic()
         spin_for(180, lambda: holding_for(3.0))
         assert holding_for(3.0), "never held the final shape:\n" + logfile.read_text()[-3000:]
+        # Driving the arm left (or brought) the link OK: a start-up watchdog latch was cleared.
+        assert any(d.level == b"\x00" for d in seen["diag"][n_diag:]), seen["diag"][-1:]
         print(f"\nhil: goal accepted → holding the final shape after {time.monotonic() - t0:.0f} s")
     finally:
         obs.close()

@@ -220,3 +220,26 @@ def test_board_watchdog_stops_the_motors_within_T_when_the_host_goes_silent(emul
         assert errs and errs[0].code == wire.ERR_FAULT_LATCHED
     finally:
         port.close()
+
+
+def test_a_latched_board_watchdog_is_cleared_by_the_next_motion_command(emulator):
+    """The host stalls longer than the board's watchdog (as a loaded machine can at start-up): the
+    link says so and holds the motors; the next non-zero command clears the fault and moves."""
+    from origami_arm_vs.serial_link import OK, WARN
+
+    start, path = emulator
+    start("--watchdog-ms", "200")
+    link = TendonLink(LinkConfig(port=str(path)), ChannelMap())
+    try:
+        pump(link, 10.0, lambda: link.connected)
+        assert link.connected
+        time.sleep(0.5)                               # host silent: no heartbeat, no command
+        pump(link, 2.0, lambda: link.diagnostics(time.monotonic())[0] == WARN)
+        level, message, _ = link.diagnostics(time.monotonic())
+        assert level == WARN and message.startswith("board watchdog tripped"), message
+        pump(link, 1.0, command=lambda t: [2.0, 2.0, 2.0, 2.0])
+        assert link.counters["watchdog_clears"] == 1
+        assert link.velocities_mm_s[0] > 1.0, link.velocities_mm_s
+        assert link.diagnostics(time.monotonic())[0] == OK, link.diagnostics(time.monotonic())[1]
+    finally:
+        link.close()
