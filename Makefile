@@ -7,7 +7,7 @@ SCENARIO ?= config/scenario_s_shape.yaml
 # The paper's S-shape on the right side (the goal config/scenario_s_shape.yaml aims at): u, v px, yaw deg.
 GOAL ?= 726,450,112
 
-# DDS must stay on loopback and off other people's domains (DESIGN §6).
+# DDS must stay on loopback and off other people's domains (doc/design.md §6).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
 .PHONY: demo scenario test venv clean bench
@@ -15,7 +15,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 venv: $(STAMP)
 
 $(STAMP): requirements.txt setup.py package.xml
-	@# The browser tests drive Debian's chromium (DESIGN §6): install it when missing and we can.
+	@# The browser tests drive Debian's chromium (doc/design.md §6): install it when missing and we can.
 	@test -x /usr/bin/chromium || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
 	  { apt-get update -qq; apt-get install -y --no-install-recommends chromium; }; } || echo "no /usr/bin/chromium: browser tests skip (fail under CI)"
 	$(PYTHON) -m venv $(VENV)
@@ -44,7 +44,7 @@ test: $(STAMP)
 # Benchmarks (issue 7): ours vs baselines on random goals, obstacles, pipeline timings → doc/bench/
 # (report.md, PNG figures, results.json) and the README's headline table. Prints numbers; ~5-6 min on 2 cores.
 bench: $(STAMP)
-	$(BIN)/python -m origami_arm_vs.bench --out doc/bench --update-readme README.md
+	$(BIN)/python -m origami_arm_vs.evaluation.bench --out doc/bench --update-readme README.md
 
 clean:
 	rm -rf $(VENV) build install log runs

@@ -13,7 +13,7 @@ setup(
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
     # The reference tool's page (served by the node; no CDN).
-    package_data={PACKAGE: ["web/*.html", "web/*.js", "web/*.css"]},
+    package_data={f"{PACKAGE}.tool": ["web/*.html", "web/*.js", "web/*.css"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -29,10 +29,10 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            f"origami_arm_vs_scenario = {PACKAGE}.scenario_cli:main",
-            f"origami_arm_vs_launch = {PACKAGE}.launch:main",
-            f"origami_arm_vs_emulator = {PACKAGE}.emulator:main",
-            f"origami_arm_vs_record_plot = {PACKAGE}.record_plot:main",
+            f"origami_arm_vs_scenario = {PACKAGE}.evaluation.scenario_cli:main",
+            f"origami_arm_vs_launch = {PACKAGE}.runtime.launch:main",
+            f"origami_arm_vs_emulator = {PACKAGE}.driver.emulator:main",
+            f"origami_arm_vs_record_plot = {PACKAGE}.evaluation.record_plot:main",
         ] + [f"{node} = {PACKAGE}.nodes.{node}:main" for node in NODES],
     },
 )

@@ -3,7 +3,7 @@
 /**:
   ros__parameters:
     n_modules: 2
-    # Marker → backbone point, in each marker's own frame (DESIGN §5).
+    # Marker → backbone point, in each marker's own frame (doc/design.md §5).
     base_mount_offset_mm: [0.0, 0.0]
     base_mount_angle_rad: 0.0
     ee_mount_offset_mm: [-20.0, 0.0]

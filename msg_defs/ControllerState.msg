@@ -1,4 +1,4 @@
-# ControllerState: what the adaptive servo decided in one control step (DESIGN section 3).
+# ControllerState: what the adaptive servo decided in one control step (doc/design.md §3).
 # Topic: controller_state (reliable QoS), one message per control step, from servo_controller.
 # Carrier: std_msgs/Float64MultiArray, laid out by origami_arm_vs.codec (see README.md here).
 # Units: features in image px and 1/px, tendon lengths in mm. Time: ROS time, s.

@@ -1,5 +1,5 @@
 # DesiredShape: the whole-body shape the image-space IK chose for the current goal
-# (one constant-curvature arc per module, DESIGN section 2).
+# (one constant-curvature arc per module, doc/design.md §2).
 # Topic: desired_shape (reliable, transient-local QoS: a late subscriber gets the last one),
 # published by reference_generator once per accepted goal.
 # Carrier: std_msgs/Float64MultiArray, laid out by origami_arm_vs.codec (see README.md here).

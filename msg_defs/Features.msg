@@ -1,4 +1,4 @@
-# Features: the servo's feature vector f = [s, kappa] of the active module (DESIGN section 3).
+# Features: the servo's feature vector f = [s, kappa] of the active module (doc/design.md §3).
 # Topic: features (sensor-data QoS), one message per control period, from arc_fitter.
 # Carrier: std_msgs/Float64MultiArray, laid out by origami_arm_vs.codec (see README.md here).
 # Frame: image pixels. Time: ROS time, s. Only valid measurements are published: s > 0, all finite.

@@ -1,4 +1,4 @@
-# ModuleArcs: the fitted constant-curvature arc of every module (DESIGN section 2).
+# ModuleArcs: the fitted constant-curvature arc of every module (doc/design.md §2).
 # Topic: arcs (sensor-data QoS), one message per processed frame, from arc_fitter.
 # Carrier: std_msgs/Float64MultiArray, laid out by origami_arm_vs.codec (see README.md here).
 # Frame: image pixels (u right, v down); headings psi = atan2(dv, du), rad. Time: ROS time, s.

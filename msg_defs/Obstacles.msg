@@ -1,5 +1,5 @@
 # Obstacles: axis-aligned rectangles in the image that the desired shape must keep clear of
-# (DESIGN section 4: the IK keeps the whole body clearance_px away from every obstacle).
+# (doc/design.md §4: the IK keeps the whole body clearance_px away from every obstacle).
 # Topic: obstacles (reliable, transient local QoS: a late subscriber gets the current set),
 # from reference_tool (drawn on the page) or a lab's own tool; an empty set clears them.
 # Carrier: std_msgs/Float64MultiArray, laid out by origami_arm_vs.codec (see README.md here).

@@ -1,5 +1,5 @@
 # Reference: the growing reference f* = [s_ref, kappa_ref] and its rate for the active module
-# (DESIGN section 4).
+# (doc/design.md §4).
 # Topic: reference (reliable QoS), one message per reference period, from reference_generator.
 # Carrier: std_msgs/Float64MultiArray, laid out by origami_arm_vs.codec (see README.md here).
 # Frame: image pixels. Time: ROS time, s.

@@ -1,7 +1,7 @@
 """The package's own messages: parsed from ``msg_defs/*.msg``, carried as ``Float64MultiArray``.
 
 A pip-installed rclpy cannot build an interface package, so each message defined in
-``msg_defs/<Name>.msg`` (ROS ``.msg`` syntax, the single source of truth, DESIGN §5) travels as a
+``msg_defs/<Name>.msg`` (ROS ``.msg`` syntax, the single source of truth, doc/design.md §5) travels as a
 ``std_msgs/Float64MultiArray`` whose layout names every field. This module is pure Python +
 numpy; node adapters copy ``(label, size, stride)`` to and from ``MultiArrayDimension``.
 
@@ -49,7 +49,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from .errors import ConfigurationError, ProtocolError
+from origami_arm_vs.errors import ConfigurationError, ProtocolError
 
 PACKAGE = "origami_arm_vs"
 DOC_ONLY_MARK = "# DOC-ONLY"

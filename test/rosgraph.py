@@ -22,7 +22,7 @@ def goal_pose(u: float, v: float, yaw_deg: float):
     """A goal_pose message: pixel position (u, v), heading as a rotation about z (msg_defs/GoalPose.msg)."""
     from geometry_msgs.msg import PoseStamped
 
-    from origami_arm_vs.launch import yaw_quaternion
+    from origami_arm_vs.runtime.launch import yaw_quaternion
 
     msg = PoseStamped()
     msg.pose.position.x, msg.pose.position.y = float(u), float(v)
@@ -47,9 +47,9 @@ def start_node(node: str, overrides: dict, tmp: Path, log, domain_id: int) -> su
 
 
 def start_launcher(profile: str, domain_id: int, log, *args: str) -> subprocess.Popen:
-    """``origami_arm_vs.launch --profile <profile> --domain-id <domain_id> <args>`` from this
+    """``origami_arm_vs.runtime.launch --profile <profile> --domain-id <domain_id> <args>`` from this
     checkout, as users run it, in its own process group (stop it with :func:`stop_group`)."""
-    return subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--profile", profile,
+    return subprocess.Popen([sys.executable, "-m", "origami_arm_vs.runtime.launch", "--profile", profile,
                              "--domain-id", str(domain_id), *args], cwd=ROOT, env=ros_env(domain_id),
                             stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
 

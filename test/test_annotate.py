@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from origami_arm_vs.annotate import (DESIRED_COLOUR, MARKER_COLOUR, MODULE_COLOURS, PREVIEW_BAD_COLOUR,
+from origami_arm_vs.tool.annotate import (DESIRED_COLOUR, MARKER_COLOUR, MODULE_COLOURS, PREVIEW_BAD_COLOUR,
                                      REFERENCE_COLOUR, Overlay, draw, status_line)
-from origami_arm_vs.arc import Arc, Pose
+from origami_arm_vs.model.arc import Arc, Pose
 
 W, H = 640, 480
 

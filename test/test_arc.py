@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from origami_arm_vs.arc import (Arc, Pose, chain, chain_points, distance_to_arc, fit_arc,
+from origami_arm_vs.model.arc import (Arc, Pose, chain, chain_points, distance_to_arc, fit_arc,
                                 local_displacement, wrap_angle)
 from origami_arm_vs.errors import DegenerateGeometryError, InvalidInputError
 

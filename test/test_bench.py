@@ -3,16 +3,16 @@ not a timed test), and the baselines' behaviour on one quick goal."""
 import numpy as np
 import pytest
 
-from origami_arm_vs.arc import Arc, Pose, distance_to_chain
-from origami_arm_vs.baselines import VARIANTS, variant_config
-from origami_arm_vs.bench import (OBSTACLE_GAP_PX, BenchConfig, control_summary, headline_table,
+from origami_arm_vs.model.arc import Arc, Pose, distance_to_chain
+from origami_arm_vs.evaluation.baselines import VARIANTS, variant_config
+from origami_arm_vs.evaluation.bench import (OBSTACLE_GAP_PX, BenchConfig, control_summary, headline_table,
                                   obstacle_summary, obstacles_beside_curve, update_readme)
 from origami_arm_vs.errors import ConfigurationError
-from origami_arm_vs.loop import LoopConfig, RunRecord, run_closed_loop
-from origami_arm_vs.metrics import BODY_RADIUS_PX, collision_metrics, compute_metrics
-from origami_arm_vs.reference import GrowingReference, ReferenceConfig
-from origami_arm_vs.scenario import goal_from_shape
-from origami_arm_vs.simulator import ArmSimulator, SimConfig
+from origami_arm_vs.sim.loop import LoopConfig, RunRecord, run_closed_loop
+from origami_arm_vs.evaluation.metrics import BODY_RADIUS_PX, collision_metrics, compute_metrics
+from origami_arm_vs.control.reference import GrowingReference, ReferenceConfig
+from origami_arm_vs.evaluation.scenario import goal_from_shape
+from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
 
 
 def _record(t, clearance=None, grown=None):

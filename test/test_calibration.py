@@ -1,9 +1,9 @@
 """Tip-offset calibration file: written, reloaded after a restart, refused when missing or wrong."""
 import pytest
 
-from origami_arm_vs.calibration import load_tip_offsets, save_tip_offsets
+from origami_arm_vs.vision.tip_offset import load_tip_offsets, save_tip_offsets
 from origami_arm_vs.errors import CalibrationError
-from origami_arm_vs.shape import TipOffset
+from origami_arm_vs.vision.shape import TipOffset
 
 
 def test_written_and_reloaded(tmp_path):

@@ -6,10 +6,10 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from origami_arm_vs.arc import Pose, chain, chain_points
-from origami_arm_vs.camera import CameraPose, Intrinsics, PinholeCamera
+from origami_arm_vs.model.arc import Pose, chain, chain_points
+from origami_arm_vs.sim.pinhole import CameraPose, Intrinsics, PinholeCamera
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
-from origami_arm_vs.marker import MarkerMount, marker_corners
+from origami_arm_vs.vision.marker import MarkerMount, marker_corners
 
 try:  # the cross-check needs OpenCV, the core does not
     import cv2

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 import yaml
 
-from origami_arm_vs.camera import CameraPose, Intrinsics, PinholeCamera
-from origami_arm_vs.camera_info import (from_intrinsics, load_camera_info, parse_camera_info, resolve_url,
+from origami_arm_vs.sim.pinhole import CameraPose, Intrinsics, PinholeCamera
+from origami_arm_vs.vision.camera_info import (from_intrinsics, load_camera_info, parse_camera_info, resolve_url,
                                         uncalibrated)
 from origami_arm_vs.errors import CalibrationError, ConfigurationError
 

@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 
-from origami_arm_vs.capture import (Backoff, CaptureLoop, CaptureSettings, Source, fourcc_for,
+from origami_arm_vs.vision.capture import (Backoff, CaptureLoop, CaptureSettings, Source, fourcc_for,
                                     open_video_capture, parse_source)
 from origami_arm_vs.errors import CaptureError, ConfigurationError
 
@@ -149,8 +149,8 @@ def test_stop_interrupts_the_backoff_wait():
 # ----------------------------------------------------------------------- real OpenCV, real files
 def write_rendered_video(path, n_frames=12, fps=30.0, size=(640, 360)):
     """A video file of the simulator's rendered camera while the arm grows (MJPG in AVI)."""
-    from origami_arm_vs.render import RenderConfig, render_frame
-    from origami_arm_vs.simulator import ArmSimulator, SimConfig
+    from origami_arm_vs.sim.render import RenderConfig, render_frame
+    from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
 
     sim = ArmSimulator(SimConfig())
     cfg = RenderConfig()

@@ -1,4 +1,4 @@
-"""msg_defs/*.msg and the Float64MultiArray codec (DESIGN §5 "Message contract")."""
+"""msg_defs/*.msg and the Float64MultiArray codec (doc/design.md §5 "Message contract")."""
 import dataclasses
 import doctest
 import math

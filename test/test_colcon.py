@@ -1,7 +1,7 @@
 """ROS-install compatibility: ``colcon build`` of the package, and its executables run.
 
 On a full ROS install (apt Jazzy) the package must build with ``colcon build`` and run with
-``ros2 run origami_arm_vs <node>`` (DESIGN §6). Here colcon-common-extensions and
+``ros2 run origami_arm_vs <node>`` (doc/design.md §6). Here colcon-common-extensions and
 ros-jazzy-ament-package from PyPI (requirements.txt) build it into a temporary workspace —
 both a plain and a ``--symlink-install`` build (the ``[install]`` and ``[develop]`` sections of
 setup.cfg) — and the test checks the isolated install prefix ``install/origami_arm_vs``:
@@ -180,7 +180,7 @@ def test_ament_index_and_share_files(workspace):
 
 def test_reference_tool_page_is_installed(workspace):
     """The page the reference tool serves is package data: it must be in the install, not only in git."""
-    res = subprocess.run([sys.executable, "-c", "from origami_arm_vs.webtool import load_assets, ASSET_DIR; "
+    res = subprocess.run([sys.executable, "-c", "from origami_arm_vs.tool.server import load_assets, ASSET_DIR; "
                           "print(ASSET_DIR); print(sum(len(b) for b, _ in load_assets().values()))"],
                          cwd=str(workspace.root), env=workspace.env(), capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr

@@ -1,4 +1,4 @@
-"""The functional core must not import rclpy or any message package (DESIGN §5)."""
+"""The functional core must not import rclpy or any message package (doc/design.md §5)."""
 import ast
 import pathlib
 

@@ -7,7 +7,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from origami_arm_vs.errors import InvalidInputError
-from origami_arm_vs.gesture import ClickPair, ImageView, check_inside, goal_from_drag, heading, yaw_quaternion
+from origami_arm_vs.tool.gesture import ClickPair, ImageView, check_inside, goal_from_drag, heading, yaw_quaternion
 
 sizes = st.floats(50, 4000)
 unit = st.floats(0.0, 0.999)

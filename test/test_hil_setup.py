@@ -5,16 +5,16 @@ import numpy as np
 import pytest
 import yaml
 
-from origami_arm_vs import launch
+from origami_arm_vs.runtime import launch
 from origami_arm_vs.errors import InvalidInputError
-from origami_arm_vs.simulator import ArmSimulator, SimConfig
+from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
 
 
 def test_hil_setup_starts_the_emulator_first_and_points_driver_and_simulator_at_it(tmp_path):
     specs = launch.build_specs(launch.select_nodes("hil"), tmp_path / "params.yaml", goal=(1.0, 2.0, 3.0))
     out = launch.hil_setup(specs, tmp_path)
     assert out[0].name == launch.EMULATOR_CHILD
-    assert out[0].argv[1:] == ("-m", "origami_arm_vs.emulator", "--link", str(tmp_path / "tendon_board"))
+    assert out[0].argv[1:] == ("-m", "origami_arm_vs.driver.emulator", "--link", str(tmp_path / "tendon_board"))
     overlay = yaml.safe_load((tmp_path / "hil_params.yaml").read_text())
     assert overlay["tendon_driver"]["ros__parameters"]["port"] == str(tmp_path / "tendon_board")
     assert overlay["arm_simulator"]["ros__parameters"]["tendon_source"] == "state"

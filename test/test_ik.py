@@ -1,4 +1,4 @@
-"""Tests of the image-space IK (origami_arm_vs.ik): exactness, limits, failure reasons, obstacles."""
+"""Tests of the image-space IK (origami_arm_vs.model.ik): exactness, limits, failure reasons, obstacles."""
 import math
 import statistics
 import time
@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from origami_arm_vs.arc import Pose, chain_points, wrap_angle
+from origami_arm_vs.model.arc import Pose, chain_points, wrap_angle
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError, UnreachableGoalError
-from origami_arm_vs.ik import (CircleObstacle, IKResult, IKSolution, ModuleLimits, PolygonObstacle,
+from origami_arm_vs.model.ik import (CircleObstacle, IKResult, IKSolution, ModuleLimits, PolygonObstacle,
                                forward, solve_ik)
-from origami_arm_vs.tendon import TendonGeometry
+from origami_arm_vs.model.tendon import TendonGeometry
 
 # The rig in px at 1.4 px/mm, no margin: 80-200 mm -> 112-280 px, tendon offset 40 mm -> 56 px.
 RIG = ModuleLimits.from_tendon_geometry(TendonGeometry(40.0, 80.0, 200.0), 1.4, margin=0.0)
@@ -361,7 +361,7 @@ def test_bad_polygons_raise(verts):
 
 def test_circles_from_flat_parameter_list():
     from origami_arm_vs.errors import ConfigurationError
-    from origami_arm_vs.ik import CircleObstacle, circles_from_flat
+    from origami_arm_vs.model.ik import CircleObstacle, circles_from_flat
 
     assert circles_from_flat([]) == () and circles_from_flat(None) == ()
     assert circles_from_flat([1.0, 2.0, 3.0, 4, 5, 6]) == (CircleObstacle((1.0, 2.0), 3.0), CircleObstacle((4.0, 5.0), 6.0))

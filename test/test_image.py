@@ -1,4 +1,4 @@
-"""sensor_msgs/Image <-> numpy without cv_bridge (origami_arm_vs.image)."""
+"""sensor_msgs/Image <-> numpy without cv_bridge (origami_arm_vs.vision.image)."""
 import array
 
 import numpy as np
@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from origami_arm_vs.errors import InvalidInputError
-from origami_arm_vs.image import ENCODINGS, ImageFields, from_array, to_array, to_bgr
+from origami_arm_vs.vision.image import ENCODINGS, ImageFields, from_array, to_array, to_bgr
 
 try:
     import cv2
@@ -191,7 +191,7 @@ def test_to_bgr_yuv_colour_by_hand(enc):
 @pytest.mark.parametrize("enc", YUV)
 @given(st.data())
 def test_to_bgr_yuv_matches_cv2(enc, data):
-    from origami_arm_vs.image import _yuv_to_bgr
+    from origami_arm_vs.vision.image import _yuv_to_bgr
     h = data.draw(st.integers(1, 8))
     w = data.draw(st.integers(1, 8)) * 2
     a = data.draw(hnp.arrays(np.uint8, (h, w, 2)))

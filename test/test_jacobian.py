@@ -5,7 +5,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from origami_arm_vs.errors import InvalidInputError
-from origami_arm_vs.jacobian import broyden_update, damped_pinv
+from origami_arm_vs.control.jacobian import broyden_update, damped_pinv
 
 
 def test_update_recovers_true_jacobian_of_linear_plant():

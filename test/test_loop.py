@@ -9,11 +9,11 @@ import pathlib
 import numpy as np
 import pytest
 
-from origami_arm_vs.arc import Pose
-from origami_arm_vs.loop import LoopConfig, run_closed_loop
-from origami_arm_vs.metrics import compute_metrics, summarize
-from origami_arm_vs.scenario import goal_from_shape, load_scenario
-from origami_arm_vs.simulator import ArmSimulator, SimConfig
+from origami_arm_vs.model.arc import Pose
+from origami_arm_vs.sim.loop import LoopConfig, run_closed_loop
+from origami_arm_vs.evaluation.metrics import compute_metrics, summarize
+from origami_arm_vs.evaluation.scenario import goal_from_shape, load_scenario
+from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
 
 CONFIG = pathlib.Path(__file__).resolve().parents[1] / "config"
 

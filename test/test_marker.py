@@ -6,9 +6,9 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from origami_arm_vs.arc import Pose, rotation, wrap_angle
+from origami_arm_vs.model.arc import Pose, rotation, wrap_angle
 from origami_arm_vs.errors import DegenerateGeometryError, InvalidInputError
-from origami_arm_vs.marker import MarkerMount, MarkerPose, marker_corners, pose_from_corners
+from origami_arm_vs.vision.marker import MarkerMount, MarkerPose, marker_corners, pose_from_corners
 
 coords = st.floats(-500, 500)
 angles = st.floats(-4 * math.pi, 4 * math.pi)

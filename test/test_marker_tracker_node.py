@@ -29,7 +29,7 @@ def test_debug_image_on_request(tmp_path):
     from sensor_msgs.msg import Image
     from std_msgs.msg import Float64MultiArray
 
-    from origami_arm_vs.image import ImageFields, to_array
+    from origami_arm_vs.vision.image import ImageFields, to_array
     from origami_arm_vs.nodes.common import SENSOR_QOS, decode, stamp_to_s
 
     log_path = tmp_path / "nodes.log"
@@ -111,10 +111,10 @@ def test_external_profile_tracks_another_image_source(tmp_path):
 def test_a_lost_marker_is_explicit_never_a_stale_pose():
     """The tracker's message fields: a marker missing from this image (or degenerate) has flag 0
     and zeros, stamped with this image's stamp — the other marker is still reported."""
-    from origami_arm_vs import aruco
+    from origami_arm_vs.vision import aruco
     from origami_arm_vs.nodes.marker_tracker import marker_values
-    from origami_arm_vs.render import RenderConfig, render_frame
-    from origami_arm_vs.simulator import ArmSimulator, SimConfig
+    from origami_arm_vs.sim.render import RenderConfig, render_frame
+    from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
 
     sim = ArmSimulator(SimConfig())
     found = aruco.make_detector().detect(render_frame(sim, RenderConfig()))

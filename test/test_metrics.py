@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from origami_arm_vs.arc import Arc, Pose
-from origami_arm_vs.loop import RunRecord
-from origami_arm_vs.metrics import MetricConfig, compute_metrics, summarize
+from origami_arm_vs.model.arc import Arc, Pose
+from origami_arm_vs.sim.loop import RunRecord
+from origami_arm_vs.evaluation.metrics import MetricConfig, compute_metrics, summarize
 
 
 def record_one_module(s_true, k_true, t, s_star=200.0, k_star=0.004, growing_until=5.0, dev=None):

@@ -46,7 +46,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension  # noqa: E402
 from origami_arm_vs.codec import codec_for  # noqa: E402
 from origami_arm_vs.nodes.arm_simulator import marker_values  # noqa: E402
 from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, decode, encode  # noqa: E402
-from origami_arm_vs.simulator import ArmSimulator, SimConfig  # noqa: E402
+from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "config" / "params.yaml"

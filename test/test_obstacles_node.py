@@ -22,9 +22,9 @@ def start(node, overrides: dict, tmp, log):
 def test_obstacles_are_rendered(tmp_path):
     from sensor_msgs.msg import Image
 
-    from origami_arm_vs.image import ImageFields, to_array
+    from origami_arm_vs.vision.image import ImageFields, to_array
     from origami_arm_vs.nodes.common import SENSOR_QOS
-    from origami_arm_vs.render import OBSTACLE_COLOUR
+    from origami_arm_vs.sim.render import OBSTACLE_COLOUR
 
     log_path = tmp_path / "sim.log"
     log = open(log_path, "w")

@@ -7,12 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from origami_arm_vs.camera import CameraPose, PinholeCamera
+from origami_arm_vs.sim.pinhole import CameraPose, PinholeCamera
 from origami_arm_vs.errors import CalibrationError, DegenerateGeometryError, InvalidInputError
-from origami_arm_vs.marker import marker_corners
-from origami_arm_vs.perspective import MarkerView, MetricField, PlaneScale, quad_area
-from origami_arm_vs.shape import ShapeEstimator, calibrate_tip_offset
-from origami_arm_vs.simulator import ArmSimulator, SimConfig
+from origami_arm_vs.vision.marker import marker_corners
+from origami_arm_vs.vision.perspective import MarkerView, MetricField, PlaneScale, quad_area
+from origami_arm_vs.vision.shape import ShapeEstimator, calibrate_tip_offset
+from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
 
 SIDE = 30.0
 

@@ -3,7 +3,7 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from origami_arm_vs.plots import plot_streams  # noqa: E402
+from origami_arm_vs.evaluation.plots import plot_streams  # noqa: E402
 
 
 def test_one_png_per_module_seen(tmp_path):

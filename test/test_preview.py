@@ -5,14 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from origami_arm_vs.arc import Pose
-from origami_arm_vs.camera import CameraPose
+from origami_arm_vs.model.arc import Pose
+from origami_arm_vs.sim.pinhole import CameraPose
 from origami_arm_vs.errors import CalibrationError, InvalidInputError, UnreachableGoalError
-from origami_arm_vs.ik import forward
-from origami_arm_vs.marker import MarkerMount
-from origami_arm_vs.preview import GoalPreview, rectangle
-from origami_arm_vs.simulator import ArmSimulator, SimConfig
-from origami_arm_vs.tendon import TendonGeometry
+from origami_arm_vs.model.ik import forward
+from origami_arm_vs.vision.marker import MarkerMount
+from origami_arm_vs.tool.preview import GoalPreview, rectangle
+from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
+from origami_arm_vs.model.tendon import TendonGeometry
 
 
 def frames(n=40):

@@ -91,7 +91,7 @@ def recorded(tmp_path_factory):
 
 
 def test_the_record_holds_exactly_what_was_published_on_the_probe(recorded):
-    from origami_arm_vs.record import read_record, topic_counts
+    from origami_arm_vs.runtime.record import read_record, topic_counts
 
     counts = topic_counts(recorded["bag"])
     assert counts.get("/record_probe") == recorded["published"] == PROBE_COUNT, recorded["log"][-3000:]
@@ -101,7 +101,7 @@ def test_the_record_holds_exactly_what_was_published_on_the_probe(recorded):
 
 
 def test_reliable_graph_topics_match_an_independent_subscriber(recorded):
-    from origami_arm_vs.record import read_record
+    from origami_arm_vs.runtime.record import read_record
 
     for topic in STAMPED:
         rec = [m.raw for m in read_record(recorded["bag"], [topic])]
@@ -115,7 +115,7 @@ def test_reliable_graph_topics_match_an_independent_subscriber(recorded):
 
 
 def test_codecd_types_standard_types_and_no_raw_images_by_default_decimation(recorded):
-    from origami_arm_vs.record import package_message, read_record, topic_counts
+    from origami_arm_vs.runtime.record import package_message, read_record, topic_counts
 
     counts = topic_counts(recorded["bag"])
     for topic in ("/features", "/reference", "/arcs", "/desired_shape", "/tendons/command", "/tendons/state",
@@ -133,7 +133,7 @@ def test_an_independent_mcap_reader_decodes_every_message(recorded):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    from origami_arm_vs.record import topic_counts
+    from origami_arm_vs.runtime.record import topic_counts
 
     files = list(recorded["bag"].glob("*.mcap"))
     assert len(files) == 1
@@ -152,12 +152,12 @@ def test_an_independent_mcap_reader_decodes_every_message(recorded):
 
 def test_plot_command_draws_the_figures_from_the_record(recorded):
     out = recorded["tmp"] / "plots"
-    p = subprocess.run([sys.executable, "-m", "origami_arm_vs.record_plot", str(recorded["bag"]), "--out", str(out)],
+    p = subprocess.run([sys.executable, "-m", "origami_arm_vs.evaluation.record_plot", str(recorded["bag"]), "--out", str(out)],
                        cwd=ROOT, env=ros_env(DOMAIN), capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     for name in ("features_module1.png", "final_shape.png", "commands.png"):
         assert (out / name).stat().st_size > 5000, name
     assert f"/record_probe: {PROBE_COUNT} messages" in p.stdout
-    bad = subprocess.run([sys.executable, "-m", "origami_arm_vs.record_plot", str(recorded["tmp"])],
+    bad = subprocess.run([sys.executable, "-m", "origami_arm_vs.evaluation.record_plot", str(recorded["tmp"])],
                          cwd=ROOT, env=ros_env(DOMAIN), capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "not a rosbag2 directory" in bad.stderr

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
-from origami_arm_vs.reference import GrowingReference, ReferenceConfig
+from origami_arm_vs.control.reference import GrowingReference, ReferenceConfig
 
 
 def make(speed=10.0, window=5):

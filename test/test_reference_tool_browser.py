@@ -1,4 +1,4 @@
-"""The reference tool in a real headless Chromium (Debian chromium + PyPI playwright, DESIGN §6)
+"""The reference tool in a real headless Chromium (Debian chromium + PyPI playwright, doc/design.md §6)
 while the launcher's ``sim`` profile runs (arm_simulator rendering images → marker_tracker →
 arc_fitter → reference_generator → servo_controller, and reference_tool), separate processes,
 private domain, LOCALHOST. A separate rclpy observer checks what the page makes the tool publish.
@@ -79,7 +79,7 @@ class Graph:
         env = ros_env(DOMAIN)
         self.logpath = tmp / "launch.log"
         self.log = open(self.logpath, "w")
-        self.proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.launch", "--params", str(pfile),
+        self.proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.runtime.launch", "--params", str(pfile),
                                       "--domain-id", str(DOMAIN), "--profile", "sim"],
                                      cwd=ROOT, env=env, stdout=self.log, stderr=subprocess.STDOUT,
                                      start_new_session=True)

@@ -11,13 +11,13 @@ if os.environ.get("CI"):
 else:
     cv2 = pytest.importorskip("cv2")
 
-from origami_arm_vs import aruco  # noqa: E402
-from origami_arm_vs.arc import wrap_angle  # noqa: E402
-from origami_arm_vs.camera import CameraPose  # noqa: E402
+from origami_arm_vs.vision import aruco  # noqa: E402
+from origami_arm_vs.model.arc import wrap_angle  # noqa: E402
+from origami_arm_vs.sim.pinhole import CameraPose  # noqa: E402
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError  # noqa: E402
-from origami_arm_vs.marker import marker_corners, pose_from_corners  # noqa: E402
-from origami_arm_vs.render import RenderConfig, _marker_world_poses, render_frame  # noqa: E402
-from origami_arm_vs.simulator import ArmSimulator, SimConfig  # noqa: E402
+from origami_arm_vs.vision.marker import marker_corners, pose_from_corners  # noqa: E402
+from origami_arm_vs.sim.render import RenderConfig, _marker_world_poses, render_frame  # noqa: E402
+from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig  # noqa: E402
 
 TILTS = (0.0, 10.0, 20.0)
 N_POSES = 12

@@ -4,9 +4,9 @@ import pathlib
 import pytest
 
 from origami_arm_vs.errors import ConfigurationError
-from origami_arm_vs.ik import CircleObstacle
-from origami_arm_vs.scenario import load_scenario, random_reachable_goals, scenario_from_dict
-from origami_arm_vs.simulator import SimConfig
+from origami_arm_vs.model.ik import CircleObstacle
+from origami_arm_vs.evaluation.scenario import load_scenario, random_reachable_goals, scenario_from_dict
+from origami_arm_vs.sim.simulator import SimConfig
 
 CONFIG = pathlib.Path(__file__).resolve().parents[1] / "config"
 

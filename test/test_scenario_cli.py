@@ -12,7 +12,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 def run_cli(*args, timeout=240):
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.run([sys.executable, "-m", "origami_arm_vs.scenario_cli", *args], cwd=ROOT, env=env,
+    return subprocess.run([sys.executable, "-m", "origami_arm_vs.evaluation.scenario_cli", *args], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=timeout)
 
 

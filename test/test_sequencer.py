@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from origami_arm_vs.errors import InvalidInputError
-from origami_arm_vs.reference import ReferenceConfig
-from origami_arm_vs.sequencer import GrowSequencer, Phase, SequencerConfig
+from origami_arm_vs.control.reference import ReferenceConfig
+from origami_arm_vs.control.sequencer import GrowSequencer, Phase, SequencerConfig
 
 
 def make():

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
-from origami_arm_vs.servo import AdaptiveServo, Measurement, ServoConfig, _History
+from origami_arm_vs.control.servo import AdaptiveServo, Measurement, ServoConfig, _History
 
 # Unscaled forward Jacobian of a rig-like module: px/s and 1/px/s per mm/s.
 J_TRUE = np.array([[0.47, 0.93], [-1.6e-5, 1.6e-5]])

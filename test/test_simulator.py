@@ -6,11 +6,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from origami_arm_vs.arc import wrap_angle
-from origami_arm_vs.camera import CameraPose
+from origami_arm_vs.model.arc import wrap_angle
+from origami_arm_vs.sim.pinhole import CameraPose
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
-from origami_arm_vs.simulator import ArmSimulator, SimConfig
-from origami_arm_vs.tendon import lengths_from_shape, shape_from_lengths
+from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
+from origami_arm_vs.model.tendon import lengths_from_shape, shape_from_lengths
 
 K = 920.0 / 650.0  # px/mm of the default (untilted) camera
 TAU = 0.08

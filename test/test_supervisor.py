@@ -12,8 +12,8 @@ import time
 
 import pytest
 
-from origami_arm_vs import launch
-from origami_arm_vs.supervisor import NodeSpec, Supervisor
+from origami_arm_vs.runtime import launch
+from origami_arm_vs.runtime.supervisor import NodeSpec, Supervisor
 
 PY = sys.executable
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -271,7 +271,7 @@ def test_a_command_that_cannot_start_leaves_nothing_running():
 def test_a_signal_to_the_launcher_stops_the_children(sig, code):
     launcher = textwrap.dedent(f"""
         import sys
-        from origami_arm_vs.supervisor import NodeSpec, Supervisor
+        from origami_arm_vs.runtime.supervisor import NodeSpec, Supervisor
         sleeper = ({PY!r}, '-c', 'import time; time.sleep(30)')
         sup = Supervisor([NodeSpec('a', sleeper), NodeSpec('b', sleeper)],
                          stop_timeout_s=2.0, kill_timeout_s=1.0)
@@ -325,7 +325,7 @@ def test_unknown_node_name_is_a_clear_usage_error(capsys):
 
 
 def test_unknown_node_name_from_the_command_line():
-    res = subprocess.run([PY, "-m", "origami_arm_vs.launch", "--only", "bogus"], cwd=ROOT,
+    res = subprocess.run([PY, "-m", "origami_arm_vs.runtime.launch", "--only", "bogus"], cwd=ROOT,
                          capture_output=True, text=True, timeout=20)
     assert res.returncode == 2
     assert "unknown node name(s) bogus" in res.stderr and "Traceback" not in res.stderr
@@ -426,14 +426,14 @@ def test_hold_detector_needs_a_sustained_hold():
 
 
 def test_respawn_option_marks_only_the_named_nodes(tmp_path):
-    from origami_arm_vs.launch import build_specs
+    from origami_arm_vs.runtime.launch import build_specs
 
     specs = build_specs(["arc_fitter", "servo_controller"], tmp_path / "p.yaml", respawn=["arc_fitter"])
     assert {s.name: s.respawn for s in specs} == {"arc_fitter": True, "servo_controller": False}
 
 
 def test_respawn_of_a_node_not_started_is_a_usage_error(capsys):
-    from origami_arm_vs.launch import main
+    from origami_arm_vs.runtime.launch import main
 
     assert main(["--only", "arc_fitter", "--respawn", "servo_controller"]) == 2
     assert "servo_controller" in capsys.readouterr().err

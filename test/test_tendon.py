@@ -1,11 +1,11 @@
-"""Tendon model of a planar module (DESIGN §2): inverse pair, limits, nominal Jacobian."""
+"""Tendon model of a planar module (doc/design.md §2): inverse pair, limits, nominal Jacobian."""
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
-from origami_arm_vs.tendon import (TendonGeometry, lengths_from_shape, nominal_jacobian,
+from origami_arm_vs.model.tendon import (TendonGeometry, lengths_from_shape, nominal_jacobian,
                                    shape_from_lengths)
 
 

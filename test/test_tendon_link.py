@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from origami_arm_vs import wire
-from origami_arm_vs.emulator import DeviceConfig, Firmware
+from origami_arm_vs.driver import wire
+from origami_arm_vs.driver.emulator import DeviceConfig, Firmware
 from origami_arm_vs.errors import InvalidInputError
-from origami_arm_vs.serial_link import ERROR, OK, WARN, LinkConfig, TendonLink
-from origami_arm_vs.tendon_channels import ChannelMap
+from origami_arm_vs.driver.serial_link import ERROR, OK, WARN, LinkConfig, TendonLink
+from origami_arm_vs.driver.channels import ChannelMap
 
 CPM = 100.0
 

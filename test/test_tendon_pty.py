@@ -17,16 +17,16 @@ import pytest
 
 serial = pytest.importorskip("serial")
 
-from origami_arm_vs import wire  # noqa: E402
-from origami_arm_vs.serial_link import ERROR, LinkConfig, TendonLink  # noqa: E402
-from origami_arm_vs.tendon_channels import ChannelMap  # noqa: E402
+from origami_arm_vs.driver import wire  # noqa: E402
+from origami_arm_vs.driver.serial_link import ERROR, LinkConfig, TendonLink  # noqa: E402
+from origami_arm_vs.driver.channels import ChannelMap  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 class Emulator:
     def __init__(self, link: Path, *extra: str):
-        self.proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.emulator", "--link", str(link), *extra],
+        self.proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.driver.emulator", "--link", str(link), *extra],
                                      cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      env=dict(os.environ, PYTHONPATH=str(REPO)), start_new_session=True)
         ready, _, _ = select.select([self.proc.stdout], [], [], 15.0)
@@ -225,7 +225,7 @@ def test_board_watchdog_stops_the_motors_within_T_when_the_host_goes_silent(emul
 def test_a_latched_board_watchdog_is_cleared_by_the_next_motion_command(emulator):
     """The host stalls longer than the board's watchdog (as a loaded machine can at start-up): the
     link says so and holds the motors; the next non-zero command clears the fault and moves."""
-    from origami_arm_vs.serial_link import OK, WARN
+    from origami_arm_vs.driver.serial_link import OK, WARN
 
     start, path = emulator
     start("--watchdog-ms", "200")

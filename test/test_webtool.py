@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from origami_arm_vs.errors import InvalidInputError, UnreachableGoalError
-from origami_arm_vs.webtool import (App, FrameSlot, ToolServer, allowed_host_set, load_assets, parse_body,
+from origami_arm_vs.tool.server import (App, FrameSlot, ToolServer, allowed_host_set, load_assets, parse_body,
                                     request_problem)
 
 PORT = 8080

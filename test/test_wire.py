@@ -7,7 +7,7 @@ import struct
 import pytest
 from hypothesis import given, strategies as st
 
-from origami_arm_vs import wire
+from origami_arm_vs.driver import wire
 from origami_arm_vs.errors import ProtocolError
 
 SPEC = pathlib.Path(__file__).resolve().parents[1] / "msg_defs" / "tendon_wire_protocol.md"

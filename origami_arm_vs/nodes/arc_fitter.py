@@ -5,7 +5,7 @@ Subscribes
   ``tip_click``  geometry_msgs/PointStamped, reliable: module 1's tip clicked while the arm is
                  fully shrunk (x, y = pixel u, v) — the tip-offset calibration.
   ``reference``  Reference (msg_defs), reliable: which module is active and the phase, so the
-                 finished module is frozen at the switch (measured at rest, DESIGN §4).
+                 finished module is frozen at the switch (measured at rest, doc/design.md §4).
 Publishes
   ``arcs``       ModuleArcs, sensor-data QoS: frozen arcs and the active one, per frame.
   ``features``   Features, sensor-data QoS: [s, kappa] of the active module, per frame, stamped
@@ -29,11 +29,11 @@ from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from ..calibration import load_tip_offsets, save_tip_offsets
-from ..errors import OrigamiArmError
-from ..sequencer import Phase
-from ..shape import ShapeEstimator, calibrate_tip_offset
-from .common import (RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, decode_or_warn, encode,
+from origami_arm_vs.vision.tip_offset import load_tip_offsets, save_tip_offsets
+from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.control.sequencer import Phase
+from origami_arm_vs.vision.shape import ShapeEstimator, calibrate_tip_offset
+from origami_arm_vs.nodes.common import (RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, decode_or_warn, encode,
                      marker_frame_problem, spin)
 
 

@@ -41,13 +41,13 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64MultiArray
 
-from ..camera import CameraPose
-from ..camera_info import from_intrinsics
-from ..errors import OrigamiArmError
-from ..image import from_array
-from ..render import RenderConfig, render_frame
-from ..simulator import ArmSimulator, SimConfig
-from .common import (RELIABLE_QOS, SENSOR_QOS, camera_info_msg, declare, declare_obstacles, encode, image_msg,
+from origami_arm_vs.sim.pinhole import CameraPose
+from origami_arm_vs.vision.camera_info import from_intrinsics
+from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.vision.image import from_array
+from origami_arm_vs.sim.render import RenderConfig, render_frame
+from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
+from origami_arm_vs.nodes.common import (RELIABLE_QOS, SENSOR_QOS, camera_info_msg, declare, declare_obstacles, encode, image_msg,
                      marker_poses_values,
                      now_s, s_to_stamp, spin)
 

@@ -39,11 +39,11 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 
-from ..camera_info import load_camera_info, uncalibrated
-from ..capture import Backoff, CaptureLoop, CaptureSettings, parse_source
-from ..errors import CaptureError, OrigamiArmError
-from ..image import from_array
-from .common import camera_info_msg, declare, image_msg, now_s, spin
+from origami_arm_vs.vision.camera_info import load_camera_info, uncalibrated
+from origami_arm_vs.vision.capture import Backoff, CaptureLoop, CaptureSettings, parse_source
+from origami_arm_vs.errors import CaptureError, OrigamiArmError
+from origami_arm_vs.vision.image import from_array
+from origami_arm_vs.nodes.common import camera_info_msg, declare, image_msg, now_s, spin
 
 DRIVER_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1)
 

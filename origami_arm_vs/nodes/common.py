@@ -22,9 +22,9 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
                        qos_profile_sensor_data)
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from ..codec import codec_for
-from ..errors import OrigamiArmError
-from ..marker import MarkerMount
+from origami_arm_vs.codec import codec_for
+from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.vision.marker import MarkerMount
 
 SENSOR_QOS = qos_profile_sensor_data
 RELIABLE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
@@ -93,7 +93,7 @@ def declare_obstacles(node):
     :class:`ik.CircleObstacle` s; a malformed list ends the node with one clear line (exit 2)."""
     from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException  # noqa: PLC0415
 
-    from ..ik import circles_from_flat  # noqa: PLC0415
+    from origami_arm_vs.model.ik import circles_from_flat  # noqa: PLC0415
 
     name = "obstacle_circles_px"
     try:

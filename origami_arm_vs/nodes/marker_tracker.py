@@ -26,11 +26,11 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray
 
-from ..aruco import make_detector
-from ..errors import OrigamiArmError
-from ..image import ImageFields, from_array, to_array, to_bgr
-from ..marker import pose_from_corners
-from .common import SENSOR_QOS, declare, encode, image_msg, marker_poses_values, spin, stamp_to_s
+from origami_arm_vs.vision.aruco import make_detector
+from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.vision.image import ImageFields, from_array, to_array, to_bgr
+from origami_arm_vs.vision.marker import pose_from_corners
+from origami_arm_vs.nodes.common import SENSOR_QOS, declare, encode, image_msg, marker_poses_values, spin, stamp_to_s
 
 
 def marker_values(found: dict, base_id: int, ee_id: int, side_mm: float, stamp: float) -> dict:

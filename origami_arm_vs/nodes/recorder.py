@@ -7,7 +7,7 @@ graph every ``--poll-s`` seconds, subscribes to each new topic that has a publis
 raw subscriptions (``raw=True``: the callback gets the serialized CDR bytes, nothing is
 deserialized) using the QoS its publishers offer (reliable only when all of them are; transient
 local likewise, so a latched ``desired_shape`` is caught late), and hands every message to
-:class:`origami_arm_vs.record.RecordWriter`. Raw images (``sensor_msgs/msg/Image``) only with
+:class:`origami_arm_vs.runtime.record.RecordWriter`. Raw images (``sensor_msgs/msg/Image``) only with
 ``--image-every N`` (every N-th frame per topic).
 
 On SIGINT/SIGTERM it keeps receiving for ``--drain-s`` (messages already on the way when the
@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
 
-    from ..record import RecordError, RecordWriter
+    from origami_arm_vs.runtime.record import RecordError, RecordWriter
 
     try:
         writer = RecordWriter(args.out, include_images=args.image_every > 0, image_every=max(1, args.image_every))

@@ -35,16 +35,16 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from ..arc import Pose
-from ..codec import codec_for
-from ..errors import OrigamiArmError, UnreachableGoalError
-from ..ik import PolygonObstacle
-from ..planner import plan_shape
-from ..reference import ReferenceConfig
-from ..sequencer import GrowSequencer, Phase, SequencerConfig
-from ..shape import ShapeEstimator
-from ..tendon import TendonGeometry
-from .common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, declare_obstacles,
+from origami_arm_vs.model.arc import Pose
+from origami_arm_vs.codec import codec_for
+from origami_arm_vs.errors import OrigamiArmError, UnreachableGoalError
+from origami_arm_vs.model.ik import PolygonObstacle
+from origami_arm_vs.model.planner import plan_shape
+from origami_arm_vs.control.reference import ReferenceConfig
+from origami_arm_vs.control.sequencer import GrowSequencer, Phase, SequencerConfig
+from origami_arm_vs.vision.shape import ShapeEstimator
+from origami_arm_vs.model.tendon import TendonGeometry
+from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, declare_obstacles,
                      decode_or_warn, encode,
                      marker_frame_problem, now_s, spin)
 

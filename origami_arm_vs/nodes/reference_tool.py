@@ -51,16 +51,16 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from ..annotate import Overlay, draw
-from ..arc import Pose
-from ..codec import codec_for
-from ..errors import InvalidInputError, OrigamiArmError, UnreachableGoalError
-from ..gesture import ClickPair, ImageView, check_inside, finite, goal_from_drag, yaw_quaternion
-from ..image import ImageFields, from_array, to_array, to_bgr
-from ..preview import GoalPreview, rectangle
-from ..tendon import TendonGeometry
-from ..webtool import App, FrameSlot, ToolServer, allowed_host_set
-from .common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, declare_obstacles, decode_or_warn,
+from origami_arm_vs.tool.annotate import Overlay, draw
+from origami_arm_vs.model.arc import Pose
+from origami_arm_vs.codec import codec_for
+from origami_arm_vs.errors import InvalidInputError, OrigamiArmError, UnreachableGoalError
+from origami_arm_vs.tool.gesture import ClickPair, ImageView, check_inside, finite, goal_from_drag, yaw_quaternion
+from origami_arm_vs.vision.image import ImageFields, from_array, to_array, to_bgr
+from origami_arm_vs.tool.preview import GoalPreview, rectangle
+from origami_arm_vs.model.tendon import TendonGeometry
+from origami_arm_vs.tool.server import App, FrameSlot, ToolServer, allowed_host_set
+from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, declare_obstacles, decode_or_warn,
                      encode, image_msg, now_s,
                      s_to_stamp, spin, stamp_to_s)
 

@@ -30,12 +30,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from ..codec import codec_for
-from ..errors import OrigamiArmError
-from ..sequencer import Phase
-from ..servo import AdaptiveServo, Measurement, ServoConfig
-from ..tendon import nominal_jacobian
-from .common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, decode_or_warn, encode, now_s, spin
+from origami_arm_vs.codec import codec_for
+from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.control.sequencer import Phase
+from origami_arm_vs.control.servo import AdaptiveServo, Measurement, ServoConfig
+from origami_arm_vs.model.tendon import nominal_jacobian
+from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, decode_or_warn, encode, now_s, spin
 
 STATUS = {"ok": "STATUS_OK", "stale": "STATUS_STALE", "invalid": "STATUS_INVALID",
           "no_tendon_state": "STATUS_NO_TENDON_STATE", "inactive": "STATUS_INACTIVE", "hold": "STATUS_HOLD",

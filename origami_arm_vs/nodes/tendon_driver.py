@@ -1,7 +1,7 @@
 """tendon_driver — the only thing that talks to the tendon actuator board (serial, pyserial).
 
 Protocol: msg_defs/tendon_wire_protocol.md. Link logic (connection, handshake, limits, staleness,
-keep-alive): :class:`origami_arm_vs.serial_link.TendonLink`; this node only adapts it to ROS. The
+keep-alive): :class:`origami_arm_vs.driver.serial_link.TendonLink`; this node only adapts it to ROS. The
 port is read without blocking from a timer (``poll_rate_hz``).
 
 Subscribes
@@ -40,10 +40,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from ..errors import OrigamiArmError
-from ..serial_link import ERROR, WARN, LinkConfig, TendonLink
-from ..tendon_channels import ChannelMap
-from .common import RELIABLE_QOS, declare, now_s, s_to_stamp, spin
+from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.driver.serial_link import ERROR, WARN, LinkConfig, TendonLink
+from origami_arm_vs.driver.channels import ChannelMap
+from origami_arm_vs.nodes.common import RELIABLE_QOS, declare, now_s, s_to_stamp, spin
 
 JOINTS = ["m1_tendon1", "m1_tendons23", "m2_tendon1", "m2_tendons23"]
 

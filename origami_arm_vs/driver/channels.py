@@ -1,0 +1,91 @@
+"""Logical tendon channels ↔ motor channels: gain, sign, zero and software limits (no I/O, no ROS).
+
+Logical channel ``i`` (doc/design.md §5 order: m1 tendon 1, m1 tendons 2+3, m2 tendon 1, m2 tendons 2+3)
+drives motor ``i``. With ``c`` encoder counts per mm (from the board's INFO)::
+
+    motor velocity (counts/s) = sign_i · gain_i · c · v_i (mm/s)
+    tendon length (mm)        = zero_i + sign_i · counts_i / (gain_i · c)
+
+``gain`` is the motor travel per mm of tendon (pulley/gear calibration, 1 = direct), ``sign`` is
++1 or −1 (motor wired the other way round), ``zero`` the tendon length at count 0.
+
+Software limits: a command that would drive a tendon past ``[min_mm, max_mm]`` is refused (that
+channel is set to 0) when the tendon, moving at the larger of the commanded and the measured
+speed in that direction, would reach the limit within ``lookahead_s``. The look-ahead must cover
+the motor lag (≈ τ), the telemetry period and the command period, so that a refused channel
+stops inside its limits; motion back into the range is always allowed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from origami_arm_vs.errors import ConfigurationError, InvalidInputError
+
+
+@dataclass(frozen=True)
+class ChannelMap:
+    gain: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+    sign: tuple[int, ...] = (1, 1, 1, 1)
+    zero_length_mm: tuple[float, ...] = (80.0, 80.0, 80.0, 80.0)
+    min_mm: tuple[float, ...] = (80.0, 80.0, 80.0, 80.0)
+    max_mm: tuple[float, ...] = (200.0, 200.0, 200.0, 200.0)
+    lookahead_s: float = 0.3
+
+    def __post_init__(self):
+        n = len(self.gain)
+        for name in ("sign", "zero_length_mm", "min_mm", "max_mm"):
+            if len(getattr(self, name)) != n:
+                raise ConfigurationError(f"tendon channel {name} needs {n} values (one per channel, like gain), "
+                                         f"got {list(getattr(self, name))}")
+        object.__setattr__(self, "gain", tuple(float(g) for g in self.gain))
+        object.__setattr__(self, "sign", tuple(int(s) for s in self.sign))
+        if not all(math.isfinite(g) and g > 0 for g in self.gain):
+            raise ConfigurationError(f"channel gains must be finite and > 0, got {list(self.gain)}")
+        if not all(s in (-1, 1) for s in self.sign):
+            raise ConfigurationError(f"channel signs must be +1 or -1, got {list(self.sign)}")
+        for lo, hi in zip(self.min_mm, self.max_mm):
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ConfigurationError(f"need finite min_mm < max_mm per channel, got {list(self.min_mm)}, {list(self.max_mm)}")
+        if not all(math.isfinite(z) for z in self.zero_length_mm):
+            raise ConfigurationError(f"zero_length_mm must be finite, got {list(self.zero_length_mm)}")
+        if not (math.isfinite(self.lookahead_s) and self.lookahead_s >= 0):
+            raise ConfigurationError(f"limit look-ahead must be >= 0 s, got {self.lookahead_s}")
+
+    @property
+    def n(self) -> int:
+        return len(self.gain)
+
+    def _scale(self, counts_per_mm: float) -> np.ndarray:
+        return np.asarray(self.sign, dtype=float) * np.asarray(self.gain) * float(counts_per_mm)
+
+    def to_counts_per_s(self, v_mm_s, counts_per_mm: float) -> tuple[int, ...]:
+        v = np.asarray(v_mm_s, dtype=float) * self._scale(counts_per_mm)
+        return tuple(int(x) for x in np.clip(np.round(v), -2**31, 2**31 - 1))
+
+    def lengths_mm(self, counts, counts_per_mm: float) -> np.ndarray:
+        return np.asarray(self.zero_length_mm) + np.asarray(counts, dtype=float) / self._scale(counts_per_mm)
+
+    def velocities_mm_s(self, counts_s, counts_per_mm: float) -> np.ndarray:
+        return np.asarray(counts_s, dtype=float) / self._scale(counts_per_mm)
+
+    def check_command(self, v_mm_s) -> np.ndarray:
+        v = np.asarray(v_mm_s, dtype=float)
+        if v.shape != (self.n,) or not np.all(np.isfinite(v)):
+            raise InvalidInputError(f"tendon command needs {self.n} finite velocities (mm/s), got "
+                                    f"{np.asarray(v_mm_s).ravel().tolist()[:8]}")
+        return v
+
+    def limit(self, v_mm_s, lengths_mm, velocities_mm_s) -> tuple[np.ndarray, np.ndarray]:
+        """``(allowed command, refused mask)``: refused channels are set to 0 (see module doc)."""
+        v = self.check_command(v_mm_s)
+        L = np.asarray(lengths_mm, dtype=float)
+        vm = np.asarray(velocities_mm_s, dtype=float)
+        h = self.lookahead_s
+        up = (v > 0) & (L + np.maximum(v, vm) * h >= np.asarray(self.max_mm))
+        down = (v < 0) & (L + np.minimum(v, vm) * h <= np.asarray(self.min_mm))
+        refused = up | down
+        return np.where(refused, 0.0, v), refused

@@ -1,0 +1,1 @@
+"""Measuring the method: metrics, scenarios, baselines, plots and the benchmarks."""

@@ -1,0 +1,731 @@
+"""``make bench`` / ``python -m origami_arm_vs.evaluation.bench``: the paper's experiments side by side with
+baselines, obstacle collisions and pipeline timings, in one run (a benchmark: it prints and writes
+numbers, it is not a timed test).
+
+Writes into ``--out`` (default ``doc/bench``): ``report.md`` (the tables), ``results.json`` (every
+number behind them, per goal and variant), ``fig8_steady_state.png`` (box plot of the steady-state
+errors per module, like the paper's Fig. 8), ``speed.png`` (overshoot and deviation against the
+growth speed), ``obstacles.png`` (one obstacle goal, (b) against (c)). With ``--update-readme
+FILE`` the headline table between the ``<!-- bench:headline -->`` markers of FILE is replaced by
+the one of this run.
+
+* **Control quality** — the realistic settings of ``config/scenario_acceptance.yaml`` (camera tilt
+  15°, σ 0.5 px, 100 ms latency, 0.2 mm/s dead band, J0 50 % off, tendon offsets 20 % off) on
+  ``--goals`` random reachable goals (fixed seed), each run with the variants of
+  :mod:`origami_arm_vs.evaluation.baselines` at growth speed ×1, ×1.5 and ×2 (paper §V-C). Metrics:
+  :mod:`origami_arm_vs.evaluation.metrics` (ground truth).
+* **Obstacles** — per goal, two discs placed beside the desired curve that ours planned without
+  them (outer side of each module at 80 % of its length, ``OBSTACLE_GAP_PX`` from the curve; the IK
+  then keeps ``OBSTACLE_CLEARANCE_PX``), then (b) and (c) are run with them: whole-body contacts of
+  the true body (:func:`origami_arm_vs.evaluation.metrics.collision_metrics`).
+* **Pipeline speed** — in-process time per call of each stage (render and tracking from
+  :mod:`origami_arm_vs.evaluation.vision_bench`; marker views, arc fit, IK, reference, servo step timed inside
+  closed-loop runs), the node graph's latency and CPU per node at 10 and 30 Hz
+  (:mod:`origami_arm_vs.evaluation.graph_bench`, run as a child process: it is the only part that needs ROS),
+  and simulated seconds per wall second of the one-process loop.
+
+The closed-loop runs are spread over ``--workers`` processes; one line per goal is printed as it
+finishes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from origami_arm_vs.model.arc import Arc
+from origami_arm_vs.evaluation.baselines import LABELS, SPEED_INDEPENDENT, VARIANTS, variant_config
+from origami_arm_vs.model.ik import CircleObstacle
+from origami_arm_vs.sim.loop import LoopConfig, run_closed_loop
+from origami_arm_vs.evaluation.metrics import BODY_RADIUS_PX, collision_metrics, compute_metrics, summarize
+from origami_arm_vs.evaluation.plots import pyplot
+from origami_arm_vs.evaluation.scenario import load_scenario, random_reachable_goals
+from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+SCENARIO = ROOT / "config" / "scenario_acceptance.yaml"
+
+OBSTACLE_RADIUS_PX = 18.0     #: radius of each disc (px)
+OBSTACLE_GAP_PX = 16.0        #: disc surface to the desired curve (px)
+OBSTACLE_CLEARANCE_PX = 8.0   #: clearance the IK keeps from the discs (px)
+OBSTACLE_AT = (0.5, 0.8)      #: where along each module's desired arc discs sit (fractions of s*)
+OBSTACLE_START_MARGIN_PX = 6.0  #: a disc this close to the shrunk arm at the start (beyond the body radius) is left out
+
+#: The paper's published figures (§V-B, §V-C; simulation and rig), not computed here.
+PAPER_ROWS = (
+    ("overshoot, baseline growth speed", "< 7 % (controller tuned for it)"),
+    ("overshoot, growth speed +50 % and +100 %", "within 10 %"),
+    ("converged", "8/8 desired shapes (Fig. 7)"),
+)
+
+SUMMARY_OF_INTEREST = ("steady_state_error_s_pct", "steady_state_error_theta_rad", "overshoot_s_pct",
+                       "overshoot_kappa_pct", "settling_time_s", "deviation_max_pct",
+                       "deviation_phase_max_pct")
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    goals: int = 50
+    seed: int = 2024
+    speeds: tuple[float, ...] = (1.0, 1.5, 2.0)
+    workers: int = 2
+    obstacle_goals: int = 30          #: how many of the goals (the first ones) also get the obstacle runs
+    timing_goals: int = 10            #: closed-loop runs timed stage by stage in the main process
+    vision_frames: int = 150
+    graph_seconds: float = 20.0       #: per control rate; 0 skips the node-graph measurement
+    graph_rates: tuple[float, ...] = (10.0, 30.0)
+    domain_id: int = 220 + os.getpid() % 11
+
+
+# --------------------------------------------------------------------------- obstacles
+def obstacles_beside_curve(desired: tuple[Arc, ...], start_body_px=None, radius_px: float = OBSTACLE_RADIUS_PX,
+                           gap_px: float = OBSTACLE_GAP_PX, at=OBSTACLE_AT) -> tuple:
+    """A corridor of discs along the desired shape: for each module, at each fraction ``at`` of its
+    s*, one disc on either side of the arc with its surface ``gap_px`` from the curve. Discs that
+    the shrunk arm at the start (``start_body_px``, (k, 2) px) already touches — within
+    ``BODY_RADIUS_PX + OBSTACLE_START_MARGIN_PX`` — are left out: no controller could avoid them.
+    The placement does not look at any controller's path."""
+    out = []
+    body = None if start_body_px is None else np.asarray(start_body_px, dtype=float)
+    for a in desired:
+        for frac in at:
+            sigma = frac * a.s
+            p = a.point(sigma)
+            heading = a.base.psi + a.kappa * sigma
+            left = np.array([-math.sin(heading), math.cos(heading)])
+            for side in (left, -left):
+                c = p + side * (gap_px + radius_px)
+                ob = CircleObstacle((float(c[0]), float(c[1])), float(radius_px))
+                if body is not None and float(np.min(ob.distance(body))) < BODY_RADIUS_PX + OBSTACLE_START_MARGIN_PX:
+                    continue
+                out.append(ob)
+    return tuple(out)
+
+
+# --------------------------------------------------------------------------- one goal (worker)
+def _variant_runs(speeds):
+    """(variant, speed factor) pairs to run per goal; a speed-independent variant once."""
+    runs = []
+    for v in VARIANTS:
+        for f in (speeds[:1] if v in SPEED_INDEPENDENT else speeds):
+            runs.append((v, f))
+    return runs
+
+
+def _metrics_of(record) -> dict:
+    m = compute_metrics(record)
+    m["replans"] = len(record.replans)
+    return m
+
+
+def run_goal(job: tuple) -> dict:
+    """Every variant on one goal (and the obstacle runs); JSON-ready, no records kept except the
+    snapshots of the obstacle runs, for the figure."""
+    k, goal, sim_cfg, loop_cfg, speeds, with_obstacles = job
+    sim_cfg = replace(sim_cfg, seed=sim_cfg.seed + 1000 * k)   # as scenario_cli: one noise stream per goal
+    out = {"goal_index": k, "goal": {"u_px": goal.u, "v_px": goal.v, "heading_rad": goal.psi}, "runs": {}}
+    ours_record = None
+    for variant, f in _variant_runs(speeds):
+        rec = run_closed_loop(ArmSimulator(sim_cfg), goal, variant_config(loop_cfg, variant, f))
+        out["runs"][f"{variant}@{f:g}"] = _metrics_of(rec)
+        if variant == "ours" and f == speeds[0]:
+            ours_record = rec
+    if with_obstacles and ours_record is not None and ours_record.desired:
+        start_body = np.vstack([np.asarray(m) for m in ours_record.snapshots[0][1]])
+        obstacles = obstacles_beside_curve(ours_record.desired, start_body)
+        out["obstacles"] = {"discs": [[*o.centre, o.radius] for o in obstacles], "runs": {}}
+        for variant in ("ours", "direct"):
+            rec = run_closed_loop(ArmSimulator(sim_cfg), goal, variant_config(loop_cfg, variant, speeds[0]),
+                                  obstacles=obstacles, clearance_px=OBSTACLE_CLEARANCE_PX)
+            m = _metrics_of(rec)
+            m["collision"] = collision_metrics(rec)
+            m["initial_clearance_px"] = (float(rec.clearance_px[0]) if rec.clearance_px is not None
+                                         and len(rec.clearance_px) else None)
+            m["snapshots"] = [[t, mods] for t, mods in rec.snapshots]
+            m["desired"] = [[a.base.u, a.base.v, a.base.psi, a.s, a.kappa] for a in rec.desired]
+            out["obstacles"]["runs"][variant] = m
+    return out
+
+
+def _progress_line(r: dict, total: int) -> str:
+    cells = []
+    for key, m in r["runs"].items():
+        worst_os = max([mm.get("overshoot_kappa_pct") or 0.0 for mm in m["modules"]] + [0.0])
+        cells.append(f"{key} {'ok' if m['converged'] else 'FAIL'} κos {worst_os:.1f}%")
+    ob = r.get("obstacles")
+    if ob:
+        cells.append("obstacles " + ", ".join(
+            f"{v}: {'HIT' if m['collision']['collided'] else ('clear' if m['collision']['judged'] else 'n/a')}"
+            for v, m in ob["runs"].items()))
+    g = r["goal"]
+    return f"goal {r['goal_index'] + 1}/{total} ({g['u_px']:.0f}, {g['v_px']:.0f}) px: " + "; ".join(cells)
+
+
+# --------------------------------------------------------------------------- summaries
+def _overshoot_count(results: list[dict], key: str, limit: float) -> tuple[int, int]:
+    vals = [mm.get(key) for m in results for mm in m["modules"] if mm.get("reached")]
+    judged = [v for v in vals if v is not None]
+    return sum(v > limit for v in judged), len(judged)
+
+
+def control_summary(goal_results: list[dict], speeds) -> dict:
+    """Per variant and speed: :func:`metrics.summarize` plus the count of overshoots above the
+    paper's 7 % and 10 % and the sum of simulated and wall time."""
+    out = {}
+    for variant in VARIANTS:
+        for f in speeds:
+            run_f = speeds[0] if variant in SPEED_INDEPENDENT else f
+            ms = [r["runs"][f"{variant}@{run_f:g}"] for r in goal_results]
+            s = summarize(ms)
+            for key in ("overshoot_s_pct", "overshoot_kappa_pct"):
+                s[key]["above_7pct"], s[key]["judged"] = _overshoot_count(ms, key, 7.0)
+                s[key]["above_10pct"], _ = _overshoot_count(ms, key, 10.0)
+            s["sim_time_s"] = float(sum(m.get("sim_time_s", 0.0) for m in ms))
+            s["wall_time_s"] = float(sum(m.get("wall_time_s", 0.0) for m in ms))
+            s["failures"] = sorted({m["failure"] for m in ms if m.get("failure")})
+            out[f"{variant}@{f:g}"] = s
+    return out
+
+
+def obstacle_summary(goal_results: list[dict]) -> dict:
+    """(b) against (c) with obstacles: runs judged (valid placement: the shrunk arm starts clear),
+    runs with a contact, contact episodes, least clearance, converged."""
+    out = {}
+    for variant in ("direct", "ours"):
+        rows = [r["obstacles"]["runs"][variant] for r in goal_results if r.get("obstacles")]
+        valid = [m for m in rows if m["collision"]["judged"]]
+        blocked = [m for m in rows if not m["collision"]["judged"]]
+        hits = [m for m in valid if m["collision"]["collided"]]
+        grown_hits = [m for m in valid if m["collision"]["grown"]["collided"]]
+        clear = [m["collision"]["min_clearance_px"] for m in valid]
+        clear_g = [m["collision"]["grown"]["min_clearance_px"] for m in valid]
+        out[variant] = {
+            "goals": len(rows), "judged": len(valid), "not_run": len(blocked),
+            "not_run_reasons": sorted({m.get("failure") or "" for m in blocked}),
+            "discs": int(sum(len(r["obstacles"]["discs"]) for r in goal_results if r.get("obstacles"))),
+            "with_contact": len(hits), "episodes": int(sum(m["collision"]["episodes"] for m in valid)),
+            "with_contact_grown": len(grown_hits),
+            "episodes_grown": int(sum(m["collision"]["grown"]["episodes"] for m in valid)),
+            "min_clearance_grown_px": {"median": float(np.median(clear_g)) if clear_g else None,
+                                       "worst": float(np.min(clear_g)) if clear_g else None},
+            "contact_time_s": float(sum(m["collision"]["contact_time_s"] for m in valid)),
+            "min_clearance_px": {"median": float(np.median(clear)) if clear else None,
+                                 "worst": float(np.min(clear)) if clear else None},
+            "converged": sum(bool(m["converged"]) for m in valid),
+        }
+    return out
+
+
+# --------------------------------------------------------------------------- pipeline speed
+class _StageTimer:
+    """Time every call of a few functions during a run by wrapping them; restored on exit."""
+
+    def __init__(self, targets):
+        self.targets = targets          # [(label, owner, attribute)]
+        self.samples = {label: [] for label, _, _ in targets}
+        self._saved = []
+
+    def __enter__(self):
+        for label, owner, name in self.targets:
+            orig = getattr(owner, name)
+            store = self.samples[label]
+
+            def wrapper(*a, _orig=orig, _store=store, **kw):
+                t0 = time.perf_counter()
+                try:
+                    return _orig(*a, **kw)
+                finally:
+                    _store.append(time.perf_counter() - t0)
+            self._saved.append((owner, name, orig))
+            setattr(owner, name, wrapper)
+        return self
+
+    def __exit__(self, *exc):
+        for owner, name, orig in reversed(self._saved):
+            setattr(owner, name, orig)
+        self._saved.clear()
+
+
+def _stats_ms(samples) -> dict:
+    a = 1e3 * np.asarray(samples, dtype=float)
+    if a.size == 0:
+        return {"n": 0, "median_ms": None, "p99_ms": None}
+    return {"n": int(a.size), "median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99))}
+
+
+def time_core_stages(sim_cfg: SimConfig, loop_cfg: LoopConfig, goals) -> dict:
+    """Per-call time of the controller's stages inside real closed-loop runs (one process)."""
+    from origami_arm_vs.sim import loop as loop_mod
+    from origami_arm_vs.model import planner
+    from origami_arm_vs.control.sequencer import GrowSequencer
+    from origami_arm_vs.control.servo import AdaptiveServo
+    from origami_arm_vs.vision.shape import ShapeEstimator
+
+    targets = [("marker views (homography, per frame)", ShapeEstimator, "observe"),
+               ("arc fit (per frame)", ShapeEstimator, "fit_active"),
+               ("IK solve", planner, "solve_ik"),
+               ("IK plan (per goal: 3 solves, per-module scale)", loop_mod, "plan_shape"),
+               ("reference (sequencer update)", GrowSequencer, "update"),
+               ("servo step", AdaptiveServo, "step"),
+               ("plant step (simulator, 0.1 s)", ArmSimulator, "step")]
+    with _StageTimer(targets) as timer:
+        for k, goal in enumerate(goals):
+            run_closed_loop(ArmSimulator(replace(sim_cfg, seed=sim_cfg.seed + 1000 * k)), goal, loop_cfg)
+    return {label: _stats_ms(v) for label, v in timer.samples.items()}
+
+
+def time_vision(frames: int) -> dict:
+    from origami_arm_vs.evaluation.vision_bench import measure
+
+    res = measure(frames)
+    names = {"render": "render (1280x720)", "track": "ArUco tracking (message → marker poses)",
+             "detect": "ArUco detect + edge refinement"}
+    return {names[k]: _stats_ms(v) for k, v in res.items() if k in names}
+
+
+def measure_graph(cfg: BenchConfig) -> dict:
+    """graph_bench in a child process (it needs rclpy; this module must not)."""
+    if cfg.graph_seconds <= 0:
+        return {"skipped": "graph_seconds = 0"}
+    with tempfile.TemporaryDirectory() as d:
+        path = pathlib.Path(d) / "graph.json"
+        env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                   PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(ROOT / "config" / "fastdds_localhost.xml"))
+        cmd = [sys.executable, "-m", "origami_arm_vs.evaluation.graph_bench", "--rates",
+               ",".join(f"{r:g}" for r in cfg.graph_rates), "--seconds", f"{cfg.graph_seconds:g}",
+               "--domain-id", str(cfg.domain_id), "--source", "images", "--json", str(path)]
+        try:
+            proc = subprocess.run(cmd, env=env, capture_output=True, text=True,
+                                  timeout=len(cfg.graph_rates) * (cfg.graph_seconds + 120))
+        except subprocess.TimeoutExpired:
+            return {"error": "graph_bench timed out"}
+        if proc.returncode != 0 or not path.is_file():
+            return {"error": f"graph_bench exit {proc.returncode}: {(proc.stderr or proc.stdout)[-800:]}"}
+        return {"rates": json.loads(path.read_text())}
+
+
+# --------------------------------------------------------------------------- figures
+def plot_fig8(goal_results, speeds, out: pathlib.Path) -> pathlib.Path:
+    """Box plot of the steady-state errors per module and variant at the baseline speed (Fig. 8)."""
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    colours = {"ours": "tab:green", "frozen_jacobian": "tab:orange", "direct": "tab:blue"}
+    f0 = speeds[0]
+    for ax, key, title in ((axes[0], "steady_state_error_s_pct", "e_s / s* (%)"),
+                           (axes[1], "steady_state_error_theta_rad", "|e_κ|·s* (rad)")):
+        data, pos, cols, ticks = [], [], [], []
+        for mi in range(2):
+            for j, v in enumerate(VARIANTS):
+                vals = [mm[key] for r in goal_results for mm in r["runs"][f"{v}@{f0:g}"]["modules"]
+                        if mm.get("reached") and mm["module"] == mi + 1 and mm.get(key) is not None]
+                data.append(vals or [np.nan])
+                pos.append(mi * (len(VARIANTS) + 1) + j)
+                cols.append(colours[v])
+            ticks.append((mi * (len(VARIANTS) + 1) + (len(VARIANTS) - 1) / 2, f"module {mi + 1}"))
+        bp = ax.boxplot(data, positions=pos, widths=0.7, patch_artist=True, showmeans=True)
+        for patch, c in zip(bp["boxes"], cols):
+            patch.set_facecolor(c)
+            patch.set_alpha(0.55)
+        ax.set_xticks([p for p, _ in ticks], [t for _, t in ticks])
+        ax.set_title(f"steady-state {title}")
+        ax.grid(alpha=0.3, axis="y")
+    band = {0: 1.0, 1: 0.02}
+    axes[0].axhline(band[0], color="grey", ls=":", lw=1)
+    axes[0].axhline(-band[0], color="grey", ls=":", lw=1)
+    axes[1].axhline(band[1], color="grey", ls=":", lw=1, label="acceptance band")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=colours[v], alpha=0.55) for v in VARIANTS]
+    fig.legend(handles, [LABELS[v] for v in VARIANTS], loc="lower center", ncol=3, fontsize=8)
+    fig.suptitle(f"Steady-state shape-feature errors, {len(goal_results)} goals, growth speed ×{f0:g}")
+    fig.tight_layout(rect=(0, 0.08, 1, 0.95))
+    p = out / "fig8_steady_state.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p
+
+
+def plot_speed(goal_results, speeds, out: pathlib.Path) -> pathlib.Path:
+    """Curvature overshoot and whole-body deviation against the growth speed, per variant."""
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
+    colours = {"ours": "tab:green", "frozen_jacobian": "tab:orange", "direct": "tab:blue"}
+    keys = (("overshoot_s_pct", "arc-length overshoot (%)"), ("overshoot_kappa_pct", "curvature overshoot (%)"),
+            ("deviation_phase_max_pct", "max whole-body deviation (% of length)"))
+    for ax, (key, title) in zip(axes, keys):
+        for j, v in enumerate(VARIANTS):
+            data = []
+            for f in speeds:
+                run_f = speeds[0] if v in SPEED_INDEPENDENT else f
+                data.append([mm[key] for r in goal_results for mm in r["runs"][f"{v}@{run_f:g}"]["modules"]
+                             if mm.get("reached") and mm.get(key) is not None] or [np.nan])
+            pos = [i * (len(VARIANTS) + 1) + j for i in range(len(speeds))]
+            bp = ax.boxplot(data, positions=pos, widths=0.7, patch_artist=True, showfliers=True)
+            for patch in bp["boxes"]:
+                patch.set_facecolor(colours[v])
+                patch.set_alpha(0.55)
+        ax.set_xticks([i * (len(VARIANTS) + 1) + 1 for i in range(len(speeds))], [f"×{f:g}" for f in speeds])
+        ax.set_xlabel("growth speed")
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3, axis="y")
+        if "overshoot" in key:
+            ax.axhline(7.0, color="grey", ls=":", lw=1)
+            ax.axhline(10.0, color="grey", ls="--", lw=1)
+    handles = [plt.Rectangle((0, 0), 1, 1, color=colours[v], alpha=0.55) for v in VARIANTS]
+    fig.legend(handles, [LABELS[v] for v in VARIANTS], loc="lower center", ncol=3, fontsize=8)
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    p = out / "speed.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p
+
+
+def plot_obstacle_example(goal_results, out: pathlib.Path, image_size=(1280, 720)) -> pathlib.Path | None:
+    """The first goal where (b) touched an obstacle and (c) did not (else the first goal)."""
+    from origami_arm_vs.model.arc import Pose, chain_points
+
+    cands = [r for r in goal_results if r.get("obstacles")]
+    if not cands:
+        return None
+    pick = next((r for r in cands if r["obstacles"]["runs"]["direct"]["collision"]["collided"]
+                 and not r["obstacles"]["runs"]["ours"]["collision"]["collided"]), cands[0])
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 6), sharey=True)
+    for ax, variant in zip(axes, ("direct", "ours")):
+        m = pick["obstacles"]["runs"][variant]
+        if m["desired"]:
+            arcs = [Arc(Pose(u, v, psi), s, k) for u, v, psi, s, k in m["desired"]]
+            d = chain_points(arcs, 2.0)
+            ax.plot(d[:, 0], d[:, 1], color="tab:purple", lw=5, alpha=0.35, label="desired shape")
+        snaps = m["snapshots"]
+        for j, (t, mods) in enumerate(snaps):
+            final = j == len(snaps) - 1
+            for mi, pts in enumerate(mods):
+                pts = np.asarray(pts)
+                ax.plot(pts[:, 0], pts[:, 1], color=("tab:orange", "tab:pink")[mi % 2],
+                        lw=2.4 if final else 0.9, alpha=1.0 if final else 0.5)
+        for u, v, r in pick["obstacles"]["discs"]:
+            ax.add_patch(plt.Circle((u, v), r, color="grey", alpha=0.5))
+        c = m["collision"]
+        ax.set_title(f"{LABELS[variant]}\ncontact: {'yes' if c['collided'] else 'no'}, least clearance "
+                     f"{c['min_clearance_px']:.1f} px (body radius {BODY_RADIUS_PX:g} px)", fontsize=9)
+        pts = np.vstack([np.asarray(p) for _, mods in snaps for p in mods] + [np.asarray(pick["obstacles"]["discs"])[:, :2]])
+        lo, hi = pts.min(axis=0) - 60, pts.max(axis=0) + 60
+        ax.set_xlim(max(lo[0], 0), min(hi[0], image_size[0]))
+        ax.set_ylim(min(hi[1], image_size[1]), max(lo[1], 0))
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.2)
+        ax.set_xlabel("u (px)")
+    axes[0].set_ylabel("v (px)")
+    axes[0].legend(fontsize=7, loc="lower left")
+    fig.suptitle(f"Goal {pick['goal_index'] + 1}: true body every 4 s and at the end, obstacles beside the desired curve")
+    fig.tight_layout()
+    p = out / "obstacles.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p
+
+
+# --------------------------------------------------------------------------- report
+def _f(x, spec=".2f"):
+    return "—" if x is None else format(x, spec)
+
+
+def headline_table(control: dict, speeds, n_goals: int) -> str:
+    """The README's table: per growth speed and variant, the worst case over all goals and modules."""
+    lines = ["| growth speed | controller | converged | worst \\|e_s\\| (%) | worst \\|e_κ\\|·s* (rad) | "
+             "worst overshoot s (%) | overshoot κ median / worst (%) | κ overshoots > 7 % | "
+             "worst deviation while growing, after κ matched / whole phase (% of length) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for f in speeds:
+        for v in VARIANTS:
+            s = control[f"{v}@{f:g}"]
+            ok = s["overshoot_kappa_pct"]
+            same = " (same runs at every speed)" if v in SPEED_INDEPENDENT else ""
+            lines.append(
+                f"| ×{f:g} | {LABELS[v]}{same} | {s['converged']}/{n_goals} | "
+                f"{_f(s['steady_state_error_s_pct']['worst'])} | {_f(s['steady_state_error_theta_rad']['worst'], '.3f')} | "
+                f"{_f(s['overshoot_s_pct']['worst'], '.1f')} | {_f(ok['median'], '.1f')} / {_f(ok['worst'], '.1f')} | "
+                f"{ok['above_7pct']}/{ok['judged']} | {_f(s['deviation_max_pct']['worst'], '.1f')} / "
+                f"{_f(s['deviation_phase_max_pct']['worst'], '.1f')} |")
+    lines.append("| paper (published, not computed here) | grow-to-shape, adaptive | 8/8 | — | — | "
+                 "< 7 at ×1, within 10 at ×1.5 and ×2 | < 7 at ×1, within 10 faster | — | — |")
+    return "\n".join(lines)
+
+
+def _failure_kinds(goal_results: list[dict], key: str) -> str:
+    """'reason ×count' of the failed runs of one variant@speed (the text before the first colon)."""
+    kinds: dict[str, int] = {}
+    for r in goal_results:
+        f = r["runs"][key].get("failure")
+        if f:
+            kinds[f.split(":")[0]] = kinds.get(f.split(":")[0], 0) + 1
+    return "; ".join(f"{k} ×{n}" for k, n in sorted(kinds.items())) or "—"
+
+
+def _control_detail(control: dict, speeds, n_goals: int, goal_results: list[dict]) -> str:
+    lines = ["| speed | controller | converged | e_s % median / worst | e_θ rad median / worst | "
+             "overshoot s % median / worst (>7 %) | overshoot κ % median / worst (>7 %, >10 %, judged) | "
+             "settling s median / worst | deviation after κ match % median / worst | deviation whole phase % median / worst | failures |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for f in speeds:
+        for v in VARIANTS:
+            s = control[f"{v}@{f:g}"]
+
+            def mw(key, spec=".2f"):
+                return f"{_f(s[key]['median'], spec)} / {_f(s[key]['worst'], spec)}"
+            os_s, os_k = s["overshoot_s_pct"], s["overshoot_kappa_pct"]
+            lines.append(
+                f"| ×{f:g} | {LABELS[v]} | {s['converged']}/{n_goals} | {mw('steady_state_error_s_pct')} | "
+                f"{mw('steady_state_error_theta_rad', '.4f')} | {mw('overshoot_s_pct', '.1f')} ({os_s['above_7pct']}) | "
+                f"{mw('overshoot_kappa_pct', '.1f')} ({os_k['above_7pct']}, {os_k['above_10pct']}, {os_k['judged']}) | "
+                f"{mw('settling_time_s', '.1f')} ({s['settling_time_s']['undefined']} never) | "
+                f"{mw('deviation_max_pct')} | {mw('deviation_phase_max_pct')} | "
+                f"{_failure_kinds(goal_results, (f'{v}@{speeds[0]:g}' if v in SPEED_INDEPENDENT else f'{v}@{f:g}'))} |")
+    return "\n".join(lines)
+
+
+def _obstacle_table(obst: dict) -> str:
+    lines = ["| controller | goals judged (discs) | runs with a whole-body contact | episodes | time in contact (s) | "
+             "least clearance median / worst (px) | runs with a contact of the grown part | episodes | "
+             "least clearance of the grown part median / worst (px) | converged | not run (IK) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for v in ("direct", "ours"):
+        o = obst[v]
+        lines.append(f"| {LABELS[v]} | {o['judged']} ({o['discs']}) | {o['with_contact']} | {o['episodes']} | "
+                     f"{o['contact_time_s']:.1f} | {_f(o['min_clearance_px']['median'], '.1f')} / "
+                     f"{_f(o['min_clearance_px']['worst'], '.1f')} | {o['with_contact_grown']} | {o['episodes_grown']} | "
+                     f"{_f(o['min_clearance_grown_px']['median'], '.1f')} / {_f(o['min_clearance_grown_px']['worst'], '.1f')} | "
+                     f"{o['converged']}/{o['judged']} | {o['not_run']} |")
+    return "\n".join(lines)
+
+
+def _pipeline_table(stages: dict) -> str:
+    lines = ["| stage | calls | median (ms) | p99 (ms) |", "|---|---|---|---|"]
+    for label, s in stages.items():
+        lines.append(f"| {label} | {s['n']} | {_f(s['median_ms'], '.3f')} | {_f(s['p99_ms'], '.3f')} |")
+    return "\n".join(lines)
+
+
+def _graph_table(graph: dict) -> str:
+    if "rates" not in graph:
+        return f"not measured: {graph.get('error') or graph.get('skipped')}"
+    lines = ["| control rate | commands | render stamp → tendon command median / p99 (ms) | CPU % of one core per node |",
+             "|---|---|---|---|"]
+    for r in graph["rates"]:
+        cpu = ", ".join(f"{k} {v:g}" for k, v in r["cpu_percent"].items())
+        lines.append(f"| {r['rate_hz']:g} Hz | {r['commands']} | {r['latency_median_ms']:.1f} / "
+                     f"{r['latency_p99_ms']:.1f} | {cpu} |")
+    return "\n".join(lines)
+
+
+def write_report(doc: dict, out: pathlib.Path, figures: list) -> str:
+    cfg = doc["config"]
+    speeds = cfg["speeds"]
+    n = cfg["goals"]
+    ctl = doc["control"]
+    loop_rate = doc["pipeline"]["closed_loop"]
+    head = headline_table(ctl, speeds, n)
+    text = f"""# Benchmark report
+
+Generated by `make bench` (`python -m origami_arm_vs.evaluation.bench`) on {doc['host']['date']}, {doc['host']['cpus']} CPU(s);
+the whole run took **{doc['wall_time_s'] / 60:.1f} min** of wall time. Every number below was computed in
+this run except the rows marked *paper*, which are the published figures of Gandhi et al. (§V-B, §V-C).
+`results.json` holds every number, per goal and variant.
+
+Settings: `config/scenario_acceptance.yaml` (camera tilt 15°, pixel noise σ 0.5 px, 100 ms latency,
+0.2 mm/s dead band, initial Jacobian 50 % off in gain, tendon offsets 20 % off nominal), {n} random
+reachable goals across the workspace (seed {cfg['seed']}), growth speed ×{', ×'.join(f'{f:g}' for f in speeds)}
+of {cfg['base_speed_px_s']:g} px/s. Metrics as defined in `origami_arm_vs/metrics.py` (README "Metrics"), all of
+the ground-truth features. Controllers (`origami_arm_vs/baselines.py`), all with the same plant, IK,
+module sequencing and switch rule:
+
+- **{LABELS['frozen_jacobian']}**: the servo with `eta = 0`, J stays its 50 %-off initial guess;
+- **{LABELS['direct']}**: the reference stands at the final features from each module's activation;
+- **{LABELS['ours']}**.
+
+## Headline
+
+Worst case over all goals and both modules (a κ overshoot is judged only where the bending step is
+above 5× its noise, see the metric definition; the count is of judged features):
+
+{head}
+
+## Control quality in detail
+
+{_control_detail(ctl, speeds, n, doc['goals'])}
+
+A goal the IK cannot plan (the random goals are reachable by the *true* arm; the IK plans with the
+nominal geometry and an 8 % margin from the estimated px limits) fails for every controller alike;
+those are the failures listed.
+
+![steady-state errors](fig8_steady_state.png)
+
+![overshoot and deviation against growth speed](speed.png)
+
+## Obstacles (paper §V-D made quantitative)
+
+Per goal, a corridor of discs (radius {OBSTACLE_RADIUS_PX:g} px) along the desired curve that (c)
+planned without them: on both sides of each module at {', '.join(f'{a:.0%}' for a in OBSTACLE_AT)} of its
+length, surface {OBSTACLE_GAP_PX:g} px from the curve, leaving out the discs the shrunk arm touches at the
+start; the IK keeps {OBSTACLE_CLEARANCE_PX:g} px from them. A contact is the true backbone closer than the
+body radius ({BODY_RADIUS_PX:g} px) to a disc in a control cycle: of the whole body (every module, also
+the still-shrunk one carried straight at the tip of the growing one) and of the grown part only
+(modules 1..active).
+
+{_obstacle_table(doc['obstacles'])}
+
+![obstacle example](obstacles.png)
+
+## Pipeline speed
+
+Per call, in one process (render and tracking on {cfg['vision_frames']} 1280×720 frames,
+`vision_bench`; the controller stages timed inside {cfg['timing_goals']} closed-loop runs):
+
+{_pipeline_table(doc['pipeline']['stages'])}
+
+Through the real node graph (`graph_bench --source images`: launcher sim profile, one process per
+node, Fast DDS on loopback, {cfg['graph_seconds']:g} s per rate), render stamp → tendon command:
+
+{_graph_table(doc['pipeline']['graph'])}
+
+One-process closed loop (ours, ×1, summed over the {n} goals, one run per core):
+**{loop_rate['sim_s_per_wall_s']:.0f} simulated seconds per wall second**
+({1e3 / loop_rate['sim_s_per_wall_s']:.1f} ms of wall time per simulated second).
+
+## Paper reference rows (published, not computed here)
+
+| quantity | paper |
+|---|---|
+""" + "\n".join(f"| {a} | {b} |" for a, b in PAPER_ROWS) + "\n"
+    (out / "report.md").write_text(text)
+    return head
+
+
+def update_readme(path: pathlib.Path, table: str, report_rel: str = "doc/bench/report.md") -> bool:
+    """Replace the text between ``<!-- bench:headline -->`` and ``<!-- /bench:headline -->``."""
+    text = path.read_text()
+    a, b = "<!-- bench:headline -->", "<!-- /bench:headline -->"
+    if a not in text or b not in text:
+        return False
+    pre, rest = text.split(a, 1)
+    _, post = rest.split(b, 1)
+    path.write_text(f"{pre}{a}\n{table}\n\n(From [`{report_rel}`]({report_rel}), written by `make bench`.)\n{b}{post}")
+    return True
+
+
+# --------------------------------------------------------------------------- driver
+def run_bench(cfg: BenchConfig, out: pathlib.Path, log=print) -> dict:
+    wall0 = time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
+    sc = load_scenario(SCENARIO)
+    goals = random_reachable_goals(sc.sim, cfg.goals, cfg.seed)
+    speeds = tuple(cfg.speeds)
+    doc: dict = {"config": {**{k: (list(v) if isinstance(v, tuple) else v) for k, v in cfg.__dict__.items()},
+                            "scenario": str(SCENARIO.relative_to(ROOT)),
+                            "base_speed_px_s": sc.loop.reference.speed_px_s,
+                            "variants": {v: LABELS[v] for v in VARIANTS}},
+                 "host": {"cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M")}}
+
+    # Timings first, while this process has the cores to itself.
+    log(f"pipeline: timing the controller stages over {cfg.timing_goals} closed-loop runs ...")
+    stages = time_core_stages(sc.sim, sc.loop, goals[:cfg.timing_goals])
+    log(f"pipeline: render and tracking over {cfg.vision_frames} frames ...")
+    stages = {**time_vision(cfg.vision_frames), **stages}
+    log(f"pipeline: node graph at {', '.join(f'{r:g}' for r in cfg.graph_rates)} Hz ({cfg.graph_seconds:g} s each) ...")
+    graph = measure_graph(cfg)
+    log("pipeline: " + (_graph_table(graph).splitlines()[-1] if "rates" in graph else str(graph)))
+
+    jobs = [(k, g, sc.sim, sc.loop, speeds, k < cfg.obstacle_goals) for k, g in enumerate(goals)]
+    log(f"control quality: {len(goals)} goals × {len(_variant_runs(speeds))} runs "
+        f"(+2 with obstacles on {min(cfg.obstacle_goals, len(goals))}) on {cfg.workers} worker(s)")
+    results = []
+    if cfg.workers > 1:
+        with multiprocessing.get_context("fork").Pool(cfg.workers) as pool:
+            for r in pool.imap_unordered(run_goal, jobs):
+                results.append(r)
+                log(_progress_line(r, len(goals)))
+    else:
+        for job in jobs:
+            results.append(run_goal(job))
+            log(_progress_line(results[-1], len(goals)))
+    results.sort(key=lambda r: r["goal_index"])
+
+    doc["control"] = control_summary(results, speeds)
+    doc["obstacles"] = obstacle_summary(results)
+    ours = doc["control"][f"ours@{speeds[0]:g}"]
+    doc["pipeline"] = {"stages": stages, "graph": graph,
+                       "closed_loop": {"sim_time_s": ours["sim_time_s"], "wall_time_s": ours["wall_time_s"],
+                                       "sim_s_per_wall_s": ours["sim_time_s"] / max(ours["wall_time_s"], 1e-9)}}
+    figures = [plot_fig8(results, speeds, out), plot_speed(results, speeds, out)]
+    p = plot_obstacle_example(results, out)
+    if p is not None:
+        figures.append(p)
+    doc["wall_time_s"] = time.perf_counter() - wall0
+    for r in results:   # the snapshots were for the figure only
+        for m in (r.get("obstacles") or {}).get("runs", {}).values():
+            m.pop("snapshots", None)
+    doc["goals"] = results
+    doc["headline"] = write_report(doc, out, figures)
+    (out / "results.json").write_text(json.dumps(doc, indent=1, allow_nan=False))
+    return doc
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m origami_arm_vs.evaluation.bench", description=__doc__.split("\n\n")[0])
+    d = BenchConfig()
+    ap.add_argument("--out", default="doc/bench", help="report folder (default doc/bench)")
+    ap.add_argument("--goals", type=int, default=d.goals, help=f"random reachable goals (default {d.goals})")
+    ap.add_argument("--seed", type=int, default=d.seed)
+    ap.add_argument("--obstacle-goals", type=int, default=d.obstacle_goals,
+                    help=f"how many of the goals also get the obstacle runs (default {d.obstacle_goals})")
+    ap.add_argument("--workers", type=int, default=d.workers, help=f"processes for the closed-loop runs (default {d.workers})")
+    ap.add_argument("--timing-goals", type=int, default=d.timing_goals)
+    ap.add_argument("--vision-frames", type=int, default=d.vision_frames)
+    ap.add_argument("--graph-seconds", type=float, default=d.graph_seconds,
+                    help="node-graph measurement per rate (s); 0 skips it (no ROS needed)")
+    ap.add_argument("--domain-id", type=int, default=d.domain_id, help="ROS_DOMAIN_ID of the node-graph run")
+    ap.add_argument("--update-readme", metavar="FILE", help="replace the headline table in FILE")
+    ap.add_argument("--render-only", action="store_true",
+                    help="rewrite report.md (and the README table) from OUT/results.json of an earlier run; "
+                         "no run, the numbers are that run's")
+    args = ap.parse_args(argv)
+    if args.render_only:
+        out = pathlib.Path(args.out)
+        doc = json.loads((out / "results.json").read_text())
+        doc["headline"] = write_report(doc, out, [])
+        (out / "results.json").write_text(json.dumps(doc, indent=1, allow_nan=False))
+        print(doc["headline"])
+        if args.update_readme and not update_readme(pathlib.Path(args.update_readme), doc["headline"]):
+            return 1
+        return 0
+    if args.goals < 1 or args.workers < 1:
+        print("bench: --goals and --workers must be >= 1", file=sys.stderr)
+        return 2
+    cfg = BenchConfig(goals=args.goals, seed=args.seed, workers=args.workers,
+                      obstacle_goals=args.obstacle_goals,
+                      timing_goals=args.timing_goals, vision_frames=args.vision_frames,
+                      graph_seconds=args.graph_seconds, domain_id=args.domain_id)
+    out = pathlib.Path(args.out)
+    doc = run_bench(cfg, out, log=lambda s: print(s, flush=True))
+    print(doc["headline"])
+    print(f"report: {(out / 'report.md').resolve()} ({doc['wall_time_s'] / 60:.1f} min)")
+    if args.update_readme:
+        if not update_readme(pathlib.Path(args.update_readme), doc["headline"]):
+            print(f"bench: no <!-- bench:headline --> markers in {args.update_readme}", file=sys.stderr)
+            return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

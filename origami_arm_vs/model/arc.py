@@ -1,0 +1,211 @@
+"""Constant-curvature arcs and piecewise-constant-curvature (PCC) chains in the image plane.
+
+Frame: image pixels, ``u`` right, ``v`` down. A heading ``psi`` (rad) is the direction of the
+backbone tangent, ``atan2(dv, du)``; with ``v`` down a positive curvature turns the heading towards
++``psi``, i.e. clockwise as seen on screen. Lengths are px, curvature 1/px. The same functions work
+in any planar frame (the simulator uses them in mm on the robot plane).
+
+A point at arc length ``sigma`` of an arc with base pose ``(p, psi)`` and curvature ``kappa`` is
+(doc/design.md §2)::
+
+    p(sigma) = p + R(psi) [sin(k sigma)/k, (1 - cos(k sigma))/k]
+
+written here as ``sigma * [sinc(t), sin(t/2) sinc(t/2)]`` with ``t = k sigma`` and
+``sinc(x) = sin(x)/x``, which is exact and never divides by ``kappa``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from origami_arm_vs.errors import DegenerateGeometryError, InvalidInputError
+
+#: Chords shorter than this (px) have no defined arc.
+MIN_CHORD = 1e-9
+#: Largest |central angle| an arc may have; at 2*pi the tip returns to the base.
+MAX_ABS_THETA = 2.0 * math.pi - 1e-6
+
+
+def sinc(x):
+    """Unnormalised sinc, ``sin(x)/x`` with ``sinc(0) = 1`` (numpy's ``np.sinc`` is ``sin(pi x)/(pi x)``)."""
+    return np.sinc(np.asarray(x, dtype=float) / math.pi)
+
+
+def rotation(psi: float) -> np.ndarray:
+    """2-D rotation matrix R(psi)."""
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s], [s, c]])
+
+
+def wrap_angle(a):
+    """Wrap an angle (rad) to (-pi, pi]."""
+    w = np.mod(np.asarray(a, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
+    w = np.where(w == -math.pi, math.pi, w)
+    return float(w) if np.ndim(w) == 0 else w
+
+
+def _require_finite(name: str, *values: float) -> None:
+    for x in values:
+        if not math.isfinite(x):
+            raise InvalidInputError(f"{name} must be finite, got {x!r}")
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A planar pose: position ``(u, v)`` and tangent heading ``psi`` (rad)."""
+
+    u: float
+    v: float
+    psi: float
+
+    def __post_init__(self):
+        _require_finite("pose", self.u, self.v, self.psi)
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.array([self.u, self.v])
+
+    @property
+    def tangent(self) -> np.ndarray:
+        return np.array([math.cos(self.psi), math.sin(self.psi)])
+
+    def to_world(self, local_xy) -> np.ndarray:
+        """Map a point given in this pose's frame (x along the tangent) to the parent frame."""
+        return self.position + rotation(self.psi) @ np.asarray(local_xy, dtype=float)
+
+    def to_local(self, xy) -> np.ndarray:
+        """Inverse of :meth:`to_world`."""
+        return rotation(self.psi).T @ (np.asarray(xy, dtype=float) - self.position)
+
+
+def local_displacement(sigma, kappa: float) -> np.ndarray:
+    """Displacement of the point at arc length ``sigma`` in the base frame, shape (..., 2)."""
+    sigma = np.asarray(sigma, dtype=float)
+    t = kappa * sigma
+    return np.stack([sigma * sinc(t), sigma * np.sin(0.5 * t) * sinc(0.5 * t)], axis=-1)
+
+
+@dataclass(frozen=True)
+class Arc:
+    """One constant-curvature module: base pose, arc length ``s`` (>= 0) and curvature ``kappa``."""
+
+    base: Pose
+    s: float
+    kappa: float
+
+    def __post_init__(self):
+        _require_finite("arc", self.s, self.kappa)
+        if self.s < 0:
+            raise InvalidInputError(f"arc length must be >= 0, got {self.s}")
+
+    @property
+    def theta(self) -> float:
+        """Central angle (rad), ``kappa * s``."""
+        return self.kappa * self.s
+
+    def point(self, sigma) -> np.ndarray:
+        """Point(s) at arc length ``sigma`` (scalar or array), shape (..., 2)."""
+        d = local_displacement(sigma, self.kappa)
+        return self.base.position + d @ rotation(self.base.psi).T
+
+    def points(self, n: int = 32) -> np.ndarray:
+        """``n`` points from base to tip, shape (n, 2)."""
+        return self.point(np.linspace(0.0, self.s, max(int(n), 2)))
+
+    def tip(self) -> Pose:
+        """Tip pose: the base pose of the next module in a chain."""
+        p = self.point(self.s)
+        return Pose(float(p[0]), float(p[1]), self.base.psi + self.theta)
+
+    def features(self) -> np.ndarray:
+        """The servo features ``f = [s, kappa]`` (paper §III-B)."""
+        return np.array([self.s, self.kappa])
+
+
+def fit_arc(base: Pose, tip_xy) -> Arc:
+    """Arc through ``base`` (position and tangent) ending at ``tip_xy`` (paper §II-B, eqs. 1-2).
+
+    Robust tangent–chord form (doc/design.md §2): ``alpha`` is the signed angle from the base tangent to
+    the chord, ``theta = 2 alpha``, ``kappa = 2 sin(alpha)/l1``, ``s = l1/sinc(alpha)``. This equals
+    eqs. (1)-(2) for |theta| <= pi and extends them to |theta| < 2 pi.
+
+    Raises :class:`DegenerateGeometryError` when the tip coincides with the base or lies straight
+    behind it (a full circle), :class:`InvalidInputError` on non-finite input.
+    """
+    tip = np.asarray(tip_xy, dtype=float).reshape(-1)
+    if tip.shape != (2,):
+        raise InvalidInputError(f"tip must be a 2-vector (u, v), got shape {tip.shape}")
+    _require_finite("tip", *tip)
+    c = tip - base.position
+    l1 = math.hypot(c[0], c[1])
+    if l1 < MIN_CHORD:
+        raise DegenerateGeometryError(
+            f"arc tip {tuple(tip)} coincides with its base {tuple(base.position)}: "
+            "no arc is defined (is a marker pose stale or the tip offset zero?)")
+    t = base.tangent
+    alpha = math.atan2(t[0] * c[1] - t[1] * c[0], t[0] * c[0] + t[1] * c[1])
+    if abs(2.0 * alpha) > MAX_ABS_THETA:
+        raise DegenerateGeometryError(
+            "arc tip lies straight behind the base tangent: the arc would be a full circle")
+    kappa = 2.0 * math.sin(alpha) / l1
+    s = l1 / float(sinc(alpha))
+    return Arc(base, s, kappa)
+
+
+def chain(base: Pose, shapes: Iterable[Sequence[float]]) -> tuple[Arc, ...]:
+    """PCC chain: module ``i+1`` starts at the tip pose of module ``i``. ``shapes`` = [(s, kappa), ...]."""
+    arcs = []
+    pose = base
+    for s, kappa in shapes:
+        arc = Arc(pose, float(s), float(kappa))
+        arcs.append(arc)
+        pose = arc.tip()
+    return tuple(arcs)
+
+
+def chain_points(arcs: Sequence[Arc], spacing: float = 2.0) -> np.ndarray:
+    """Points along a chain, about ``spacing`` apart (same unit as the arcs), shape (n, 2)."""
+    if spacing <= 0 or not math.isfinite(spacing):
+        raise InvalidInputError(f"spacing must be > 0, got {spacing}")
+    parts = []
+    for arc in arcs:
+        n = max(2, int(math.ceil(arc.s / spacing)) + 1)
+        parts.append(arc.points(n))
+    if not parts:
+        return np.zeros((0, 2))
+    return np.vstack(parts)
+
+
+def distance_to_arc(points, arc: Arc) -> np.ndarray:
+    """Exact Euclidean distance from each point (shape (n, 2)) to the arc (a curve, not a disc)."""
+    q = np.atleast_2d(np.asarray(points, dtype=float))
+    local = (q - arc.base.position) @ rotation(arc.base.psi)  # rows: points in the base frame
+    if abs(arc.theta) < 1e-5 or arc.s == 0.0:
+        # Nearly straight: the circle's centre is too far away to subtract accurately; the chord is
+        # within s * theta / 8 (< 1.3e-6 s) of the arc.
+        x = np.clip(local[:, 0], 0.0, arc.s)
+        return np.hypot(local[:, 0] - x, local[:, 1])
+    r = 1.0 / arc.kappa
+    centre = np.array([0.0, r])
+    rel = local - centre
+    # Angle swept from the base around the centre, in the arc's direction of travel.
+    phi = np.arctan2(rel[:, 0], -np.sign(r) * rel[:, 1])
+    phi = np.mod(phi, 2.0 * math.pi)
+    sweep = abs(arc.theta)
+    on_arc = phi <= sweep
+    d_circle = np.abs(np.hypot(rel[:, 0], rel[:, 1]) - abs(r))
+    ends = np.stack([np.zeros(2), arc.point(arc.s) - arc.base.position], axis=0)
+    ends = ends @ rotation(arc.base.psi)  # back into the base frame
+    d_end = np.min(np.hypot(local[:, None, 0] - ends[None, :, 0], local[:, None, 1] - ends[None, :, 1]), axis=1)
+    return np.where(on_arc, np.minimum(d_circle, d_end), d_end)
+
+
+def distance_to_chain(points, arcs: Sequence[Arc]) -> np.ndarray:
+    """Distance from each point to the nearest arc of a chain, shape (n,)."""
+    if not arcs:
+        raise InvalidInputError("distance to an empty chain is undefined")
+    return np.min(np.stack([distance_to_arc(points, a) for a in arcs]), axis=0)

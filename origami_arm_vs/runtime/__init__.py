@@ -1,0 +1,1 @@
+"""Running the node set: the launcher, the process supervisor and run records."""

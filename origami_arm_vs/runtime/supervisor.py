@@ -1,0 +1,455 @@
+"""A small process supervisor: one OS process per node, the way ``ros2 launch`` runs them.
+
+The pip ROS wheels have no ``launch``/``launch_ros`` (doc/design.md §6), so :mod:`origami_arm_vs.runtime.launch`
+starts the node set with this. Pure standard library; no ROS here.
+
+What it does, and the bounds it keeps:
+
+- Every child runs in its own session / process group (``start_new_session=True``), so a Ctrl-C at
+  the terminal reaches only the supervisor, which then tears the children down in order. Signals
+  go to the child's whole process group, so anything a node forks goes with it.
+- stdout and stderr of a child share one pipe; a reader thread per child writes every line as
+  ``[name] line`` to ``log`` (one lock for all writers, so lines never interleave mid-line), and
+  to ``<log_dir>/<name>.log`` when a log directory is given.
+- :meth:`Supervisor.poll` reports exits and respawns nodes that ask for it, at most
+  ``max_respawns`` times each (then the node counts as dead). When a child's main process exits,
+  whatever is left in its process group is killed (SIGKILL): those would be orphans.
+- :meth:`Supervisor.stop` sends SIGINT to every group, waits ``stop_timeout_s``, then SIGTERM,
+  waits ``kill_timeout_s``, then SIGKILL and waits ``kill_timeout_s`` once more. A second Ctrl-C
+  (or SIGTERM) during that wait skips to the next step. Every wait is bounded; stop is idempotent.
+- :meth:`Supervisor.run` is the launcher's main loop; its ``finally`` always calls :meth:`stop`.
+
+Limits: a grandchild that leaves its process group on purpose (its own ``setsid``) escapes the
+group signals; the nodes of this package do not do that. Linux (``/proc``) is assumed for telling
+live group members from zombies; elsewhere a group with a zombie in it counts as alive.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, Optional, TextIO
+
+#: Exit codes of :meth:`Supervisor.run`.
+EXIT_OK = 0
+EXIT_NODE_DIED = 1
+EXIT_TIMEOUT = 124
+EXIT_SIGINT = 128 + signal.SIGINT    # 130
+EXIT_SIGTERM = 128 + signal.SIGTERM  # 143
+
+POLL_PERIOD_S = 0.1
+_WAIT_STEP_S = 0.02
+_READER_JOIN_S = 2.0
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One child process."""
+
+    name: str
+    argv: tuple[str, ...]            #: the command, e.g. (sys.executable, '-m', 'pkg.mod', ...)
+    respawn: bool = False            #: start it again when it exits (while not stopping)
+    respawn_delay_s: float = 1.0
+    required: bool = True            #: its death (without respawn) ends :meth:`Supervisor.run`
+    env: dict = field(default_factory=dict)  #: extra environment on top of the supervisor's
+    max_respawns: int = 5            #: respawn budget; after that the node counts as dead
+    #: A task meant to finish (a goal sender, a watcher): exit code 0 is success, not death.
+    oneshot: bool = False
+
+    def __post_init__(self):
+        if not self.name or any(c.isspace() for c in self.name):
+            raise ValueError(f"node name must be non-empty without spaces, got {self.name!r}")
+        if not self.argv:
+            raise ValueError(f"node {self.name}: empty argv")
+        object.__setattr__(self, "argv", tuple(str(a) for a in self.argv))
+        if not self.respawn_delay_s >= 0:
+            raise ValueError(f"node {self.name}: respawn_delay_s must be >= 0")
+        if int(self.max_respawns) < 0:
+            raise ValueError(f"node {self.name}: max_respawns must be >= 0")
+
+
+class _Terminated(BaseException):
+    """SIGTERM reached the supervisor during :meth:`Supervisor.run`."""
+
+
+# Child states.
+_IDLE, _RUNNING, _RESPAWN_WAIT, _DONE, _DEAD = "idle", "running", "respawn-wait", "done", "dead"
+
+
+class _Child:
+    def __init__(self, spec: NodeSpec):
+        self.spec = spec
+        self.proc: Optional[subprocess.Popen] = None
+        self.readers: list[threading.Thread] = []
+        self.state = _IDLE
+        self.returncode: Optional[int] = None
+        self.respawns = 0
+        self.respawn_at = 0.0
+        self.logfile: Optional[TextIO] = None
+
+
+def _live_group_members(pgids: Iterable[int]) -> set[int]:
+    """The pgids (of ``pgids``) that still have a process in them that is not a zombie."""
+    wanted = set(pgids)
+    if not wanted:
+        return set()
+    try:
+        entries = os.listdir("/proc")
+    except OSError:  # no /proc: signal 0 says whether the group exists at all
+        alive = set()
+        for pg in wanted:
+            try:
+                os.killpg(pg, 0)
+                alive.add(pg)
+            except ProcessLookupError:
+                pass
+            except PermissionError:
+                alive.add(pg)
+        return alive
+    alive = set()
+    for entry in entries:
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat", "rb") as fh:
+                stat = fh.read()
+        except OSError:
+            continue
+        # "pid (comm) state ppid pgrp ..." — comm may contain spaces and parentheses.
+        fields = stat[stat.rfind(b")") + 2:].split()
+        if len(fields) < 3:
+            continue
+        pgrp = int(fields[2])
+        if pgrp in wanted and fields[0] != b"Z":
+            alive.add(pgrp)
+    return alive
+
+
+class Supervisor:
+    """Start, watch, respawn and stop a set of child processes (see the module docstring)."""
+
+    def __init__(self, specs: Iterable[NodeSpec], log: TextIO = sys.stdout,
+                 env: Optional[dict] = None, stop_timeout_s: float = 5.0,
+                 kill_timeout_s: float = 2.0, log_dir: Optional[str] = None):
+        self.specs = list(specs)
+        names = [s.name for s in self.specs]
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        if dupes:
+            raise ValueError(f"duplicate node names: {dupes}")
+        if not (stop_timeout_s >= 0 and kill_timeout_s >= 0):
+            raise ValueError("timeouts must be >= 0")
+        self.log = log
+        self.env = dict(os.environ if env is None else env)
+        self.stop_timeout_s = float(stop_timeout_s)
+        self.kill_timeout_s = float(kill_timeout_s)
+        self.log_dir = log_dir
+        self._children = {s.name: _Child(s) for s in self.specs}
+        self._lock = threading.Lock()
+        self._started = False
+        self._stopping = False
+        self._stopped: Optional[dict] = None
+        self._escalate = threading.Event()
+        #: (name, pid) of every process ever started, in order (respawns included).
+        self.history: list[tuple[str, int]] = []
+
+    # ----------------------------------------------------------------- output
+    def note(self, text: str) -> None:
+        """Write a supervisor line, ``[launch] text``."""
+        self._write(None, f"[launch] {text}\n")
+
+    def _write(self, child: Optional[_Child], line: str) -> None:
+        with self._lock:
+            try:
+                self.log.write(line)
+                self.log.flush()
+            except (OSError, ValueError):  # a closed or broken log must not kill a reader
+                pass
+            if child is not None and child.logfile is not None:
+                try:
+                    child.logfile.write(line)
+                    child.logfile.flush()
+                except (OSError, ValueError):
+                    pass
+
+    def _reader(self, child: _Child, stream) -> None:
+        prefix = f"[{child.spec.name}] "
+        try:
+            for raw in iter(stream.readline, b""):
+                text = raw.decode("utf-8", errors="replace").rstrip("\r\n")
+                self._write(child, prefix + text + "\n")
+        except (OSError, ValueError):
+            pass
+        finally:
+            try:
+                stream.close()
+            except OSError:
+                pass
+
+    # ----------------------------------------------------------------- lifecycle
+    def start(self) -> None:
+        """Start every child. If one cannot be started, stop the others and re-raise."""
+        if self._started:
+            raise RuntimeError("Supervisor.start() called twice")
+        self._started = True
+        if self.log_dir:
+            os.makedirs(self.log_dir, exist_ok=True)
+        try:
+            for child in self._children.values():
+                self._spawn(child)
+        except BaseException:
+            self.stop()
+            raise
+
+    def _spawn(self, child: _Child) -> None:
+        spec = child.spec
+        env = dict(self.env)
+        env.update({str(k): str(v) for k, v in spec.env.items()})
+        if self.log_dir and child.logfile is None:
+            child.logfile = open(os.path.join(self.log_dir, f"{spec.name}.log"), "a",
+                                 encoding="utf-8")
+        proc = subprocess.Popen(spec.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        child.proc = proc
+        child.state = _RUNNING
+        child.returncode = None
+        self.history.append((spec.name, proc.pid))
+        reader = threading.Thread(target=self._reader, args=(child, proc.stdout),
+                                  name=f"reader-{spec.name}", daemon=True)
+        reader.start()
+        child.readers = [t for t in child.readers if t.is_alive()] + [reader]
+
+    def _reap(self, child: _Child) -> Optional[int]:
+        """Return code if the child's main process has exited (and clean up its group)."""
+        if child.proc is None or child.state != _RUNNING:
+            return None
+        rc = child.proc.poll()
+        if rc is None:
+            return None
+        # The leader is gone: anything left in its group would be an orphan.
+        if _live_group_members([child.proc.pid]):
+            try:
+                os.killpg(child.proc.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+        child.returncode = rc
+        return rc
+
+    def poll(self) -> list[tuple[str, int]]:
+        """Children that exited since the last call, with their return codes. Starts the ones
+        that are due for a respawn."""
+        return [(name, rc) for name, rc, _ in self._poll()]
+
+    def _poll(self) -> list[tuple[str, int, str]]:
+        """As :meth:`poll`, each exit with the state it led to (respawn-wait, done or dead)."""
+        now = time.monotonic()
+        out = []
+        for name, child in self._children.items():
+            rc = self._reap(child)
+            if rc is not None:
+                spec = child.spec
+                if spec.oneshot and rc == 0:
+                    child.state = _DONE
+                elif spec.respawn and not self._stopping and child.respawns < spec.max_respawns:
+                    child.state = _RESPAWN_WAIT
+                    child.respawn_at = now + spec.respawn_delay_s
+                    self.note(f"node {name} exited with code {rc}; respawning in "
+                              f"{spec.respawn_delay_s:g} s "
+                              f"({child.respawns + 1}/{spec.max_respawns})")
+                else:
+                    child.state = _DEAD
+                out.append((name, rc, child.state))
+            if (child.state == _RESPAWN_WAIT and not self._stopping
+                    and time.monotonic() >= child.respawn_at):
+                child.respawns += 1
+                try:
+                    self._spawn(child)
+                except OSError as exc:
+                    self.note(f"node {name} could not be respawned: {exc}")
+                    child.state = _DEAD
+                    out.append((name, child.returncode, _DEAD))
+        return out
+
+    def state(self, name: str) -> str:
+        """'idle', 'running', 'respawn-wait', 'done' (oneshot finished with 0) or 'dead'."""
+        return self._children[name].state
+
+    def returncode(self, name: str) -> Optional[int]:
+        """Last return code of ``name``; None while it runs or before it ran."""
+        child = self._children[name]
+        return None if child.state == _RUNNING else child.returncode
+
+    def respawns(self, name: str) -> int:
+        return self._children[name].respawns
+
+    def pids(self) -> dict[str, int]:
+        """pid of each child that is running now."""
+        return {n: c.proc.pid for n, c in self._children.items()
+                if c.state == _RUNNING and c.proc is not None}
+
+    # ----------------------------------------------------------------- teardown
+    def _signal_groups(self, pgids: Iterable[int], sig: int) -> None:
+        for pg in pgids:
+            try:
+                os.killpg(pg, sig)
+            except (ProcessLookupError, PermissionError):
+                pass
+
+    def _wait_groups(self, pgids: set[int], timeout_s: float) -> set[int]:
+        """Wait (bounded) until no live process is left in ``pgids``; reap our children
+        meanwhile. Returns the groups still alive."""
+        deadline = time.monotonic() + timeout_s
+        self._escalate.clear()
+        while True:
+            for child in self._children.values():
+                if child.proc is not None and child.returncode is None:
+                    rc = child.proc.poll()
+                    if rc is not None:
+                        child.returncode = rc
+            alive = _live_group_members(pgids)
+            if not alive or time.monotonic() >= deadline or self._escalate.is_set():
+                return alive
+            time.sleep(_WAIT_STEP_S)
+
+    def _on_signal_while_stopping(self, signum, frame):
+        self._escalate.set()
+
+    def stop(self) -> dict[str, int]:
+        """Tear everything down (SIGINT → SIGTERM → SIGKILL to each process group, each step
+        bounded). Returns ``{name: last return code}`` (negative: killed by that signal; None: a
+        child that was never started, or one even SIGKILL did not end). Idempotent."""
+        if self._stopped is not None:
+            return dict(self._stopped)
+        self._stopping = True
+        handlers = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                try:
+                    handlers[sig] = signal.signal(sig, self._on_signal_while_stopping)
+                except (ValueError, OSError):
+                    pass
+        try:
+            for child in self._children.values():
+                if child.state == _RESPAWN_WAIT:
+                    child.state = _DEAD
+                self._reap(child)
+            pgids = {c.proc.pid for c in self._children.values()
+                     if c.proc is not None and c.returncode is None}
+            for sig, wait_s in ((signal.SIGINT, self.stop_timeout_s),
+                                (signal.SIGTERM, self.kill_timeout_s),
+                                (signal.SIGKILL, self.kill_timeout_s)):
+                if not pgids:
+                    break
+                if sig != signal.SIGINT:
+                    names = sorted(c.spec.name for c in self._children.values()
+                                   if c.proc is not None and c.proc.pid in pgids)
+                    self.note(f"{', '.join(names)} still running; sending "
+                              f"{signal.Signals(sig).name}")
+                self._signal_groups(pgids, sig)
+                pgids = self._wait_groups(pgids, wait_s)
+            if pgids:
+                self.note(f"process groups {sorted(pgids)} survived SIGKILL; giving up on them")
+            for child in self._children.values():
+                if child.proc is None:
+                    continue
+                if child.returncode is None:
+                    try:
+                        child.returncode = child.proc.wait(timeout=0.1)
+                    except subprocess.TimeoutExpired:
+                        pass
+                if child.state == _RUNNING:
+                    child.state = (_DONE if child.spec.oneshot and child.returncode == 0
+                                   else _DEAD)
+            deadline = time.monotonic() + _READER_JOIN_S
+            for child in self._children.values():
+                for reader in child.readers:
+                    reader.join(timeout=max(0.0, deadline - time.monotonic()))
+            for child in self._children.values():
+                if child.logfile is not None:
+                    with self._lock:
+                        child.logfile.close()
+                        child.logfile = None
+            self._stopped = {n: c.returncode for n, c in self._children.items()}
+            return dict(self._stopped)
+        finally:
+            for sig, handler in handlers.items():
+                signal.signal(sig, handler)
+
+    # ----------------------------------------------------------------- main loop
+    def run(self, until: Optional[Callable[[], Optional[int]]] = None,
+            timeout_s: Optional[float] = None) -> int:
+        """Start (if needed) and supervise until something ends the launch:
+
+        - a required child dies (exits and is not respawned; for a oneshot, exits non-zero):
+          ``[launch] node <name> died with exit code N``, returns 1;
+        - ``until()`` returns an int: returns it;
+        - ``timeout_s`` elapses: returns 124;
+        - SIGINT / KeyboardInterrupt: 130; SIGTERM: 143;
+        - every child has ended without any of the above: 0.
+
+        The rest are stopped in every case (``finally``)."""
+        def on_signal(signum, frame):
+            if self._stopping:          # already tearing down: hurry the teardown up
+                self._escalate.set()
+            elif signum == signal.SIGTERM:
+                raise _Terminated()
+            else:
+                raise KeyboardInterrupt()
+
+        handlers = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                try:
+                    handlers[sig] = signal.signal(sig, on_signal)
+                except (ValueError, OSError):
+                    pass
+        t0 = time.monotonic()
+        try:
+            if not self._started:
+                self.start()
+            while True:
+                for name, rc, outcome in self._poll():
+                    child = self._children[name]
+                    if outcome == _RESPAWN_WAIT:
+                        pass  # _poll said so
+                    elif outcome == _DONE:
+                        self.note(f"{name} finished")
+                    elif child.spec.required:
+                        extra = (f" (respawn limit {child.spec.max_respawns} reached)"
+                                 if child.spec.respawn else "")
+                        self.note(f"node {name} died with exit code {rc}{extra}; "
+                                  "stopping the others")
+                        return EXIT_NODE_DIED
+                    else:
+                        self.note(f"node {name} exited with code {rc} (not required; "
+                                  "continuing)")
+                if until is not None:
+                    verdict = until()
+                    if verdict is not None:
+                        return int(verdict)
+                if all(c.state in (_DONE, _DEAD) for c in self._children.values()):
+                    self.note("all nodes have ended")
+                    return EXIT_OK
+                if timeout_s is not None and time.monotonic() - t0 >= timeout_s:
+                    self.note(f"timeout: {timeout_s:g} s elapsed; stopping all nodes")
+                    return EXIT_TIMEOUT
+                time.sleep(POLL_PERIOD_S)
+        except KeyboardInterrupt:
+            self.note("interrupted (SIGINT); stopping all nodes")
+            return EXIT_SIGINT
+        except _Terminated:
+            self.note("terminated (SIGTERM); stopping all nodes")
+            return EXIT_SIGTERM
+        finally:
+            self._stopping = True   # from here on a signal only hurries the teardown
+            try:
+                codes = self.stop()
+                if codes:
+                    self.note("exit codes: " + ", ".join(f"{n}={c}" for n, c in codes.items()))
+            finally:
+                for sig, handler in handlers.items():
+                    signal.signal(sig, handler)

@@ -1,0 +1,302 @@
+"""The whole grow-to-shape loop in one process, no ROS: the core the nodes wrap, run end to end.
+
+goal → image-space IK → grow module 1 → switch → grow module 2 → hold (doc/design.md §4). The
+controller side sees only what the nodes will see: marker poses in frames that arrive late and
+sometimes not at all, the tendon lengths the driver reports, and one click on module 1's tip. The
+plant (:mod:`origami_arm_vs.sim.simulator`) is stepped between control cycles; its ground truth is
+recorded beside every cycle but never fed back.
+
+Time base: simulated seconds from the start of the run. Image quantities in px; tendon in mm.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Sequence
+
+import numpy as np
+
+from origami_arm_vs.model.arc import Arc, Pose, distance_to_chain
+from origami_arm_vs.errors import OrigamiArmError, UnreachableGoalError
+from origami_arm_vs.model.planner import plan_shape
+from origami_arm_vs.control.reference import ReferenceConfig
+from origami_arm_vs.control.sequencer import GrowSequencer, Phase, SequencerConfig
+from origami_arm_vs.control.servo import AdaptiveServo, Measurement, ServoConfig
+from origami_arm_vs.vision.shape import ShapeEstimator, calibrate_tip_offset
+from origami_arm_vs.sim.simulator import ArmSimulator
+from origami_arm_vs.model.tendon import nominal_jacobian
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Controller-side settings of a closed-loop run (the plant's are in ``SimConfig``)."""
+
+    control_rate_hz: float = 10.0        #: control cycle rate (paper §V-A: 10 Hz)
+    max_time_s: float = 150.0            #: give up (not converged) after this much simulated time
+    hold_time_s: float = 4.0             #: keep holding after the last switch rule fired (s)
+    settle_time_s: float = 2.0           #: zero command at start, frames averaged for calibration
+    switch_settle_s: float = 2.0         #: at a switch, stop this long and measure the module at rest
+    coast_s: float = 0.4                 #: frames captured this soon after the stop are not "at rest"
+    ik_margin: float = 0.08              #: shrink the tendon range by this fraction at both ends (perspective, model error)
+    jacobian_gain_error: float = 0.0     #: J0 = (1 + this) x the nominal guess (experiments)
+    tip_click_noise_px: float = 0.0      #: σ of the simulated user's tip click (px)
+    freeze_jacobian: bool = False        #: baseline: no adaptation (eta forced to 0)
+    stall_time_s: float = 3.0            #: grown but held at a tendon limit this long → re-plan
+    replan_margin_step: float = 0.05     #: each re-plan shrinks that module's IK margin by this much
+    max_replans: int = 3                 #: per module; then the goal is reported out of reach
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    servo: ServoConfig = field(default_factory=ServoConfig)
+
+
+@dataclass
+class RunRecord:
+    """Everything one run did, cycle by cycle (arrays have one row per control cycle)."""
+
+    goal: Pose
+    base: Pose                           #: estimated base pose at start (px)
+    targets: np.ndarray                  #: (M, 2) final features (s*, kappa*) per module
+    desired: tuple[Arc, ...]             #: desired shape (px)
+    px_per_mm: float                     #: image scale estimated at start
+    t: np.ndarray = None                 #: (n,) s
+    active: np.ndarray = None            #: (n,) active module index
+    f_meas: np.ndarray = None            #: (n, 2) measured features of the active module (NaN: none)
+    meas_stamp: np.ndarray = None        #: (n,) capture stamp of that measurement (s; NaN: none), to
+                                         #: compare it with the ground truth of its own moment
+    f_ref: np.ndarray = None             #: (n, 2)
+    fdot_ref: np.ndarray = None          #: (n, 2)
+    error: np.ndarray = None             #: (n, 2) servo error, predicted to now (px, 1/px)
+    v: np.ndarray = None                 #: (n, 2M) tendon velocity command (mm/s)
+    jacobian: np.ndarray = None          #: (n, 2, 2) J of the active module (unscaled)
+    updated: np.ndarray = None           #: (n,) Jacobian updated this cycle
+    saturated: np.ndarray = None         #: (n, 2) active channels saturated/clipped
+    status: list = None                  #: (n,) servo status strings
+    growing: np.ndarray = None           #: (n,) the reference was moving
+    true_features: np.ndarray = None     #: (n, M, 2) ground-truth image features per module
+    deviation_px: np.ndarray = None      #: (n,) max distance of the grown body to the desired shape
+    noise: np.ndarray = None             #: (n, 2) servo's feature-noise estimate [σ_s / L, σ_kappa L]
+    tendon_mm: np.ndarray = None         #: (n, M, 2) true tendon lengths
+    clearance_px: np.ndarray = None      #: (n,) least signed distance of the whole true backbone to the obstacles (px; NaN without obstacles)
+    clearance_grown_px: np.ndarray = None  #: (n,) the same for modules 1..active only (the still-shrunk ones left out)
+    switch_times: list = field(default_factory=list)  #: activation time of each module (s)
+    done_time: float | None = None       #: when the last module's switch rule fired (s)
+    snapshots: list = field(default_factory=list)     #: [(t, body_px (k, 2), module index per point)]
+    failure: str | None = None           #: why the run could not start or finish, if it did not
+    replans: list = field(default_factory=list)       #: [(t, module, new targets)] after stalls
+    initial_jacobians: list = field(default_factory=list)  #: J0 each module was (re)started with
+    wall_time_s: float = 0.0
+
+
+class GrowToShape:
+    """The controller side of the loop: calibration, IK, sequencing, servo (no plant inside)."""
+
+    def __init__(self, sim: ArmSimulator, config: LoopConfig):
+        self.sim = sim
+        self.config = config
+        sc = sim.config
+        self.n = sc.n_modules
+        self.geometry = sc.geometry  # nominal geometry: what the user believes, not the truth
+        servo_cfg = config.servo
+        if config.freeze_jacobian:
+            servo_cfg = replace(servo_cfg, eta=0.0)
+        self.servo = AdaptiveServo(servo_cfg)
+        self.estimator = ShapeEstimator(self.n, sc.base_mount, sc.ee_mount, sc.marker_side_mm)
+        self.px_per_mm = float("nan")
+        self.module_px_per_mm: list[float] = []
+        self.margins = [config.ik_margin] * self.n
+
+    def plan(self, start: Pose, goal: Pose, base_view, obstacles=(), clearance_px: float = 0.0,
+             first: int = 0):
+        """Desired shape of modules ``first..n-1`` from ``start`` (:func:`plan_shape`)."""
+        ik, scales = plan_shape(start, goal, self.geometry, self.margins[first:], self.estimator.plane,
+                                base_view.pose_at((0.0, 0.0)).position, self.px_per_mm, obstacles, clearance_px)
+        if not self.module_px_per_mm:
+            self.module_px_per_mm = [self.px_per_mm] * self.n
+        self.module_px_per_mm[first:] = scales
+        return ik
+
+    def initial_jacobian(self, module: int, s_start_px: float, kappa_star_px: float) -> np.ndarray:
+        """J0 of a module: the nominal model at the module's length when it starts growing and at
+        its target curvature (the reference holds it), times the configured gain error. The
+        curvature rows scale as 1/s, so a guess taken at a longer length would make the first,
+        shortest — most sensitive — seconds the most aggressive."""
+        k = self.module_px_per_mm[module]
+        J0 = nominal_jacobian(k, self.geometry.offset_mm, s_start_px / k, kappa_star_px * k)
+        return (1.0 + self.config.jacobian_gain_error) * J0
+
+
+def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = None,
+                    obstacles: Sequence = (), clearance_px: float = 0.0,
+                    snapshot_every_s: float = 4.0, rng_seed: int = 0) -> RunRecord:
+    """Grow the simulated arm to ``goal`` (image pose) and record every control cycle."""
+    wall0 = time.perf_counter()
+    cfg = config or LoopConfig()
+    ctl = GrowToShape(sim, cfg)
+    n = ctl.n
+    dt = 1.0 / cfg.control_rate_hz
+    rng = np.random.default_rng(rng_seed)
+
+    # 1. Shrunk arm at rest: the base pose, the image scale and the tip click, averaged over frames.
+    seen = []
+    while sim.t < cfg.settle_time_s - 1e-9:
+        sim.step(np.zeros(2 * n), dt)
+        seen += [f for f in sim.poll_frames() if f.base is not None and f.ee is not None]
+    if not seen:
+        raise OrigamiArmError("no frame with both markers during the settle time: check the camera")
+    for f in seen:
+        base_v, _ = ctl.estimator.observe(f.base_corners_px, f.ee_corners_px)
+    # The simulated user clicks on a still image of the shrunk arm; the EE view it is measured in is
+    # the mean over the settle frames, so one frame's corner noise does not become a constant bias.
+    ee_v = ctl.estimator.ee_view(np.mean([f.ee_corners_px for f in seen], axis=0))
+    ctl.px_per_mm = float(np.mean([f.base.px_per_mm for f in seen]))
+    base_pose = ctl.estimator.base_pose(base_v)
+    click = sim.shrunk_tip_click_px() + rng.normal(0.0, cfg.tip_click_noise_px, 2)
+    for i in range(n - 1):
+        # Modules beyond 1 would need their own clicks; the simulated user clicks them the same way.
+        tip_i = click if i == 0 else sim.ground_truth().module_tips_px[i]
+        ctl.estimator.set_tip_offset(calibrate_tip_offset(i, ee_v, tip_i))
+
+    record = RunRecord(goal=goal, base=base_pose, targets=np.zeros((n, 2)), desired=(),
+                       px_per_mm=ctl.px_per_mm)
+    try:
+        ik = ctl.plan(base_pose, goal, base_v, obstacles, clearance_px)
+    except UnreachableGoalError as exc:
+        record.failure = f"unreachable goal ({exc.reason}): {exc}"
+        return _finish(record, [], wall0)
+    record.targets = np.array(ik.best.shapes, dtype=float)
+    record.desired = ik.best.arcs
+
+    # 2. Grow.
+    first = ctl.estimator.fit_active(base_v, ee_v)
+    seq = GrowSequencer(SequencerConfig(cfg.reference, cfg.switch_settle_s))
+    seq.set_targets(record.targets)
+    t0 = sim.t
+    seq.start(t0, first.s)
+
+    rows = []
+    last_arc = first
+    next_snapshot = t0
+    stalled_for = 0.0
+    replans_done = [0] * n
+    active_servo = -1
+    while sim.t < cfg.max_time_s:
+        t = sim.t
+        frames = [f for f in sim.poll_frames() if f.base is not None and f.ee is not None]
+        fresh = []
+        views = None
+        for frame in frames:
+            try:
+                v_now = ctl.estimator.observe(frame.base_corners_px, frame.ee_corners_px)
+                arc = ctl.estimator.fit_active(*v_now)
+            except OrigamiArmError:
+                continue  # a degenerate fit is a missing measurement, never a guess
+            if seq.stopped_at is not None and frame.stamp < seq.stopped_at + cfg.coast_s:
+                # Captured while the module was still coasting: its tip pose must not become the
+                # next module's base.
+                ctl.estimator.forget_recent_tips()
+            views, last_arc = v_now, arc
+            fresh.append(Measurement(frame.stamp, (arc.s, arc.kappa)))
+        meas = Measurement.mean(fresh)
+        state = seq.update(t, len(ctl.estimator.frozen), None if meas is None else meas.f)
+        if state.froze:
+            ctl.estimator.freeze(last_arc)
+            meas = None
+            if views is not None:
+                last_arc = ctl.estimator.fit_active(*views)
+                meas = Measurement(fresh[-1].stamp, (last_arc.s, last_arc.kappa))
+                state = seq.update(t, len(ctl.estimator.frozen), meas.f)
+        if state.phase == Phase.HOLDING and record.done_time is None:
+            record.done_time = t
+        i = state.active
+        if state.phase in (Phase.GROWING, Phase.SETTLING, Phase.HOLDING) and i != active_servo:
+            # A module starts growing: the Jacobian restarts from its guess (paper §III-D).
+            record.initial_jacobians.append(ctl.initial_jacobian(i, last_arc.s, record.targets[i, 1]))
+            ctl.servo.activate(record.initial_jacobians[-1], record.targets[i, 0], t)
+            record.switch_times.append(t)
+            active_servo = i
+        lengths = sim.tendon_lengths()
+        if state.phase in (Phase.GROWING, Phase.SETTLING, Phase.HOLDING):
+            out = ctl.servo.step(t, meas, state.f_ref, state.fdot_ref, lengths[i], dt)
+        else:
+            out = ctl.servo.hold(t, "switching")
+        stalled_for = stalled_for + dt if (state.phase == Phase.SETTLING and out.at_limit.any()) else 0.0
+        if stalled_for >= cfg.stall_time_s - 1e-9:
+            # The real module sits at a tendon limit short of its target: the px limits the IK
+            # used were optimistic (perspective, tendon offset). Re-plan with a wider margin for it.
+            stalled_for = 0.0
+            replannable = n - i == 2 and replans_done[i] < cfg.max_replans
+            if not replannable:
+                record.failure = (f"module {i + 1} is held at a tendon limit short of its target: the goal "
+                                  "is outside what the real arm reaches (re-plans exhausted or not possible)")
+                break
+            replans_done[i] += 1
+            ctl.margins[i] += cfg.replan_margin_step
+            start_pose = base_pose if i == 0 else ctl.estimator.frozen_tips[-1]
+            try:
+                ik = ctl.plan(start_pose, goal, base_v, obstacles, clearance_px, first=i)
+            except UnreachableGoalError as exc:
+                record.failure = f"module {i + 1} stalled and no re-plan reaches the goal ({exc.reason}): {exc}"
+                break
+            record.targets[i:] = np.array(ik.best.shapes, dtype=float)
+            record.desired = tuple(ctl.estimator.frozen) + ik.best.arcs if i else ik.best.arcs
+            seq.retarget(t, record.targets[i:], last_arc.s)
+            record.replans.append((t, i, record.targets[i:].tolist()))
+        cmd = np.zeros(2 * n)
+        cmd[2 * i:2 * i + 2] = out.v
+
+        gt = sim.ground_truth()
+        grown = [sim.project(gt.arcs_mm[m].points(64)) for m in range(i + 1)]
+        dev = float(np.max(distance_to_chain(np.vstack(grown), record.desired)))
+        clear = (_clearance(sim, gt.arcs_mm, obstacles), _clearance(sim, gt.arcs_mm[:i + 1], obstacles))
+        rows.append((t, i, meas.f if meas is not None else (np.nan, np.nan), state.f_ref, state.fdot_ref,
+                     out.error, cmd, out.jacobian, out.updated, out.saturated, out.status,
+                     state.phase == Phase.GROWING, gt.features_px, dev, gt.tendon_lengths_mm, ctl.servo.noise(), clear, meas.stamp if meas is not None else np.nan))
+        if t >= next_snapshot - 1e-9:
+            record.snapshots.append((t, [g.tolist() for g in _all_modules_px(sim, gt)]))
+            next_snapshot += snapshot_every_s
+        if record.done_time is not None and t - record.done_time >= cfg.hold_time_s:
+            break
+        sim.step(cmd, dt)
+    gt = sim.ground_truth()
+    record.snapshots.append((sim.t, [g.tolist() for g in _all_modules_px(sim, gt)]))
+    if record.done_time is None and record.failure is None:
+        record.failure = f"did not converge within {cfg.max_time_s} s (module {seq.active + 1} active)"
+    return _finish(record, rows, wall0)
+
+
+def _clearance(sim: ArmSimulator, arcs_mm, obstacles) -> float:
+    """Ground truth: least signed distance (px) of the true backbone of ``arcs_mm`` to any obstacle."""
+    if not obstacles:
+        return float("nan")
+    body = np.vstack([sim.project(a.points(64)) for a in arcs_mm])
+    return min(float(np.min(ob.distance(body))) for ob in obstacles)
+
+
+def _all_modules_px(sim: ArmSimulator, gt) -> list[np.ndarray]:
+    return [sim.project(a.points(48)) for a in gt.arcs_mm]
+
+
+def _finish(record: RunRecord, rows: list, wall0: float) -> RunRecord:
+    if rows:
+        cols = list(zip(*rows))
+        record.t = np.array(cols[0])
+        record.active = np.array(cols[1], dtype=int)
+        record.f_meas = np.array(cols[2], dtype=float)
+        record.f_ref = np.array(cols[3])
+        record.fdot_ref = np.array(cols[4])
+        record.error = np.array(cols[5])
+        record.v = np.array(cols[6])
+        record.jacobian = np.array(cols[7])
+        record.updated = np.array(cols[8], dtype=bool)
+        record.saturated = np.array(cols[9], dtype=bool)
+        record.status = list(cols[10])
+        record.growing = np.array(cols[11], dtype=bool)
+        record.true_features = np.array(cols[12])
+        record.deviation_px = np.array(cols[13])
+        record.tendon_mm = np.array(cols[14])
+        record.noise = np.array(cols[15])
+        record.clearance_px = np.array([c[0] for c in cols[16]], dtype=float)
+        record.clearance_grown_px = np.array([c[1] for c in cols[16]], dtype=float)
+        record.meas_stamp = np.array(cols[17], dtype=float)
+    record.wall_time_s = time.perf_counter() - wall0
+    return record

@@ -1,0 +1,384 @@
+"""The plant a controller cannot see inside: tendon actuators + PCC arm + camera + marker detection.
+
+Frames and units
+----------------
+* World ``W`` (mm, robot plane ``z = 0``, ``x`` right, ``y`` down; see :mod:`camera`). The arm's base
+  pose is ``(base_xy_mm, base_heading_rad)``, default the origin pointing ``+y`` (down).
+* Tendon lengths in mm, velocities in mm/s, time in s. Command/state channel order (doc/design.md §5):
+  ``[m1 tendon 1, m1 tendons 2+3, m2 tendon 1, m2 tendons 2+3, ...]``; positive = lengthen.
+* Everything the controller may use comes out of :meth:`ArmSimulator.poll_frames` as image-space
+  marker poses (px). :meth:`ArmSimulator.ground_truth` is for tests and plots only.
+
+Plant model
+-----------
+Each channel has a low-level P-controlled actuator: the command passes a subtractive dead zone
+(``sign(v) (|v| - db)``), the module's true velocity gain ``1 + e`` and saturation at ``±vmax``;
+the actuator velocity follows that target through a first-order lag ``τ v̇ = v_target − v``,
+integrated exactly over each ``physics_dt`` substep (vectorised over all substeps of a call).
+Tendon lengths hard-stop at the geometry limits; a channel that reaches a stop has its velocity
+set to 0 there and stays put while the target pushes into the stop.
+The shape follows from the lengths through :func:`tendon.shape_from_lengths` with the *true*
+tendon offset ``d (1 + offset_error)`` — the model error a model-based controller would suffer.
+
+Camera: frames are captured at ``k / camera_rate_hz`` (k = 0, 1, …; frame 0 at construction) at
+the state of that instant. A capture projects the true marker corners, adds i.i.d. Gaussian pixel
+noise, misses each marker independently with ``drop_probability`` (or when any corner falls outside
+the image), and estimates marker poses with :func:`marker.pose_from_corners`. Each frame becomes
+available ``latency ~ U(latency_s)`` after capture; frames are delivered in capture order (one
+camera stream does not overtake itself), so an availability time is ``max(own, previous)`` — still
+inside the configured range. Random draws per frame are fixed (latency, 2 drops, 16 noise values),
+so changing the noise or drop settings does not shift the other draws of a seeded run.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from origami_arm_vs.model.arc import Arc, Pose, chain, chain_points, fit_arc
+from origami_arm_vs.sim.pinhole import CameraPose, Intrinsics, PinholeCamera
+from origami_arm_vs.errors import ConfigurationError, InvalidInputError
+from origami_arm_vs.vision.marker import MarkerMount, MarkerPose, marker_corners, pose_from_corners
+from origami_arm_vs.model.tendon import TendonGeometry, shape_from_lengths
+
+#: Spacing (mm) of the ground-truth backbone points.
+BODY_SPACING_MM = 2.0
+# Times closer than this (s) count as equal (capture schedule vs accumulated step times).
+_TIME_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything about the simulated rig, including the errors the controller must not know."""
+
+    n_modules: int = 2
+    geometry: TendonGeometry = TendonGeometry()
+    offset_error: tuple[float, ...] = (0.0, 0.0)
+    actuator_gain_error: tuple[float, ...] = (0.0, 0.0)
+    actuator_tau_s: float = 0.08
+    actuator_vmax_mm_s: float = 12.0
+    dead_band_mm_s: float = 0.0
+    initial_lengths_mm: Optional[tuple[tuple[float, float], ...]] = None
+    base_xy_mm: tuple[float, float] = (0.0, 0.0)
+    base_heading_rad: float = math.pi / 2
+    marker_side_mm: float = 30.0
+    base_mount: MarkerMount = MarkerMount()
+    ee_mount: MarkerMount = MarkerMount(offset_mm=(-20.0, 0.0))
+    intrinsics: Intrinsics = Intrinsics()
+    camera_pose: CameraPose = CameraPose()
+    pixel_noise_px: float = 0.0
+    drop_probability: float = 0.0
+    latency_s: tuple[float, float] = (0.1, 0.1)
+    camera_rate_hz: float = 30.0
+    physics_dt_s: float = 0.002
+    seed: int = 0
+
+    def __post_init__(self):
+        n = self.n_modules
+        if int(n) != n or n < 1:
+            raise ConfigurationError(f"n_modules must be a positive integer, got {n}")
+        for name in ("offset_error", "actuator_gain_error"):
+            val = tuple(float(x) for x in getattr(self, name))
+            if len(val) != n or not all(math.isfinite(x) and x > -1.0 for x in val):
+                raise ConfigurationError(
+                    f"{name} needs {n} finite values > -1 (one per module), got {getattr(self, name)!r}")
+            object.__setattr__(self, name, val)
+        scalars = {"actuator_tau_s": self.actuator_tau_s, "actuator_vmax_mm_s": self.actuator_vmax_mm_s,
+                   "dead_band_mm_s": self.dead_band_mm_s, "pixel_noise_px": self.pixel_noise_px,
+                   "marker_side_mm": self.marker_side_mm, "camera_rate_hz": self.camera_rate_hz,
+                   "physics_dt_s": self.physics_dt_s, "base_heading_rad": self.base_heading_rad}
+        for name, x in scalars.items():
+            if not math.isfinite(x):
+                raise ConfigurationError(f"{name} must be finite, got {x}")
+        for name in ("actuator_vmax_mm_s", "marker_side_mm", "camera_rate_hz", "physics_dt_s"):
+            if scalars[name] <= 0:
+                raise ConfigurationError(f"{name} must be > 0, got {scalars[name]}")
+        for name in ("actuator_tau_s", "dead_band_mm_s", "pixel_noise_px"):
+            if scalars[name] < 0:
+                raise ConfigurationError(f"{name} must be >= 0, got {scalars[name]}")
+        if not 0.0 <= self.drop_probability <= 1.0:
+            raise ConfigurationError(f"drop_probability must be in [0, 1], got {self.drop_probability}")
+        lat = tuple(float(x) for x in self.latency_s)
+        if len(lat) != 2 or not all(math.isfinite(x) for x in lat) or not 0.0 <= lat[0] <= lat[1]:
+            raise ConfigurationError(f"latency_s must be (min, max) with 0 <= min <= max, got {self.latency_s!r}")
+        object.__setattr__(self, "latency_s", lat)
+        base = tuple(float(x) for x in self.base_xy_mm)
+        if len(base) != 2 or not all(math.isfinite(x) for x in base):
+            raise ConfigurationError(f"base_xy_mm must be a finite 2-vector, got {self.base_xy_mm!r}")
+        object.__setattr__(self, "base_xy_mm", base)
+        if self.initial_lengths_mm is not None:
+            init = np.asarray(self.initial_lengths_mm, dtype=float)
+            if init.shape != (n, 2) or not np.all(np.isfinite(init)) or not self.geometry.contains(init):
+                g = self.geometry
+                raise ConfigurationError(
+                    f"initial_lengths_mm must be {n}x2 finite lengths in [{g.length_min_mm}, "
+                    f"{g.length_max_mm}] mm, got {self.initial_lengths_mm!r}")
+            object.__setattr__(self, "initial_lengths_mm", tuple(tuple(float(x) for x in row) for row in init))
+
+    @property
+    def true_offsets_mm(self) -> np.ndarray:
+        """True tendon offset of each module (mm): nominal × (1 + offset_error)."""
+        return self.geometry.offset_mm * (1.0 + np.asarray(self.offset_error))
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One camera frame as the marker tracker reports it. ``None`` = marker not detected.
+
+    ``*_corners_px`` are the measured (noisy) corners (4, 2) behind each detected pose, for
+    diagnostics and tests; ``None`` when the marker was not detected.
+    """
+
+    stamp: float
+    available_at: float
+    base: Optional[MarkerPose]
+    ee: Optional[MarkerPose]
+    base_corners_px: Optional[np.ndarray] = None
+    ee_corners_px: Optional[np.ndarray] = None
+
+
+@dataclass(frozen=True, eq=False)
+class GroundTruth:
+    """The true state at ``stamp`` (s), in world mm and in noise-free image px.
+
+    ``features_px[i] = [s, kappa]`` of ``arc.fit_arc(module_bases_pose_px[i], module_tips_px[i])``:
+    what a perfect tracker with perfect tip knowledge would measure. Under a tilted camera the image
+    of a module is not exactly a circle, so these are the image-space truth *features*, not a
+    projection of ``arcs_mm``.
+    """
+
+    stamp: float
+    tendon_lengths_mm: np.ndarray
+    arcs_mm: tuple[Arc, ...]
+    body_px: np.ndarray
+    module_tips_px: np.ndarray
+    module_bases_pose_px: tuple[Pose, ...]
+    features_px: np.ndarray
+    base_marker_corners_px: np.ndarray = field(default=None)
+    ee_marker_corners_px: np.ndarray = field(default=None)
+
+
+class ArmSimulator:
+    """Camera + arm stand-in. Drive it with :meth:`step`, read it with :meth:`poll_frames`."""
+
+    def __init__(self, config: SimConfig = SimConfig()):
+        self.config = config
+        self.camera = PinholeCamera(config.intrinsics, config.camera_pose)
+        self._rng = np.random.default_rng(config.seed)
+        n = config.n_modules
+        g = config.geometry
+        self._lo, self._hi = g.length_min_mm, g.length_max_mm
+        self._offsets = config.true_offsets_mm
+        self._gain = np.repeat(1.0 + np.asarray(config.actuator_gain_error), 2)
+        if config.initial_lengths_mm is None:
+            self._L = np.full(2 * n, g.length_min_mm)
+        else:
+            self._L = np.asarray(config.initial_lengths_mm, dtype=float).reshape(-1).copy()
+        self._V = np.zeros(2 * n)
+        self._t = 0.0
+        self._base_pose = Pose(config.base_xy_mm[0], config.base_xy_mm[1], config.base_heading_rad)
+        self._queue: deque[Frame] = deque()
+        self._last_available = -math.inf
+        self._next_capture = 0
+        w, h = config.intrinsics.width, config.intrinsics.height
+        # Pixel centres are integer coordinates, so the image covers [-0.5, size - 0.5).
+        self._image_box = (-0.5, -0.5, w - 0.5, h - 0.5)
+        self._capture()
+
+    # ----------------------------------------------------------------------------------- time
+    @property
+    def t(self) -> float:
+        """Simulation time (s)."""
+        return self._t
+
+    def step(self, v_cmd_mm_s, dt_s: float) -> None:
+        """Apply tendon velocity commands (mm/s, 2 per module) for ``dt_s`` seconds.
+
+        Captures the camera frames that fall into ``(t, t + dt]``. Raises
+        :class:`InvalidInputError` (state untouched) on a wrong shape or non-finite values.
+        """
+        c = 2 * self.config.n_modules
+        v = np.asarray(v_cmd_mm_s, dtype=float)
+        if v.shape != (c,):
+            raise InvalidInputError(f"tendon command needs {c} channels (mm/s), got shape {v.shape}")
+        if not np.all(np.isfinite(v)):
+            raise InvalidInputError(f"tendon command must be finite, got {v.tolist()}")
+        dt = float(dt_s)
+        if not math.isfinite(dt) or dt < 0:
+            raise InvalidInputError(f"dt_s must be finite and >= 0, got {dt_s}")
+        target = self._actuator_target(v)
+        t_end = self._t + dt
+        rate = self.config.camera_rate_hz
+        while self._next_capture / rate <= t_end + _TIME_EPS:
+            tc = self._next_capture / rate
+            self._advance(target, tc - self._t)
+            self._t = max(self._t, tc)
+            self._capture()
+        self._advance(target, t_end - self._t)
+        self._t = t_end
+
+    def follow(self, lengths_mm, velocities_mm_s, dt_s: float) -> None:
+        """Advance ``dt_s`` with the tendon lengths measured outside (hardware in the loop: the
+        actuators are real or emulated, this simulates only the arm and the camera).
+
+        The lengths move linearly from the current ones to ``lengths_mm`` (2 per module, clipped
+        to the geometry limits) over the step; frames captured inside it see the interpolated
+        state. Raises :class:`InvalidInputError` (state untouched) on a wrong shape or non-finite values.
+        """
+        c = 2 * self.config.n_modules
+        L1 = np.asarray(lengths_mm, dtype=float).reshape(-1)
+        V1 = np.asarray(velocities_mm_s, dtype=float).reshape(-1)
+        if L1.shape != (c,) or V1.shape != (c,) or not (np.all(np.isfinite(L1)) and np.all(np.isfinite(V1))):
+            raise InvalidInputError(f"tendon state needs {c} finite lengths (mm) and velocities (mm/s)")
+        dt = float(dt_s)
+        if not math.isfinite(dt) or dt < 0:
+            raise InvalidInputError(f"dt_s must be finite and >= 0, got {dt_s}")
+        L1 = np.clip(L1, self._lo, self._hi)
+        L0, t0, t_end = self._L.copy(), self._t, self._t + dt
+        rate = self.config.camera_rate_hz
+        while self._next_capture / rate <= t_end + _TIME_EPS:
+            tc = self._next_capture / rate
+            frac = min(max((tc - t0) / dt, 0.0), 1.0) if dt > 0 else 1.0
+            self._L = L0 + (L1 - L0) * frac
+            self._t = max(self._t, tc)
+            self._capture()
+        self._L, self._V, self._t = L1, V1.copy(), t_end
+
+    def _actuator_target(self, v: np.ndarray) -> np.ndarray:
+        cfg = self.config
+        dead_zoned = np.sign(v) * np.maximum(np.abs(v) - cfg.dead_band_mm_s, 0.0)
+        return np.clip(self._gain * dead_zoned, -cfg.actuator_vmax_mm_s, cfg.actuator_vmax_mm_s)
+
+    def _advance(self, vt: np.ndarray, duration: float) -> None:
+        """Integrate ``duration`` s at constant actuator targets ``vt`` on the physics_dt grid.
+
+        The lag has a closed form, so all substeps are evaluated at once; the loop only restarts
+        after a substep at which some channel hit a stop (a few times per call at most).
+        """
+        if duration <= 0.0:
+            return
+        m = max(1, int(math.ceil(duration / self.config.physics_dt_s - 1e-9)))
+        h = duration / m
+        tau = self.config.actuator_tau_s
+        lo, hi = self._lo, self._hi
+        L, V = self._L, self._V
+        done = 0
+        while done < m:
+            # A channel resting on a stop with its target pushing into it stays there with v = 0.
+            pinned = ((L >= hi) & (vt >= 0) & (V >= 0)) | ((L <= lo) & (vt <= 0) & (V <= 0))
+            vt_eff = np.where(pinned, 0.0, vt)
+            v0 = np.where(pinned, 0.0, V)
+            k = np.arange(1, m - done + 1)[:, None] * h
+            if tau > 0.0:
+                decay = np.exp(-k / tau)
+                Vk = vt_eff + (v0 - vt_eff) * decay
+                Lk = L + vt_eff * k - (v0 - vt_eff) * tau * np.expm1(-k / tau)
+            else:
+                Vk = np.broadcast_to(vt_eff, (k.shape[0], vt.shape[0]))
+                Lk = L + vt_eff * k
+            out = (Lk > hi) | (Lk < lo)
+            rows = np.flatnonzero(out.any(axis=1))
+            if rows.size == 0:
+                L, V = Lk[-1], Vk[-1].copy()
+                break
+            j = int(rows[0])
+            L = np.clip(Lk[j], lo, hi)
+            V = np.where(out[j], 0.0, Vk[j])
+            done += j + 1
+        # Rounding can leave a stop-pushing velocity too small to move L off the stop (|v h| below
+        # one ulp of L); the actuator is at its stop, so its velocity is 0 there.
+        V = np.where(((L >= hi) & (V > 0)) | ((L <= lo) & (V < 0)), 0.0, V)
+        self._L, self._V = L, V
+
+    # ---------------------------------------------------------------------------------- state
+    def tendon_lengths(self) -> np.ndarray:
+        """True tendon lengths (n_modules, 2), mm."""
+        return self._L.reshape(-1, 2).copy()
+
+    def tendon_velocities(self) -> np.ndarray:
+        """True actuator velocities (n_modules, 2), mm/s."""
+        return self._V.reshape(-1, 2).copy()
+
+    def _arcs(self) -> tuple[Arc, ...]:
+        L = self._L.reshape(-1, 2)
+        shapes = [shape_from_lengths(L[i, 0], L[i, 1], self._offsets[i]) for i in range(L.shape[0])]
+        return chain(self._base_pose, shapes)
+
+    def _marker_corners_world(self, arcs) -> np.ndarray:
+        cfg = self.config
+        mb = cfg.base_mount.marker_pose_world(self._base_pose)
+        me = cfg.ee_mount.marker_pose_world(arcs[-1].tip())
+        side = cfg.marker_side_mm
+        return np.vstack([marker_corners(mb.position, mb.psi, side), marker_corners(me.position, me.psi, side)])
+
+    def project(self, points_mm) -> np.ndarray:
+        """World points (mm) to pixels with the simulated camera."""
+        return self.camera.project(points_mm)
+
+    def shrunk_tip_click_px(self) -> np.ndarray:
+        """True image position (2,) of module 1's tip: what the user clicks for the tip-offset
+        calibration (meant for the fully shrunk arm; returns the current tip whatever the state)."""
+        a = self._arcs()[0]
+        return self.camera.project(a.point(a.s)[None, :])[0]
+
+    def ground_truth(self) -> GroundTruth:
+        """The true state now (see :class:`GroundTruth`)."""
+        arcs = self._arcs()
+        bases = np.array([a.base.position for a in arcs])
+        tangents = np.array([a.base.tangent for a in arcs])
+        tips = np.array([a.point(a.s) for a in arcs])
+        base_px = self.camera.project(bases)
+        tangent_px = np.einsum("nij,nj->ni", self.camera.jacobian(bases), tangents)
+        base_poses = tuple(Pose(float(p[0]), float(p[1]), math.atan2(d[1], d[0]))
+                           for p, d in zip(base_px, tangent_px))
+        tips_px = self.camera.project(tips)
+        features = np.array([fit_arc(b, tp).features() for b, tp in zip(base_poses, tips_px)])
+        corners = self.camera.project(self._marker_corners_world(arcs)).reshape(2, 4, 2)
+        return GroundTruth(
+            stamp=self._t,
+            tendon_lengths_mm=self.tendon_lengths(),
+            arcs_mm=arcs,
+            body_px=self.camera.project(chain_points(arcs, BODY_SPACING_MM)),
+            module_tips_px=tips_px,
+            module_bases_pose_px=base_poses,
+            features_px=features,
+            base_marker_corners_px=corners[0],
+            ee_marker_corners_px=corners[1],
+        )
+
+    # --------------------------------------------------------------------------------- camera
+    def _capture(self) -> None:
+        cfg = self.config
+        stamp = self._next_capture / cfg.camera_rate_hz
+        self._next_capture += 1
+        true_px = self.camera.project(self._marker_corners_world(self._arcs())).reshape(2, 4, 2)
+        latency = self._rng.uniform(cfg.latency_s[0], cfg.latency_s[1])
+        dropped = self._rng.random(2) < cfg.drop_probability
+        measured = true_px + cfg.pixel_noise_px * self._rng.standard_normal((2, 4, 2))
+        x0, y0, x1, y1 = self._image_box
+        u, v = measured[..., 0], measured[..., 1]
+        seen = np.all((u >= x0) & (u < x1) & (v >= y0) & (v < y1), axis=1) & ~dropped
+        poses: list[Optional[MarkerPose]] = [None, None]
+        corners: list[Optional[np.ndarray]] = [None, None]
+        for i in np.flatnonzero(seen):
+            q = measured[i]
+            try:
+                poses[i] = pose_from_corners(q, cfg.marker_side_mm)
+            except InvalidInputError:
+                continue
+            q.setflags(write=False)
+            corners[i] = q
+        available = max(stamp + latency, self._last_available)
+        self._last_available = available
+        self._queue.append(Frame(stamp, available, poses[0], poses[1], corners[0], corners[1]))
+
+    def poll_frames(self) -> list[Frame]:
+        """Frames that have become available by now (``available_at <= t``), in capture order, each once."""
+        out = []
+        while self._queue and self._queue[0].available_at <= self._t + _TIME_EPS:
+            out.append(self._queue.popleft())
+        return out

@@ -1,0 +1,1 @@
+"""What the camera tells: frame capture, ArUco markers, perspective from the markers, the shape estimate, the tip offset."""

@@ -1,0 +1,262 @@
+"""ArUco marker detection and marker images (the marker tracker's core; needs OpenCV's ``cv2.aruco``).
+
+Hides the two OpenCV APIs:
+
+* OpenCV >= 4.7 (PyPI ``opencv-python[-headless]``, 5.x): ``cv2.aruco.ArucoDetector(dictionary,
+  parameters).detectMarkers(image)``, ``cv2.aruco.DetectorParameters()``,
+  ``cv2.aruco.generateImageMarker``.
+* OpenCV 4.6 (Ubuntu 24.04 ``python3-opencv``): ``cv2.aruco.detectMarkers(image, dictionary,
+  parameters=...)``, ``cv2.aruco.DetectorParameters_create()``, ``cv2.aruco.drawMarker``.
+
+Corners come back as OpenCV reports them: (4, 2) float pixels, integer coordinates at pixel centres
+(the convention of :mod:`camera`), in ArUco order — top-left, top-right, bottom-right, bottom-left
+of the marker's own image, i.e. clockwise on screen for an unmirrored marker (see :mod:`marker`).
+
+Edge refinement (on by default, :func:`refine_edges`): OpenCV's SUBPIX refinement moves each corner
+~0.2 px along an edge on a rotated marker (a corner is a poor feature for a gradient fit), which
+turns the heading by up to ~0.5° on a 40 px marker. Fitting a straight line to each of the four
+black-square edges, from the 50 % crossing of the dark–bright profile across the edge at many points
+along it, and intersecting neighbouring lines uses the whole edge instead of a corner window:
+on rendered 1280×720 frames the end-effector heading error drops from median 0.37° to 0.02° and the
+centre error from 0.07 px to 0.01 px (measured, see test/test_render_aruco.py).
+
+``cv2`` is imported on first use, so the rest of the core imports without OpenCV.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import math
+
+import numpy as np
+
+from origami_arm_vs.errors import ConfigurationError, InvalidInputError
+
+#: Corner refinement names accepted by :func:`make_detector` (``cv2.aruco.CORNER_REFINE_<name>``).
+CORNER_REFINEMENTS = ("NONE", "SUBPIX", "CONTOUR", "APRILTAG")
+
+
+def _aruco():
+    """The ``cv2.aruco`` module (a seam: tests replace it to exercise the old-API branch)."""
+    try:
+        import cv2  # noqa: PLC0415 (optional dependency of the core)
+    except ImportError as exc:  # pragma: no cover - depends on the installation
+        raise ConfigurationError(
+            "marker detection needs OpenCV with the aruco module: install opencv-python-headless "
+            "(>= 4.7) or python3-opencv") from exc
+    aruco = getattr(cv2, "aruco", None)
+    if aruco is None:  # pragma: no cover - depends on the installation
+        raise ConfigurationError("this OpenCV build has no cv2.aruco module (install opencv-contrib or >= 4.7)")
+    return aruco
+
+
+def dictionary_names() -> tuple[str, ...]:
+    """The predefined dictionary names this OpenCV knows (``DICT_4X4_50``, ...)."""
+    aruco = _aruco()
+    return tuple(sorted(n for n in dir(aruco) if n.startswith("DICT_") and isinstance(getattr(aruco, n), int)))
+
+
+def _dictionary(name: str):
+    aruco = _aruco()
+    names = dictionary_names()
+    if not isinstance(name, str) or name not in names:
+        raise ConfigurationError(f"unknown ArUco dictionary {name!r}; valid: {', '.join(names)}")
+    code = getattr(aruco, name)
+    if hasattr(aruco, "getPredefinedDictionary"):
+        return aruco.getPredefinedDictionary(code)
+    return aruco.Dictionary_get(code)  # pragma: no cover - very old OpenCV
+
+
+def _dictionary_size(dictionary) -> int:
+    return int(np.asarray(dictionary.bytesList).shape[0])
+
+
+def _marker_bits(dictionary) -> int:
+    return int(dictionary.markerSize)
+
+
+class Detector:
+    """Finds the markers of one dictionary in an image. Build it with :func:`make_detector`."""
+
+    def __init__(self, dictionary_name: str, dictionary, parameters, legacy: bool, edge_refinement: bool = True):
+        self.dictionary_name = dictionary_name
+        self.edge_refinement = bool(edge_refinement)
+        self._dictionary = dictionary
+        self._parameters = parameters
+        self.legacy = legacy
+        self._detector = None if legacy else _aruco().ArucoDetector(dictionary, parameters)
+
+    def detect(self, image: np.ndarray) -> dict[int, np.ndarray]:
+        """Marker id -> (4, 2) float corners (px, ArUco order) of every marker found.
+
+        ``image``: uint8 gray (h, w) or colour (h, w, 3) BGR / (h, w, 4) BGRA. A marker id seen
+        more than once keeps its largest instance (a physical marker exists once; a smaller copy is
+        a reflection or a false positive). Raises :class:`InvalidInputError` on other inputs.
+        """
+        img = np.asarray(image)
+        if img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] in (1, 3, 4))):
+            raise InvalidInputError(
+                f"marker detection needs a uint8 gray (h, w) or BGR (h, w, 3) image, got {img.dtype} {img.shape}")
+        if img.ndim == 3:
+            if img.shape[2] == 1:
+                img = img[:, :, 0]
+            else:
+                import cv2  # noqa: PLC0415
+                code = cv2.COLOR_BGR2GRAY if img.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
+                img = cv2.cvtColor(img, code)
+        if img.shape[0] < 8 or img.shape[1] < 8:
+            return {}
+        img = np.ascontiguousarray(img)
+        if self.legacy:
+            corners, ids, _ = _aruco().detectMarkers(img, self._dictionary, parameters=self._parameters)
+        else:
+            corners, ids, _ = self._detector.detectMarkers(img)
+        out: dict[int, np.ndarray] = {}
+        if ids is None:
+            return out
+        best_area: dict[int, float] = {}
+        for c, i in zip(corners, np.asarray(ids).reshape(-1)):
+            q = np.asarray(c, dtype=float).reshape(4, 2)
+            x, y = q[:, 0], q[:, 1]
+            area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+            k = int(i)
+            if k not in out or area > best_area[k]:
+                out[k], best_area[k] = q, area
+        if self.edge_refinement:
+            out = {k: refine_edges(img, q) for k, q in out.items()}
+        return out
+
+
+def _parameters(aruco, corner_refinement: str, params: Optional[dict]):
+    p = aruco.DetectorParameters() if hasattr(aruco, "ArucoDetector") else aruco.DetectorParameters_create()
+    if not isinstance(corner_refinement, str) or corner_refinement.upper() not in CORNER_REFINEMENTS:
+        raise ConfigurationError(
+            f"unknown corner_refinement {corner_refinement!r}; valid: {', '.join(CORNER_REFINEMENTS)}")
+    method = getattr(aruco, f"CORNER_REFINE_{corner_refinement.upper()}", None)
+    if method is None:  # pragma: no cover - depends on the OpenCV version
+        raise ConfigurationError(f"this OpenCV has no corner refinement {corner_refinement!r}")
+    p.cornerRefinementMethod = method
+    valid = sorted(n for n in dir(p) if not n.startswith("_") and not callable(getattr(p, n)))
+    for key, value in (params or {}).items():
+        if key not in valid:
+            raise ConfigurationError(f"unknown ArUco detector parameter {key!r}; valid: {', '.join(valid)}")
+        try:
+            setattr(p, key, value)
+        except (TypeError, ValueError) as exc:
+            raise ConfigurationError(f"ArUco detector parameter {key}={value!r} rejected: {exc}") from exc
+    return p
+
+
+def make_detector(dictionary: str = "DICT_4X4_50", corner_refinement: str = "SUBPIX",
+                  params: Optional[dict] = None, edge_refinement: bool = True) -> Detector:
+    """A :class:`Detector` for a predefined dictionary, on whichever OpenCV API is installed.
+
+    ``corner_refinement`` is one of :data:`CORNER_REFINEMENTS`; ``params`` sets further
+    ``cv2.aruco.DetectorParameters`` fields by name (e.g. ``{"cornerRefinementWinSize": 3}``).
+    Unknown names raise :class:`ConfigurationError` listing the valid ones. ``edge_refinement``
+    refines OpenCV's corners by :func:`refine_edges` (module docstring).
+    """
+    aruco = _aruco()
+    d = _dictionary(dictionary)
+    p = _parameters(aruco, corner_refinement, params)
+    return Detector(dictionary, d, p, legacy=not hasattr(aruco, "ArucoDetector"), edge_refinement=edge_refinement)
+
+
+#: Edge refinement settings: profile half length across the edge and its sampling step (px); the
+#: window stays inside the black border cell and the white quiet zone of a marker >= 20 px across.
+EDGE_HALF_WINDOW_PX = 2.5
+EDGE_STEP_PX = 0.25
+EDGE_SAMPLES = 24           #: profiles per edge
+EDGE_END_MARGIN = 0.15      #: fraction of the edge left out at each corner (the corners blur both edges)
+EDGE_MIN_CONTRAST = 20.0    #: grey levels between the dark and bright ends of a usable profile
+EDGE_MIN_PROFILES = 8       #: usable profiles an edge needs, else the corners are kept as detected
+EDGE_MAX_SHIFT_PX = 2.0     #: a refined corner farther than this from OpenCV's is distrusted
+
+
+def refine_edges(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """Corners (4, 2) px refined by fitting a line to each edge of the marker's black square.
+
+    Along each edge, :data:`EDGE_SAMPLES` intensity profiles across it (bilinear, pixel-centre
+    coordinates) give the sub-pixel point where the profile crosses halfway between its dark
+    (inside) and bright (outside) ends — the crossing nearest to the detected edge, so noise
+    elsewhere in the window does not pull it. A total-least-squares line through those points per
+    edge; neighbouring lines intersect in the new corners. Falls back to the input corners (never
+    a guess) when an edge has too few usable profiles, two edges are near parallel, or a corner
+    would move more than :data:`EDGE_MAX_SHIFT_PX`.
+    """
+    import cv2  # noqa: PLC0415
+
+    q = np.asarray(corners, dtype=float)
+    img = np.asarray(gray)
+    centre = q.mean(axis=0)
+    ts = np.linspace(EDGE_END_MARGIN, 1.0 - EDGE_END_MARGIN, EDGE_SAMPLES)
+    offs = np.arange(-EDGE_HALF_WINDOW_PX, EDGE_HALF_WINDOW_PX + 1e-9, EDGE_STEP_PX)
+    lines = []
+    for k in range(4):
+        a, b = q[k], q[(k + 1) % 4]
+        d = b - a
+        length = math.hypot(d[0], d[1])
+        if length < 4.0 * EDGE_HALF_WINDOW_PX:
+            return q
+        n = np.array([d[1], -d[0]]) / length
+        if np.dot(0.5 * (a + b) - centre, n) < 0:
+            n = -n                                                  # outwards: dark → bright
+        pts = a + ts[:, None] * d
+        grid = pts[:, None, :] + offs[None, :, None] * n
+        prof = cv2.remap(img, grid[..., 0].astype(np.float32), grid[..., 1].astype(np.float32),
+                         cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(float)
+        lo, hi = prof[:, :3].mean(axis=1), prof[:, -3:].mean(axis=1)
+        mid = 0.5 * (lo + hi)[:, None]
+        cross = (prof[:, :-1] < mid) & (prof[:, 1:] >= mid)
+        ok = ((hi - lo) > EDGE_MIN_CONTRAST) & cross.any(axis=1)
+        if np.count_nonzero(ok) < EDGE_MIN_PROFILES:
+            return q
+        # Per profile, the crossing nearest the window centre (the detected edge).
+        dist = np.where(cross, np.abs(offs[:-1] + 0.5 * EDGE_STEP_PX), np.inf)
+        j = np.argmin(dist, axis=1)[ok]
+        rows = np.nonzero(ok)[0]
+        p0, p1 = prof[rows, j], prof[rows, j + 1]
+        frac = (mid[rows, 0] - p0) / (p1 - p0)
+        e = pts[rows] + (offs[j] + frac * EDGE_STEP_PX)[:, None] * n
+        m = e.mean(axis=0)
+        _, _, vt = np.linalg.svd(e - m, full_matrices=False)
+        lines.append((m, vt[0]))
+    out = np.empty_like(q)
+    for k in range(4):                        # corner k joins edge k-1 (into it) and edge k (out of it)
+        (p1, d1), (p2, d2) = lines[k - 1], lines[k]
+        den = d1[0] * (-d2[1]) - d1[1] * (-d2[0])
+        if abs(den) < 0.2:                    # edges within ~11° of parallel: not a square's corner
+            return q
+        r = p2 - p1
+        s1 = (r[0] * (-d2[1]) - r[1] * (-d2[0])) / den
+        out[k] = p1 + s1 * d1
+    if not np.all(np.isfinite(out)) or np.max(np.hypot(*(out - q).T)) > EDGE_MAX_SHIFT_PX:
+        return q
+    return out
+
+
+def marker_image(dictionary: str, marker_id: int, side_px: int, border_bits: int = 1) -> np.ndarray:
+    """The (side_px, side_px) uint8 image of a marker (black border included, no white margin).
+
+    ``side_px`` should be a multiple of ``markerSize + 2 border_bits`` for equal cells. Raises
+    :class:`ConfigurationError` for an unknown dictionary and :class:`InvalidInputError` for an id
+    outside the dictionary or a too small side.
+    """
+    aruco = _aruco()
+    d = _dictionary(dictionary)
+    n = _dictionary_size(d)
+    if isinstance(marker_id, bool) or int(marker_id) != marker_id or not 0 <= marker_id < n:
+        raise InvalidInputError(f"marker id must be an integer in [0, {n - 1}] for {dictionary}, got {marker_id!r}")
+    if isinstance(border_bits, bool) or int(border_bits) != border_bits or border_bits < 1:
+        raise InvalidInputError(f"border_bits must be an integer >= 1, got {border_bits!r}")
+    cells = _marker_bits(d) + 2 * int(border_bits)
+    if isinstance(side_px, bool) or int(side_px) != side_px or side_px < cells:
+        raise InvalidInputError(
+            f"side_px must be an integer >= {cells} (cells of a {dictionary} marker with border {border_bits}), "
+            f"got {side_px!r}")
+    if hasattr(aruco, "generateImageMarker"):
+        img = aruco.generateImageMarker(d, int(marker_id), int(side_px), borderBits=int(border_bits))
+    else:  # OpenCV 4.6
+        img = aruco.drawMarker(d, int(marker_id), int(side_px), borderBits=int(border_bits))
+    return np.asarray(img, dtype=np.uint8)

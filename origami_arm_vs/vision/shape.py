@@ -1,0 +1,193 @@
+"""Shape estimation of the arm in the image from two marker poses (paper §III-A; doc/design.md §4).
+
+Only the base and end-effector (EE) markers are seen. The active module's arc is fitted from its
+base pose and its tip position (:func:`origami_arm_vs.model.arc.fit_arc`):
+
+* module ``i`` is the last one: its tip is the EE backbone point (EE marker + its mount);
+* otherwise all later modules are still fully shrunk and held, so module ``i``'s tip sits at a
+  constant offset from the EE marker. That offset is measured once — the user clicks the tip in
+  the shrunk state — and stored as a point in the EE marker's own plane frame (mm), mapped to the
+  image through the plane's perspective (:mod:`origami_arm_vs.vision.perspective`), so it stays right
+  under a tilted camera as the marker moves and turns.
+
+Modules before the active one are frozen at their last fitted arc (the paper does not observe
+them again). The active module's base is the tip *pose* of the module before it as it was seen at
+the switch — averaged over the last frames — not the tip of the fitted circle: under perspective a
+projected arc is not a circle, and the circle's tip tangent is off by up to ~0.1 rad at large bends,
+which would tilt the whole next module. While module ``i`` grows, the later modules are shrunk and
+straight, so module ``i``'s tip tangent is the EE backbone direction carried to the tip point by
+the plane map (:meth:`MarkerView.pose_at`). Module 0's base is the base marker's backbone pose.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from origami_arm_vs.model.arc import Arc, Pose, fit_arc
+from origami_arm_vs.errors import CalibrationError, InvalidInputError
+from origami_arm_vs.vision.marker import MarkerMount
+from origami_arm_vs.vision.perspective import MarkerView, MetricField, PlaneScale, checked_corners
+
+
+@dataclass(frozen=True)
+class TipOffset:
+    """Tip of a module as a point in the EE marker's own frame (mm; x along corner 0 → 1)."""
+
+    module: int
+    offset_mm: tuple[float, float]
+
+    def __post_init__(self):
+        if not all(math.isfinite(x) for x in self.offset_mm):
+            raise InvalidInputError(f"tip offset must be finite, got {self.offset_mm}")
+
+    def tip_px(self, ee: MarkerView) -> np.ndarray:
+        """Tip position in the image for the current view of the EE marker."""
+        return ee.to_image(self.offset_mm)
+
+
+def calibrate_tip_offset(module: int, ee: MarkerView, click_px) -> TipOffset:
+    """Tip offset from a click on module ``module``'s tip (px) while the arm is fully shrunk."""
+    click = np.asarray(click_px, dtype=float).reshape(-1)
+    if click.shape != (2,) or not np.all(np.isfinite(click)):
+        raise InvalidInputError(f"tip click must be a finite pixel (u, v), got {click_px!r}")
+    off = ee.to_marker(click)
+    if not np.all(np.isfinite(off)):
+        raise InvalidInputError(f"tip click {tuple(click)} cannot be mapped into the marker plane")
+    return TipOffset(module, (float(off[0]), float(off[1])))
+
+
+class ShapeEstimator:
+    """Fits the active module's arc from the two markers' corners; freezes finished modules.
+
+    ``metric_average_frames``: memory (frames) of the fit of the EE marker's map shape over the
+    image (:class:`~origami_arm_vs.vision.perspective.MetricField`); each frame then fits only the marker's
+    rotation and position (:class:`MarkerView` ``metric``). 0 = a free fit of every frame.
+
+    Every observed frame also refines the plane's perspective (:class:`PlaneScale`), so offsets
+    from the markers are mapped through the plane homography, not a similarity.
+    """
+
+    def __init__(self, n_modules: int, base_mount: MarkerMount, ee_mount: MarkerMount,
+                 marker_side_mm: float, tip_offsets: Sequence[TipOffset] = (),
+                 tip_average_frames: int = 30, base_jump_px: float = 5.0, metric_average_frames: int = 100):
+        if n_modules < 1:
+            raise InvalidInputError(f"need at least one module, got {n_modules}")
+        if not (math.isfinite(marker_side_mm) and marker_side_mm > 0):
+            raise InvalidInputError(f"marker side must be > 0 mm, got {marker_side_mm}")
+        self.n_modules = n_modules
+        self.base_mount = base_mount
+        self.ee_mount = ee_mount
+        self.marker_side_mm = float(marker_side_mm)
+        self.plane = PlaneScale()
+        self.base_jump_px = float(base_jump_px)
+        if not (isinstance(metric_average_frames, int) and metric_average_frames >= 0):
+            raise InvalidInputError(f"metric_average_frames must be an int >= 0, got {metric_average_frames!r}")
+        self.metric_average_frames = metric_average_frames
+        self._metric = MetricField(metric_average_frames) if metric_average_frames else None
+        self._base_sum: np.ndarray | None = None
+        self._base_n = 0
+        self.tip_offsets = {o.module: o for o in tip_offsets}
+        self.frozen: list[Arc] = []
+        self.frozen_tips: list[Pose] = []
+        self._recent_tips: deque = deque(maxlen=tip_average_frames)
+
+    def observe(self, base_corners, ee_corners) -> tuple[MarkerView, MarkerView]:
+        """Take one frame's corners (px, ArUco order) of the base and EE markers.
+
+        The base is fixed to the rig, so its corners are averaged over all frames (the base
+        heading enters every module's bending angle twice: one frame's heading noise would be
+        ~0.02 rad of bending noise). A base that jumps by more than ``base_jump_px`` (the rig was
+        bumped) restarts the average.
+        """
+        # Validate both before any state changes: a bad frame must not poison the averages.
+        base, ee_corners = checked_corners(base_corners), checked_corners(ee_corners)
+        samples = (self.plane.sample(base, self.marker_side_mm), self.plane.sample(ee_corners, self.marker_side_mm))
+        if self._base_sum is None or np.max(np.abs(base - self._base_sum / self._base_n)) > self.base_jump_px:
+            self._base_sum, self._base_n = np.zeros((4, 2)), 0
+        self._base_sum = self._base_sum + base
+        self._base_n += 1
+        for sample in samples:
+            self.plane.add_sample(*sample)
+        base_view = MarkerView(self._base_sum / self._base_n, self.marker_side_mm, self.plane)
+        free = MarkerView(ee_corners, self.marker_side_mm, self.plane)
+        if self._metric is not None:
+            # Noise of the fit is left in every tip as a slowly varying error; on 80 random goals
+            # a 100-frame memory gave lower steady-state and overshoot errors than 30 frames or
+            # none (test/test_loop.py's set and 60 more).
+            self._metric.add(free.corners.mean(axis=0), free.metric)
+        return base_view, self.ee_view(ee_corners, free)
+
+    def ee_view(self, ee_corners, free: MarkerView | None = None) -> MarkerView:
+        """The EE marker's view from its corners (px), with the map's shape from the recent frames
+        (:class:`MarkerView` ``metric``) once there are a few of them, else a free fit."""
+        free = free or MarkerView(ee_corners, self.marker_side_mm, self.plane)
+        if self._metric is None or self._metric.samples < min(5.0, self.metric_average_frames):
+            return free
+        return free.with_metric(self._metric(free.corners.mean(axis=0)))
+
+    def set_tip_offset(self, offset: TipOffset) -> None:
+        self.tip_offsets[offset.module] = offset
+
+    def check_calibrated(self) -> None:
+        """Raise :class:`CalibrationError` unless every module but the last has a tip offset."""
+        missing = [i for i in range(self.n_modules - 1) if i not in self.tip_offsets]
+        if missing:
+            raise CalibrationError(
+                f"no tip offset for module(s) {[i + 1 for i in missing]}: with the arm fully "
+                "shrunk, click each module's tip in the image (tip_click) before growing")
+
+    def reset(self) -> None:
+        self.frozen = []
+        self.frozen_tips = []
+        self._recent_tips.clear()
+
+    def forget_recent_tips(self) -> None:
+        """Drop the tip poses collected so far (they were taken while the module still moved)."""
+        self._recent_tips.clear()
+
+    def freeze(self, arc: Arc) -> None:
+        """Keep ``arc`` as the shape of the active module, now finished, and its tip pose (the mean
+        of the last frames' tip poses) as the base of the next one."""
+        if self._recent_tips:
+            tips = list(self._recent_tips)
+            u = float(np.mean([p.u for p in tips]))
+            v = float(np.mean([p.v for p in tips]))
+            psi = math.atan2(np.mean([math.sin(p.psi) for p in tips]), np.mean([math.cos(p.psi) for p in tips]))
+            tip = Pose(u, v, psi)
+        else:
+            tip = arc.tip()
+        self.frozen.append(arc)
+        self.frozen_tips.append(tip)
+        self._recent_tips.clear()
+
+    def base_pose(self, base: MarkerView) -> Pose:
+        return base.pose_at(self.base_mount.offset_mm, self.base_mount.angle_rad)
+
+    def active_base(self, base: MarkerView) -> Pose:
+        if self.frozen_tips:
+            return self.frozen_tips[-1]
+        return self.base_pose(base)
+
+    def fit_active(self, base: MarkerView, ee: MarkerView) -> Arc:
+        """Arc of the active module (index ``len(frozen)``) from the current marker views."""
+        i = len(self.frozen)
+        if i >= self.n_modules:
+            raise InvalidInputError("every module is frozen; nothing is active")
+        if i == self.n_modules - 1:
+            tip = ee.pose_at(self.ee_mount.offset_mm, self.ee_mount.angle_rad)
+        else:
+            if i not in self.tip_offsets:
+                self.check_calibrated()
+            tip = ee.pose_at(self.tip_offsets[i].offset_mm, self.ee_mount.angle_rad)
+        arc = fit_arc(self.active_base(base), tip.position)
+        self._recent_tips.append(tip)
+        return arc
+
+    def arcs(self, active_arc: Arc) -> tuple[Arc, ...]:
+        """Frozen arcs followed by the active one: the whole estimated body so far."""
+        return tuple(self.frozen) + (active_arc,)
