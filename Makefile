@@ -10,7 +10,7 @@ GOAL ?= 726,450,112
 # DDS must stay on loopback and off other people's domains (doc/design.md §6).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: demo scenario test venv clean bench
+.PHONY: demo scenario test test-fast lint venv clean bench
 
 venv: $(STAMP)
 
@@ -40,6 +40,13 @@ scenario: $(STAMP)
 # pytest exits 5 when it collects nothing; make treats any non-zero exit as failure.
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+# The core tier: no ROS processes, no browser, nothing that takes seconds (under a minute on 2 cores).
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -m "not ros and not browser and not slow"
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
 
 # Benchmarks (issue 7): ours vs baselines on random goals, obstacles, pipeline timings → doc/bench/
 # (report.md, PNG figures, results.json) and the README's headline table. Prints numbers; ~5-6 min on 2 cores.

@@ -1,7 +1,9 @@
 """Helpers shared by the tests that run the node graph as real processes: starting the launcher or
 a node, stopping a process group, and an observer rclpy participant with its own context on a private domain."""
+import fcntl
 import os
 import signal
+import tempfile
 import subprocess
 import sys
 import time
@@ -10,6 +12,30 @@ from pathlib import Path
 import rclpy
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# DDS domains a test process may take. Fast DDS maps a domain to UDP ports 7400 + 250 * id + ...,
+# which stay below 65535 up to id 232.
+_DOMAINS = range(1, 233)
+_held = []                     # the lock files of the domains this process holds, open until it exits
+
+
+def claim_domain() -> int:
+    """A ROS_DOMAIN_ID that no other test process on this machine holds.
+
+    Each domain has a lock file in the temp directory; the first one this process can lock
+    exclusively is its own until the process exits (the kernel drops the lock then, however the
+    process ends). Test modules call this once at import, so parallel pytest runs, a stress loop
+    and a developer's demo on another checkout never share a domain by chance."""
+    for domain in _DOMAINS:
+        f = open(os.path.join(tempfile.gettempdir(), f"origami_arm_vs_test_domain_{domain}.lock"), "a")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        _held.append(f)
+        return domain
+    raise RuntimeError(f"every test DDS domain {_DOMAINS.start}..{_DOMAINS.stop - 1} is held by another process")
 
 
 def ros_env(domain_id: int, **extra) -> dict:

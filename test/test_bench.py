@@ -145,6 +145,7 @@ def test_summaries_and_headline_on_hand_made_results(tmp_path):
     assert BenchConfig().goals >= 50
 
 
+@pytest.mark.slow
 def test_baselines_behave_as_named_on_one_goal():
     cfg = SimConfig(pixel_noise_px=0.2, seed=5)
     goal = goal_from_shape(ArmSimulator(cfg), [(150.0, 0.5), (140.0, -0.4)])

@@ -5,14 +5,13 @@ import os
 
 import pytest
 
-if os.environ.get("CI"):
-    import rclpy
-else:
-    rclpy = pytest.importorskip("rclpy")
+import rclpy
 
-from rosgraph import Observer, start_node, stop_group  # noqa: E402
+from rosgraph import Observer, claim_domain, start_node, stop_group  # noqa: E402
 
-DOMAIN = 100 + os.getpid() % 20
+pytestmark = pytest.mark.ros
+
+DOMAIN = claim_domain()
 
 
 def start(node, overrides: dict, log, tmp):

@@ -5,17 +5,15 @@ import time
 
 import pytest
 
-if os.environ.get("CI"):
-    import cv2
-    import rclpy
-else:
-    cv2 = pytest.importorskip("cv2")
-    rclpy = pytest.importorskip("rclpy")
+import cv2
+import rclpy
 
-from rosgraph import Observer, start_node, stop_group  # noqa: E402
+from rosgraph import Observer, claim_domain, start_node, stop_group  # noqa: E402
 from test_capture import write_rendered_video  # noqa: E402
 
-DOMAIN = 120 + os.getpid() % 10
+pytestmark = pytest.mark.ros
+
+DOMAIN = claim_domain()
 
 
 def start(node, overrides: dict, tmp, log):

@@ -10,10 +10,7 @@ from origami_arm_vs.vision.capture import (Backoff, CaptureLoop, CaptureSettings
                                     open_video_capture, parse_source)
 from origami_arm_vs.errors import CaptureError, ConfigurationError
 
-if os.environ.get("CI"):
-    import cv2
-else:
-    cv2 = pytest.importorskip("cv2")
+import cv2
 
 
 # ------------------------------------------------------------------------------ parsing, settings

@@ -32,10 +32,7 @@ from pathlib import Path
 
 import pytest
 
-if os.environ.get("CI"):
-    import rclpy  # CI must never skip these tests silently
-else:
-    rclpy = pytest.importorskip("rclpy")
+import rclpy  # CI must never skip these tests silently
 
 from rclpy.context import Context  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
@@ -47,9 +44,12 @@ NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller
          "reference_tool")
 EXECUTABLES = NODES + ("camera_capture", "tendon_driver")
 TOOLS = ("origami_arm_vs_launch", "origami_arm_vs_scenario", "origami_arm_vs_emulator")
-#: This module's private ROS domain, by pid, in 200..219 (test_node_robustness uses 1..39,
-#: test_graph_integration 40..99).
-DOMAIN = 200 + os.getpid() % 20
+from rosgraph import claim_domain  # noqa: E402
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+#: This module's private ROS domain (rosgraph.claim_domain: no other test process holds it).
+DOMAIN = claim_domain()
 BUILD_TIMEOUT_S = 300
 RUN_S = 3.0
 

@@ -9,15 +9,14 @@ import time
 import numpy as np
 import pytest
 
-if os.environ.get("CI"):
-    import rclpy  # CI must never skip the ROS tests silently
-else:
-    rclpy = pytest.importorskip("rclpy")
+import rclpy  # CI must never skip the ROS tests silently
 
-from rosgraph import Observer, goal_pose, start_launcher, stop_group  # noqa: E402
+from rosgraph import Observer, claim_domain, goal_pose, start_launcher, stop_group  # noqa: E402
+
+pytestmark = pytest.mark.ros
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-DOMAIN = 40 + os.getpid() % 60
+DOMAIN = claim_domain()
 
 
 def _alive_children(marker: str) -> list[int]:

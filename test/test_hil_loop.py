@@ -9,15 +9,14 @@ import time
 import numpy as np
 import pytest
 
-if os.environ.get("CI"):
-    import rclpy  # CI must never skip the ROS tests silently
-else:
-    rclpy = pytest.importorskip("rclpy")
+import rclpy  # CI must never skip the ROS tests silently
 
-from rosgraph import Observer, goal_pose, start_launcher, stop_group  # noqa: E402
+from rosgraph import Observer, claim_domain, goal_pose, start_launcher, stop_group  # noqa: E402
+
+pytestmark = pytest.mark.ros
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-DOMAIN = 170 + (os.getpid() + 7) % 15
+DOMAIN = claim_domain()
 
 
 def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_path):

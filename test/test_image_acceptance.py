@@ -12,17 +12,15 @@ import time
 import numpy as np
 import pytest
 
-if os.environ.get("CI"):
-    import cv2  # noqa: F401  (CI must never skip the vision tests silently)
-    import rclpy
-else:
-    pytest.importorskip("cv2")
-    rclpy = pytest.importorskip("rclpy")
+import cv2  # noqa: F401  (CI must never skip the vision tests silently)
+import rclpy
 
-from rosgraph import Observer, start_launcher, stop_group  # noqa: E402
+from rosgraph import Observer, claim_domain, start_launcher, stop_group  # noqa: E402
+
+pytestmark = pytest.mark.ros
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-DOMAIN = 130 + os.getpid() % 30
+DOMAIN = claim_domain()
 
 #: (u px, v px, yaw deg) goals of the camera in config/params.yaml (tilt 15°): the README's S-shape
 #: to the right, a C-shape to the left and a C-shape to the right (goal_from_shape of

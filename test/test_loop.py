@@ -15,6 +15,8 @@ from origami_arm_vs.evaluation.metrics import compute_metrics, summarize
 from origami_arm_vs.evaluation.scenario import goal_from_shape, load_scenario
 from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
 
+pytestmark = pytest.mark.slow
+
 CONFIG = pathlib.Path(__file__).resolve().parents[1] / "config"
 
 

@@ -6,18 +6,16 @@ import pathlib
 import numpy as np
 import pytest
 
-if os.environ.get("CI"):
-    import cv2  # noqa: F401
-    import rclpy
-else:
-    pytest.importorskip("cv2")
-    rclpy = pytest.importorskip("rclpy")
+import cv2  # noqa: F401
+import rclpy
 
-from rosgraph import Observer, start_launcher, start_node, stop_group  # noqa: E402
+from rosgraph import Observer, claim_domain, start_launcher, start_node, stop_group  # noqa: E402
 from test_capture import write_rendered_video  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-DOMAIN = 160 + os.getpid() % 10
+DOMAIN = claim_domain()
 
 
 def start(node, overrides: dict, tmp, log):

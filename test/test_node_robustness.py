@@ -31,10 +31,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-if os.environ.get("CI"):
-    import rclpy  # CI must never skip these tests silently
-else:
-    rclpy = pytest.importorskip("rclpy")
+import rclpy  # CI must never skip these tests silently
 
 from geometry_msgs.msg import PointStamped, PoseStamped  # noqa: E402
 from rclpy.context import Context  # noqa: E402
@@ -50,10 +47,13 @@ from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "config" / "params.yaml"
-#: This module's private ROS domain, in 1..39 by pid, so parallel runs do not cross-talk; other
-#: modules use other ranges (test_graph_integration 40..99, test_colcon 200..231). The tests run
-#: one after the other and each stops its node and probe before the next starts.
-DOMAIN = 1 + os.getpid() % 39
+from rosgraph import claim_domain  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+#: This module's private ROS domain (rosgraph.claim_domain). The tests run one after the other and
+#: each stops its node and probe before the next starts.
+DOMAIN = claim_domain()
 #: Gap between two bursts of garbage that the node logs from the same (2 s-throttled) call site.
 THROTTLE_GAP_S = 2.3
 

@@ -4,14 +4,13 @@ import os
 
 import pytest
 
-if os.environ.get("CI"):
-    import rclpy
-else:
-    rclpy = pytest.importorskip("rclpy")
+import rclpy
 
-from rosgraph import Observer, start_node, stop_group  # noqa: E402
+from rosgraph import Observer, claim_domain, start_node, stop_group  # noqa: E402
 
-DOMAIN = 160 + os.getpid() % 10
+pytestmark = pytest.mark.ros
+
+DOMAIN = claim_domain()
 
 
 def start(node, overrides: dict, tmp, log):

@@ -17,15 +17,14 @@ import sys
 
 import pytest
 
-if os.environ.get("CI"):
-    import rclpy  # CI must never skip the ROS tests silently
-else:
-    rclpy = pytest.importorskip("rclpy")
+import rclpy  # CI must never skip the ROS tests silently
 
-from rosgraph import Observer, ros_env, start_launcher, stop_group  # noqa: E402
+from rosgraph import Observer, claim_domain, ros_env, start_launcher, stop_group  # noqa: E402
+
+pytestmark = pytest.mark.ros
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-DOMAIN = 220 + os.getpid() % 12
+DOMAIN = claim_domain()
 PROBE_COUNT = 60
 RUN_S = 18.0
 STAMPED = ("/reference", "/controller_state", "/tendons/state")

@@ -28,23 +28,18 @@ import yaml
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                  "--disable-sync", "--no-first-run", "--disable-quic"]
-if os.environ.get("CI"):
-    import cv2
-    import rclpy  # noqa: F401  (CI must never skip the ROS or the browser tests silently)
-    from playwright.sync_api import sync_playwright
-    if not os.access(CHROMIUM, os.X_OK):
-        raise RuntimeError(f"{CHROMIUM} is missing: `make venv` installs it (apt-get install chromium)")
-else:
-    cv2 = pytest.importorskip("cv2")
-    pytest.importorskip("rclpy")
-    sync_playwright = pytest.importorskip("playwright.sync_api").sync_playwright
-    if not os.access(CHROMIUM, os.X_OK):
-        pytest.skip(f"{CHROMIUM} is not installed (apt-get install chromium)", allow_module_level=True)
+import cv2
+import rclpy  # noqa: F401  (CI must never skip the ROS or the browser tests silently)
+from playwright.sync_api import sync_playwright
+if not os.access(CHROMIUM, os.X_OK):
+    raise RuntimeError(f"{CHROMIUM} is missing: `make venv` installs it (apt-get install chromium)")
 
-from rosgraph import Observer, goal_pose, ros_env, stop_group  # noqa: E402
+from rosgraph import Observer, claim_domain, goal_pose, ros_env, stop_group  # noqa: E402
+
+pytestmark = [pytest.mark.ros, pytest.mark.browser]
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-DOMAIN = 185 + os.getpid() % 15
+DOMAIN = claim_domain()
 W, H = 1280, 720
 GOAL_1 = (726.0, 450.0, math.radians(112.0))   # the S-shape of make demo
 GOAL_2 = (600.0, 430.0, math.radians(70.0))

@@ -6,10 +6,7 @@ import types
 import numpy as np
 import pytest
 
-if os.environ.get("CI"):
-    import cv2  # CI must have OpenCV: a missing cv2 is a failure there, not a skip
-else:
-    cv2 = pytest.importorskip("cv2")
+import cv2  # CI must have OpenCV: a missing cv2 is a failure there, not a skip
 
 from origami_arm_vs.vision import aruco  # noqa: E402
 from origami_arm_vs.model.arc import wrap_angle  # noqa: E402

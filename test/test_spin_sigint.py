@@ -11,9 +11,12 @@ import subprocess
 import sys
 import time
 
-from rosgraph import ros_env
+import pytest
+from rosgraph import claim_domain, ros_env
 
-DOMAIN = 232
+pytestmark = pytest.mark.ros
+
+DOMAIN = claim_domain()
 
 SCRIPT = r"""
 import atexit, sys, time

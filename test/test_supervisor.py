@@ -15,6 +15,8 @@ import pytest
 from origami_arm_vs.runtime import launch
 from origami_arm_vs.runtime.supervisor import NodeSpec, Supervisor
 
+pytestmark = pytest.mark.slow
+
 PY = sys.executable
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 

@@ -13,16 +13,15 @@ import time
 import numpy as np
 import pytest
 
-if os.environ.get("CI"):
-    import rclpy  # CI must never skip the ROS tests silently
-else:
-    rclpy = pytest.importorskip("rclpy")
+import rclpy  # CI must never skip the ROS tests silently
 
-from rosgraph import Observer, stop_group  # noqa: E402
+from rosgraph import Observer, claim_domain, stop_group  # noqa: E402
 from test_tendon_pty import Emulator  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-DOMAIN = 170 + os.getpid() % 15
+DOMAIN = claim_domain()
 PERIOD = 0.1   # the controller's command period (10 Hz)
 
 

@@ -258,6 +258,7 @@ LIMITS = (90.0, 190.0)   # software limits well inside the hard stops 80..200 mm
 CMD = st.lists(st.floats(-20.0, 20.0, allow_nan=False), min_size=4, max_size=4)
 
 
+@pytest.mark.slow
 @settings(max_examples=60)
 @given(st.lists(st.tuples(CMD, st.integers(1, 40)), min_size=1, max_size=12),
        st.lists(st.floats(LIMITS[0], LIMITS[1]), min_size=4, max_size=4),

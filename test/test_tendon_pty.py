@@ -21,6 +21,8 @@ from origami_arm_vs.driver import wire  # noqa: E402
 from origami_arm_vs.driver.serial_link import ERROR, LinkConfig, TendonLink  # noqa: E402
 from origami_arm_vs.driver.channels import ChannelMap  # noqa: E402
 
+pytestmark = pytest.mark.slow
+
 REPO = Path(__file__).resolve().parents[1]
 
 
