@@ -1,13 +1,17 @@
-"""Shared test settings: hypothesis profiles (CI runs the same number of examples as a laptop)."""
+"""Shared test settings: one hypothesis profile for every machine, Fast DDS on loopback."""
 import os
 
 from hypothesis import HealthCheck, settings
 
-settings.register_profile("default", max_examples=200, deadline=None,
+# One profile, the same on a laptop and on CI: a property test that passed only under CI's
+# derandomized examples once hid a real tolerance bug locally. Derandomized, so a run is
+# repeatable and a failure reproduces on any machine; widen the search on purpose with
+# HYPOTHESIS_PROFILE=explore (2000 random examples per test).
+settings.register_profile("origami", max_examples=200, deadline=None, derandomize=True,
                           suppress_health_check=[HealthCheck.too_slow])
-settings.register_profile("ci", max_examples=200, deadline=None, derandomize=True,
+settings.register_profile("explore", max_examples=2000, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])
-settings.load_profile("ci" if os.environ.get("CI") else "default")
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "origami"))
 
 # Every ROS test runs on one machine: Fast DDS gets the package's loopback profile (shared-memory
 # segments large enough for camera images, UDP on 127.0.0.1 only), as the launcher gives the sim

@@ -162,7 +162,11 @@ def test_matches_cv2_project_points(pose, dist, pts):
     cam = PinholeCamera(k, pose)
     p = np.array(pts, dtype=float)
     assume(np.all((p @ cam.R.T + cam.t)[:, 2] > 50.0))  # in front of the camera
-    rvec, _ = cv2.Rodrigues(cam.R)
-    ref, _ = cv2.projectPoints(p.reshape(-1, 1, 3), rvec, cam.t.reshape(3, 1), k.matrix(), np.array(k.dist))
-    # cv2.Rodrigues loses ~1e-8 rad near the identity, hence the absolute tolerance.
-    np.testing.assert_allclose(cam.project(p), ref.reshape(-1, 2), rtol=1e-9, atol=1e-4)
+    # OpenCV gets the points already in the camera frame (zero rvec, tvec): going through
+    # cv2.Rodrigues(cam.R) loses ~1e-8 rad, which the distortion polynomial amplifies to several
+    # thousandths of a pixel far off-axis (0.0067 px seen), and a tolerance loose enough for that
+    # would hide a real model error. The pose itself is checked by the hand-number and
+    # principal-point tests above; this one checks projection and distortion against OpenCV.
+    cam_frame = p @ cam.R.T + cam.t
+    ref, _ = cv2.projectPoints(cam_frame.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), k.matrix(), np.array(k.dist))
+    np.testing.assert_allclose(cam.project(p), ref.reshape(-1, 2), rtol=1e-9, atol=1e-6)
