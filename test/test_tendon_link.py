@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from origami_arm_vs.driver import wire
-from origami_arm_vs.driver.emulator import DeviceConfig, Firmware
+from origami_arm_vs.driver.emulator import DeviceConfig, Firmware, build_parser
 from origami_arm_vs.errors import InvalidInputError
 from origami_arm_vs.driver.serial_link import ERROR, OK, WARN, LinkConfig, TendonLink
 from origami_arm_vs.driver.channels import ChannelMap
@@ -121,8 +121,40 @@ def test_firmware_answers_errors_with_codes():
     assert host(fw, wire.SetVelocity((1, 2)), 2, 0.0) == [wire.Error(wire.ERR_BAD_LENGTH, wire.SetVelocity.TYPE)]
     assert host(fw, wire.SetTelemetry(2), 3, 0.0) == [wire.Error(wire.ERR_BAD_VALUE, wire.SetTelemetry.TYPE)]
     out = wire.FrameDecoder().feed(fw.receive(b"\x00\x05\x01\x02\x03\x04\x00", 0.0))
-    assert out[0][0] == wire.Error(wire.ERR_BAD_FRAME, 0) and fw.telemetry().rx_errors == 1
+    # Dropped so far: the 2-channel SET_VELOCITY (length check) and the bad frame.
+    assert out[0][0] == wire.Error(wire.ERR_BAD_FRAME, 0) and fw.telemetry().rx_errors == 2
 
+
+
+@pytest.mark.parametrize("n", [3, 5])
+def test_firmware_drops_and_counts_a_wrong_channel_count(n):
+    fw = Firmware(DeviceConfig(n_channels=4))
+    before = fw.telemetry().rx_errors
+    reply = host(fw, wire.SetVelocity(tuple([100] * n)), 7, 0.0)
+    assert reply == [wire.Error(wire.ERR_BAD_LENGTH, wire.SetVelocity.TYPE)]
+    assert fw.telemetry().rx_errors == before + 1 and fw.commands_applied == 0
+    assert np.all(fw.motors.target == 0)
+
+
+def test_firmware_takes_board_to_host_types_as_unknown_and_counts_them():
+    fw = Firmware()
+    tel = wire.Telemetry(0, 0, 0, 0, 0, (0, 0, 0, 0), (0, 0, 0, 0))
+    assert host(fw, tel, 8, 0.0) == [wire.Error(wire.ERR_UNKNOWN_TYPE, wire.Telemetry.TYPE)]
+    assert fw.telemetry().rx_errors == 1
+    # An INFO (0x81) with an empty payload: the board's type check fails before any length check.
+    body = bytes((wire.Info.TYPE, 9))
+    frame = b"\x00" + wire.cobs_encode(body + wire.crc16(body).to_bytes(2, "little")) + b"\x00"
+    out = [m for m, _ in wire.FrameDecoder().feed(fw.receive(frame, 0.0))]
+    assert out == [wire.Error(wire.ERR_UNKNOWN_TYPE, wire.Info.TYPE)]
+    assert fw.telemetry().rx_errors == 2
+
+
+def test_firmware_holds_a_target_exactly_by_default():
+    fw = Firmware(DeviceConfig(tau_s=0.0, watchdog_ms=60000, initial_counts=(6000,) * 4))  # mid-travel
+    host(fw, wire.SetVelocity((20, -20, 0, 500)), 1, 0.0)
+    fw.advance(1.0)
+    assert list(fw.motors.vel) == [20, -20, 0, 500]   # no dead band unless one is configured
+    assert build_parser().parse_args([]).dead_band_mm_s == 0.0   # the emulator command too
 
 # ----------------------------------------------------------------------------- host + firmware
 def test_connect_command_telemetry_and_state():

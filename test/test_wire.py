@@ -45,6 +45,29 @@ def test_spec_worked_example_byte_for_byte(name, kwargs, seq, frame, wire_bytes)
     assert dec.feed(wire_bytes) == [(msg, seq)] and dec.error_count == 0
 
 
+def test_worked_examples_obey_the_specs_own_rules():
+    """Each example is consistent with §4 and §5, not only with the encoder: TELEMETRY's status
+    bits follow from its positions (against the INFO example's hard stops), velocities and faults;
+    counts fit the INFO example's channel count and speed limit."""
+    by_name = {}
+    for name, kwargs, seq, frame, _ in EXAMPLES:
+        by_name.setdefault(name, []).append(getattr(wire, name)(**kwargs))
+        assert frame[1] == seq and wire.crc16(frame[:-2]) == int.from_bytes(frame[-2:], "little")
+    (info,) = by_name["Info"]
+    for tel in by_name["Telemetry"]:
+        assert len(tel.positions) == len(tel.velocities) == info.n_channels
+        assert all(info.min_counts <= p <= info.max_counts for p in tel.positions)
+        want = 0 if tel.faults & wire.BLOCKING_FAULTS else wire.STATUS_ENABLED
+        want |= wire.STATUS_MOVING if any(tel.velocities) else 0
+        want |= wire.STATUS_AT_MIN if any(p <= info.min_counts for p in tel.positions) else 0
+        want |= wire.STATUS_AT_MAX if any(p >= info.max_counts for p in tel.positions) else 0
+        assert tel.status & ~wire.STATUS_SATURATED == want, f"status {tel.status:#04x}, rules give {want:#04x}"
+    for sv in by_name["SetVelocity"]:
+        assert len(sv.counts_per_s) == info.n_channels
+        assert all(abs(v) <= info.max_speed_counts_s for v in sv.counts_per_s)
+    for err in by_name["Error"]:
+        assert err.offending_type in wire.HOST_TO_DEVICE or err.offending_type == 0
+
 def test_crc_check_value_and_cobs_reference_vectors():
     assert wire.crc16(b"123456789") == 0x29B1          # CRC-16/CCITT-FALSE check value
     # Vectors from the COBS paper / Wikipedia.

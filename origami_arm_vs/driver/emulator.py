@@ -132,6 +132,7 @@ class Firmware:
         self._seq = 0
         self.commands_applied = 0
         self.watchdog_trips = 0
+        self.dropped = 0              # decoded host frames that failed the type or length check
 
     # ------------------------------------------------------------------------- host frames
     def receive(self, data: bytes, now: float) -> bytes:
@@ -139,14 +140,33 @@ class Firmware:
         out = bytearray(self.advance(now))
         for msg, seq in self.decoder.feed(data):
             if msg.TYPE not in wire.HOST_TO_DEVICE:
+                # A board→host type is no host command, whatever its payload: the board's type
+                # check fails first, so the frame is dropped and counted (spec §2).
+                self.dropped += 1
                 out += self._reply(wire.Error(wire.ERR_UNKNOWN_TYPE, msg.TYPE), seq)
+                continue
+            if isinstance(msg, wire.SetVelocity) and len(msg.counts_per_s) != self.cfg.n_channels:
+                # The payload length check fails for this board's channel count: dropped and
+                # counted like any frame that fails a check, and it does not feed the watchdog.
+                self.dropped += 1
+                out += self._reply(wire.Error(wire.ERR_BAD_LENGTH, msg.TYPE), seq)
                 continue
             self.last_valid = now
             out += self._handle(msg, seq, now)
         for reason, msg_type, seq in self.decoder.rejected:
-            code = {"unknown_type": wire.ERR_UNKNOWN_TYPE, "bad_payload": wire.ERR_BAD_LENGTH}.get(reason, wire.ERR_BAD_FRAME)
+            if reason in ("unknown_type", "bad_payload") and msg_type not in wire.HOST_TO_DEVICE:
+                code = wire.ERR_UNKNOWN_TYPE     # e.g. an INFO (0x81) with no payload: the type fails first
+            else:
+                code = {"unknown_type": wire.ERR_UNKNOWN_TYPE,
+                        "bad_payload": wire.ERR_BAD_LENGTH}.get(reason, wire.ERR_BAD_FRAME)
             out += self._reply(wire.Error(code, msg_type), seq)
         return bytes(out)
+
+    @property
+    def rx_errors(self) -> int:
+        """Host frames dropped since boot (TELEMETRY ``rx_errors``, saturating at 65535): those the
+        frame decoder rejected plus decoded ones that failed the board's type or length check."""
+        return min(self.decoder.error_count + self.dropped, 0xFFFF)
 
     def _handle(self, msg, seq: int, now: float) -> bytes:
         if isinstance(msg, wire.Hello):
@@ -154,8 +174,6 @@ class Firmware:
                 return self._reply(wire.Error(wire.ERR_BAD_VERSION, msg.TYPE), seq)
             return self._reply(self.cfg.info(), seq)
         if isinstance(msg, wire.SetVelocity):
-            if len(msg.counts_per_s) != self.cfg.n_channels:
-                return self._reply(wire.Error(wire.ERR_BAD_LENGTH, msg.TYPE), seq)
             if self.faults & wire.BLOCKING_FAULTS:
                 return self._reply(wire.Error(wire.ERR_FAULT_LATCHED, msg.TYPE), seq)
             self.saturated = self.motors.set_target(msg.counts_per_s)
@@ -223,7 +241,7 @@ class Firmware:
         m = self.motors
         t = self.t if t is None else t
         return wire.Telemetry(int(round((t - self._t_boot) * 1000)) & 0xFFFFFFFF, self.last_cmd_seq,
-                              self.status(), self.faults, min(self.decoder.error_count, 0xFFFF),
+                              self.status(), self.faults, self.rx_errors,
                               tuple(int(round(p)) for p in m.pos), tuple(int(round(v)) for v in m.vel))
 
     def _telemetry(self, t: float) -> bytes:
@@ -323,7 +341,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="initial position of each channel from its lower stop (mm; default 0)")
     ap.add_argument("--max-speed-mm-s", type=float, default=d.max_speed_counts_s / d.counts_per_mm)
     ap.add_argument("--tau-s", type=float, default=d.tau_s, help="motor lag time constant (s)")
-    ap.add_argument("--dead-band-mm-s", type=float, default=0.2)
+    ap.add_argument("--dead-band-mm-s", type=float, default=0.0,
+                    help="plant behaviour outside the protocol: each motor ignores this much of its target "
+                         "speed (a real drive's stiction, mm/s); the spec's board holds targets exactly (default 0)")
     ap.add_argument("--watchdog-ms", type=int, default=d.watchdog_ms)
     ap.add_argument("--duration-s", type=float, help="exit after this long (tests)")
     ap.add_argument("--corrupt-every", type=int, default=0, metavar="N",
