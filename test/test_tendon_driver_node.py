@@ -98,7 +98,7 @@ def test_driver_lifecycle_over_a_pty(tmp_path):
         assert np.allclose(states[-1][1].position, 80.0)
         spin(1.5, command=[5.0, 3.0, 0.0, 0.0])
         js = states[-1][1]
-        assert js.velocity[0] == pytest.approx(4.8, abs=0.1) and js.position[0] > 84.0 and js.position[2] == 80.0
+        assert js.velocity[0] == pytest.approx(5.0, abs=0.1) and js.position[0] > 84.0 and js.position[2] == 80.0
         # 3. Stop service while the controller keeps publishing: braked, and it stays braked.
         assert stop_cli.wait_for_service(timeout_sec=5.0)
         t_stop = time.monotonic()

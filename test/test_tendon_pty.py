@@ -89,7 +89,7 @@ def test_commands_reach_the_emulator_and_telemetry_comes_back(emulator):
         assert os.path.realpath(path) == em.path
         pump(link, 1.0, command=lambda t: [4.0, -1.0, 2.0, 0.0])
         v = link.velocities_mm_s
-        assert v[0] == pytest.approx(4.0 - 0.2, abs=0.05) and v[2] == pytest.approx(2.0 - 0.2, abs=0.05)
+        assert v[0] == pytest.approx(4.0, abs=0.05) and v[2] == pytest.approx(2.0, abs=0.05)   # held exactly (spec §5)
         assert v[1] == 0.0 and link.refused[1]            # at 80 mm: shortening is refused
         assert link.lengths_mm[0] > 82.0
         rate = link.telemetry_rate_hz(time.monotonic())
@@ -156,7 +156,7 @@ def test_emulator_killed_is_detected_and_a_restart_on_the_same_path_reconnects(e
         print(f"\nkill → link lost after {1000 * t_lost:.1f} ms; restart → reconnected after "
               f"{1000 * t_back:.0f} ms (incl. emulator start-up, back-off ≤ 2 s)")
         pump(link, 0.5, command=lambda t: [2.0, 0.0, 0.0, 0.0])
-        assert link.velocities_mm_s[0] == pytest.approx(2.0 - 0.2, abs=0.05)   # dead band 0.2 mm/s
+        assert link.velocities_mm_s[0] == pytest.approx(2.0, abs=0.05)   # targets held exactly (spec §5)
     finally:
         link.close()
 
