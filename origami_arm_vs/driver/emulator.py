@@ -30,6 +30,7 @@ from typing import Optional
 import numpy as np
 
 from origami_arm_vs.driver import wire
+from origami_arm_vs.runtime.lifeline import watch_parent
 from origami_arm_vs.errors import ConfigurationError
 
 FW_VERSION = (1, 0, 0)
@@ -279,10 +280,11 @@ def run(cfg: DeviceConfig, link: Optional[str] = None, duration_s: Optional[floa
     print(f"emulated tendon device on {path}" + (f" (link {link})" if link else ""), file=out, flush=True)
     stop = {"now": False}
 
-    def on_signal(signum, frame):
+    def on_signal(signum=None, frame=None):
         stop["now"] = True
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, on_signal)
+    watch_parent(on_signal)   # a hil launch killed outright takes its board with it
     t0 = time.monotonic()
     fw = Firmware(cfg, now=0.0)
     pending = bytearray()

@@ -127,9 +127,14 @@ class CameraCaptureNode(Node):
             # recording would; the exit code says which.
             rclpy.try_shutdown(context=self.context)
 
-    def destroy_node(self):
+    def stop_outputs(self) -> None:
+        """Before the context goes down: stop and join the capture thread, so no frame is
+        published on a dead context (it raised RCLError: publisher's context is invalid)."""
         self.loop.stop()
         self.thread.join(timeout=2.0)
+
+    def destroy_node(self):
+        self.stop_outputs()
         return super().destroy_node()
 
 

@@ -24,6 +24,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from origami_arm_vs.codec import codec_for
 from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.runtime.lifeline import watch_parent
 from origami_arm_vs.vision.marker import MarkerMount
 
 SENSOR_QOS = qos_profile_sensor_data
@@ -177,53 +178,74 @@ def declare(node, name: str, default, description: str):
     return node.get_parameter(name).value
 
 
-SHUTDOWN_GRACE_S = 1.0   #: how long a RuntimeError may precede the signal's context shutdown (s)
+#: The executor wakes at least this often (s), so a signal's Python handler runs within this long
+#: even while nothing arrives (a Python handler only runs between bytecodes, never inside rcl_wait).
+WAKE_S = 0.1
 
 
-def _context_goes_down(within_s: float) -> bool:
-    end = time.monotonic() + within_s
-    while rclpy.ok():
-        if time.monotonic() > end:
-            return False
-        time.sleep(0.01)
-    return True
+class _Shutdown:
+    """One shutdown request, however it comes: Ctrl-C, SIGTERM, SIGHUP or the launcher's death.
 
-
-def _shutdown_on_sigint() -> None:
-    """Make Ctrl-C a shutdown request instead of an exception raised wherever the main thread is.
-
-    A KeyboardInterrupt can land inside rclpy's executor, e.g. half-way through a Task's
-    ``__init__``, whose ``__del__`` then prints a traceback at exit (seen once in the suite, on
-    servo_controller). The context is shut down from a thread instead, as rclpy's own signal
-    thread does, so no lock the main thread holds is re-entered; spin then returns. Call it before
-    ``rclpy.init``: rclpy's C-level handler (which wakes a blocked executor) is installed over it
-    and chains to it; installed after, it would replace rclpy's and a blocked wait never wakes.
+    rclpy's own signal handling is off (``SignalHandlerOptions.NO``): it shut the context down
+    from its signal thread at once, so a node had no chance to zero its outputs first, and a
+    KeyboardInterrupt raised wherever the main thread was could land inside rclpy's executor
+    (once half-way through a Task's ``__init__``, whose ``__del__`` then printed a traceback).
+    Here a signal only starts a thread that first lets the node stop its outputs
+    (``stop_outputs``: the servo sends one zero command, camera_capture joins its capture
+    thread so nothing publishes on a dead context) and then shuts the context down, which wakes
+    the executor; :func:`spin` then returns. Repeated requests are ignored.
     """
-    def request(signum, frame):
-        threading.Thread(target=rclpy.try_shutdown, name="sigint_shutdown", daemon=True).start()
-    signal.signal(signal.SIGINT, request)
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+    def __init__(self):
+        self.node = None
+        self._once = threading.Lock()
+
+    def install(self) -> None:
+        for sig in self.SIGNALS:
+            signal.signal(sig, self.request)
+
+    def request(self, *_signal) -> None:
+        threading.Thread(target=self._shutdown, name="shutdown", daemon=True).start()
+
+    def _shutdown(self) -> None:
+        if not self._once.acquire(blocking=False):
+            return
+        stop = getattr(self.node, "stop_outputs", None)
+        if stop is not None and rclpy.ok():
+            try:
+                stop()
+            except Exception as exc:  # noqa: BLE001 - the shutdown must go on whatever the node did
+                print(f"stop_outputs failed during shutdown: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
 
 
 def spin(node_factory, args=None) -> int:
-    """Run one node until Ctrl-C or shutdown; clean teardown on every path (Jazzy idiom)."""
-    _shutdown_on_sigint()
-    rclpy.init(args=args if args is not None else sys.argv)
-    node = None
+    """Run one node until Ctrl-C, SIGTERM, SIGHUP, the launcher's death or shutdown; clean
+    teardown on every path (Jazzy idiom)."""
+    from rclpy.executors import SingleThreadedExecutor  # noqa: PLC0415
+    from rclpy.signals import SignalHandlerOptions  # noqa: PLC0415
+
+    shutdown = _Shutdown()
+    shutdown.install()
+    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    node = executor = None
     try:
         node = node_factory()
-        rclpy.spin(node)
+        shutdown.node = node
+        if watch_parent(shutdown.request):
+            node.get_logger().debug("started by the launcher: stops when the launcher dies")
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=WAKE_S)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
-    except RuntimeError:
-        # Ctrl-C can interrupt take_message while it converts a large message (a camera image),
-        # which then raises RuntimeError instead of KeyboardInterrupt (rclpy under load, seen in
-        # joint_state_publisher too); rclpy's signal thread shuts the context down a moment
-        # later. That is a clean shutdown; a RuntimeError while the context stays up is a real one.
-        if _context_goes_down(SHUTDOWN_GRACE_S):
-            return 0
-        raise
     finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -25,6 +25,7 @@ Frames
 from __future__ import annotations
 
 import numpy as np
+from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -89,7 +90,7 @@ class ServoControllerNode(Node):
         self.create_subscription(JointState, "tendons/state", self.on_tendons, RELIABLE_QOS)
         self.create_service(Trigger, "stop", self.on_stop)
         self.create_service(Trigger, "resume", self.on_resume)
-        self.create_timer(self.dt, self.on_tick)
+        self.timer = self.create_timer(self.dt, self.on_tick)
 
     def on_features(self, msg) -> None:
         f = decode_or_warn(self, "Features", msg)
@@ -124,6 +125,14 @@ class ServoControllerNode(Node):
         self.get_logger().warn("STOP: command zeroed until resume")
         res.success, res.message = True, "stopped: commands are zero until the resume service is called"
         return res
+
+    def stop_outputs(self) -> None:
+        """Called once on the way out (Ctrl-C, SIGTERM, SIGHUP, the launcher's death): no tick
+        after this, and one zero command so the actuators do not keep the last speed."""
+        self.destroy_timer(self.timer)
+        self._publish(np.zeros(2 * self.n), None, now_s(self), "stopped")
+        # The context goes down right after this: give the zero a moment to be acknowledged.
+        self.cmd_pub.wait_for_all_acked(Duration(seconds=0.3))
 
     def on_resume(self, _req, res):
         was, self.stopped = self.stopped, False

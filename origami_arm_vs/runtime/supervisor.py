@@ -35,6 +35,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Optional, TextIO
 
+from origami_arm_vs.runtime.lifeline import child_env
+
 #: Exit codes of :meth:`Supervisor.run`.
 EXIT_OK = 0
 EXIT_NODE_DIED = 1
@@ -209,6 +211,7 @@ class Supervisor:
         spec = child.spec
         env = dict(self.env)
         env.update({str(k): str(v) for k, v in spec.env.items()})
+        env = child_env(env)   # the child stops when this process dies (runtime/lifeline.py)
         if self.log_dir and child.logfile is None:
             child.logfile = open(os.path.join(self.log_dir, f"{spec.name}.log"), "a",
                                  encoding="utf-8")
@@ -388,7 +391,7 @@ class Supervisor:
           ``[launch] node <name> died with exit code N``, returns 1;
         - ``until()`` returns an int: returns it;
         - ``timeout_s`` elapses: returns 124;
-        - SIGINT / KeyboardInterrupt: 130; SIGTERM: 143;
+        - SIGINT / KeyboardInterrupt / SIGHUP: 130; SIGTERM: 143;
         - every child has ended without any of the above: 0.
 
         The rest are stopped in every case (``finally``)."""
@@ -402,7 +405,8 @@ class Supervisor:
 
         handlers = {}
         if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGTERM, signal.SIGINT):
+            # SIGHUP (the terminal closed) stops the launch like Ctrl-C does.
+            for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
                 try:
                     handlers[sig] = signal.signal(sig, on_signal)
                 except (ValueError, OSError):
