@@ -31,6 +31,7 @@ from std_msgs.msg import Float64MultiArray
 
 from origami_arm_vs.vision.tip_offset import load_tip_offsets, save_tip_offsets
 from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.control.grow import CoastRule
 from origami_arm_vs.control.sequencer import Phase
 from origami_arm_vs.vision.shape import ShapeEstimator, calibrate_tip_offset
 from origami_arm_vs.nodes.common import (RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, decode_or_warn, encode,
@@ -44,6 +45,7 @@ class ArcFitterNode(Node):
         self.n = int(p("n_modules", 2, "number of modules"))
         self.base_mount, self.ee_mount = declare_mounts(self)
         self.coast_s = p("coast_s", 0.4, "frames captured this soon after a switch stop are ignored for the freeze (s)")
+        self.coast = CoastRule(self.coast_s)
         self.calib_frames = int(p("calibration_frames", 30, "frames averaged for the tip-offset click"))
         self.metric_frames = int(p("ee_metric_frames", 100, "memory (frames) of the fit of the EE marker's "
                                    "map shape over the image (0 = a free fit per frame)"))
@@ -96,8 +98,7 @@ class ArcFitterNode(Node):
             self.get_logger().info("waiting for the tip-offset click (tip_click) on module 1's tip",
                                    throttle_duration_sec=5.0)
             return
-        if (self.switch_seen_at is not None and self.ref_active == len(est.frozen)
-                and m["stamp"] < self.switch_seen_at + self.coast_s):
+        if self.coast.coasting(self.switch_seen_at if self.ref_active == len(est.frozen) else None, m["stamp"]):
             est.forget_recent_tips()  # the module still coasts: not the pose to freeze
         try:
             arc = est.fit_active(*views)
@@ -150,7 +151,7 @@ class ArcFitterNode(Node):
         if phase == Phase.IDLE and est is not None and est.frozen and active <= 0:
             est.reset()  # a reset of the growth: module 1 is active again
             self.switch_seen_at = None
-        if est is not None and active == len(est.frozen) + 1 and self.last_arc is not None:
+        if est is not None and self.coast.freeze_due(len(est.frozen), active) and self.last_arc is not None:
             est.freeze(self.last_arc)
             self.get_logger().info(f"module {active} frozen: s = {self.last_arc.s:.1f} px, "
                                    f"kappa = {self.last_arc.kappa:.5f} /px; module {active + 1} is active")

@@ -38,8 +38,9 @@ from std_srvs.srv import Trigger
 from origami_arm_vs.model.arc import Pose
 from origami_arm_vs.codec import codec_for
 from origami_arm_vs.errors import OrigamiArmError, UnreachableGoalError
-from origami_arm_vs.model.ik import PolygonObstacle
+from origami_arm_vs.model.obstacles import PolygonObstacle
 from origami_arm_vs.model.planner import plan_shape
+from origami_arm_vs.control.grow import StallRule
 from origami_arm_vs.control.reference import ReferenceConfig
 from origami_arm_vs.control.sequencer import GrowSequencer, Phase, SequencerConfig
 from origami_arm_vs.vision.shape import ShapeEstimator
@@ -91,6 +92,7 @@ class ReferenceGeneratorNode(Node):
         self.stall_time = p("stall_time_s", 3.0, "held at a tendon limit this long while settling → re-plan (s)")
         self.replan_step = p("replan_margin_step", 0.05, "margin added to a stalled module per re-plan")
         self.max_replans = int(p("max_replans", 3, "re-plans per module"))
+        self.stall = StallRule(self.stall_time, self.replan_step, self.max_replans)
         self.base_mount, self.ee_mount = declare_mounts(self)
         self.estimator: ShapeEstimator | None = None
         self.base_view = None
@@ -268,17 +270,17 @@ class ReferenceGeneratorNode(Node):
             "n_modules": self.n}))
 
     def _stall_check(self, t: float, state) -> None:
-        self.stalled_for = self.stalled_for + self.dt if (state.phase == Phase.SETTLING and self.at_limit) else 0.0
-        if self.stalled_for < self.stall_time:
+        self.stalled_for = self.stall.clock(self.stalled_for, state.phase, self.at_limit, self.dt)
+        if not self.stall.expired(self.stalled_for):
             return
         self.stalled_for = 0.0
         i = state.active
-        if i != 0 or self.n != 2 or self.replans[i] >= self.max_replans:
+        if not self.stall.may_replan(i, self.n, self.replans[i]):
             self.get_logger().error(f"module {i + 1} is held at a tendon limit short of its target; "
                                     "the goal is outside what the real arm reaches", throttle_duration_sec=10.0)
             return
         self.replans[i] += 1
-        self.margins[i] += self.replan_step
+        self.margins[i] = self.stall.widened(self.margins[i])
         try:
             ik, self.px_per_mm = self._plan(self.goal)
         except UnreachableGoalError as exc:

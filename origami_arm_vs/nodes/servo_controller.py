@@ -32,15 +32,14 @@ from std_srvs.srv import Trigger
 
 from origami_arm_vs.codec import codec_for
 from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.control.grow import SERVOING, JacobianRestart
 from origami_arm_vs.control.sequencer import Phase
 from origami_arm_vs.control.servo import AdaptiveServo, Measurement, ServoConfig
-from origami_arm_vs.model.tendon import nominal_jacobian
 from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, decode_or_warn, encode, now_s, spin
 
 STATUS = {"ok": "STATUS_OK", "stale": "STATUS_STALE", "invalid": "STATUS_INVALID",
           "no_tendon_state": "STATUS_NO_TENDON_STATE", "inactive": "STATUS_INACTIVE", "hold": "STATUS_HOLD",
           "switching": "STATUS_SWITCHING", "stopped": "STATUS_STOPPED"}
-SERVOING = (Phase.GROWING, Phase.SETTLING, Phase.HOLDING)
 
 
 class ServoControllerNode(Node):
@@ -70,6 +69,7 @@ class ServoControllerNode(Node):
         self.offset_mm = p("tendon_offset_mm", 40.0, "nominal tendon offset for the initial Jacobian guess (mm)")
         self.j0_gain = p("initial_jacobian_gain", 1.0, "scale of the initial Jacobian guess (experiments)")
         self.state_timeout = p("tendon_state_timeout_s", 0.5, "tendon state older than this is missing (s)")
+        self.restart = JacobianRestart(self.offset_mm, self.j0_gain)
         self.servo = AdaptiveServo(self.cfg)
         self.dt = 1.0 / rate
         self.n = 2
@@ -152,10 +152,9 @@ class ServoControllerNode(Node):
             return
         phase, i = Phase(ref["phase"]) if ref["phase"] <= 5 else Phase.IDLE, int(ref["active"])
         meas = Measurement.mean([m for k, m in feats if k == i])
-        if phase in SERVOING and i != self.active and meas is not None and i < self.shape["n_modules"]:
-            k = self.shape["px_per_mm"][i]
+        if self.restart.due(phase, i, self.active) and meas is not None and i < self.shape["n_modules"]:
             try:
-                J0 = self.j0_gain * nominal_jacobian(k, self.offset_mm, meas.f[0] / k, self.shape["kappa_star"][i] * k)
+                J0 = self.restart.guess(self.shape["px_per_mm"][i], meas.f[0], self.shape["kappa_star"][i])
                 self.servo.activate(J0, self.shape["s_star"][i], t)  # reset at the switch (§III-D)
             except OrigamiArmError as exc:
                 self.get_logger().error(f"cannot start servoing module {i + 1}: {exc}", throttle_duration_sec=2.0)

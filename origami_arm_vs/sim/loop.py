@@ -13,19 +13,19 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
 from origami_arm_vs.model.arc import Arc, Pose, distance_to_chain
 from origami_arm_vs.errors import OrigamiArmError, UnreachableGoalError
 from origami_arm_vs.model.planner import plan_shape
+from origami_arm_vs.control.grow import CoastRule, JacobianRestart, SERVOING, StallRule
 from origami_arm_vs.control.reference import ReferenceConfig
 from origami_arm_vs.control.sequencer import GrowSequencer, Phase, SequencerConfig
 from origami_arm_vs.control.servo import AdaptiveServo, Measurement, ServoConfig
 from origami_arm_vs.vision.shape import ShapeEstimator, calibrate_tip_offset
 from origami_arm_vs.sim.simulator import ArmSimulator
-from origami_arm_vs.model.tendon import nominal_jacobian
 
 
 @dataclass(frozen=True)
@@ -47,6 +47,30 @@ class LoopConfig:
     max_replans: int = 3                 #: per module; then the goal is reported out of reach
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     servo: ServoConfig = field(default_factory=ServoConfig)
+
+
+class LoopRow(NamedTuple):
+    """One control cycle of a run, as :class:`RunRecord` stacks it (M modules)."""
+
+    t: float                   #: control time (s)
+    active: int                #: active module index
+    f_meas: tuple              #: (2,) measured [s px, kappa 1/px] of the active module (NaN: none)
+    f_ref: np.ndarray          #: (2,) reference features (px, 1/px)
+    fdot_ref: np.ndarray       #: (2,) their rates (px/s, 1/(px s))
+    error: np.ndarray          #: (2,) servo error, predicted to now (px, 1/px)
+    v: np.ndarray              #: (2M,) tendon velocity command (mm/s)
+    jacobian: np.ndarray       #: (2, 2) J of the active module (unscaled)
+    updated: bool              #: the Jacobian was updated this cycle
+    saturated: np.ndarray      #: (2,) active channels saturated/clipped
+    status: str                #: servo status
+    growing: bool              #: the reference was moving
+    true_features: np.ndarray  #: (M, 2) ground-truth image features per module (px, 1/px)
+    deviation_px: float        #: max distance of the grown body to the desired shape (px)
+    tendon_mm: np.ndarray      #: (M, 2) true tendon lengths (mm)
+    noise: np.ndarray          #: (2,) servo's feature-noise estimate [σ_s / L, σ_kappa L]
+    clearance_px: float        #: least signed distance of the true backbone to the obstacles (px; NaN: none)
+    clearance_grown_px: float  #: the same for modules 1..active only (px; NaN: none)
+    meas_stamp: float          #: capture stamp of the measurement (s; NaN: none)
 
 
 @dataclass
@@ -104,6 +128,9 @@ class GrowToShape:
         self.px_per_mm = float("nan")
         self.module_px_per_mm: list[float] = []
         self.margins = [config.ik_margin] * self.n
+        self.coast = CoastRule(config.coast_s)
+        self.stall = StallRule(config.stall_time_s, config.replan_margin_step, config.max_replans)
+        self.restart = JacobianRestart(self.geometry.offset_mm, 1.0 + config.jacobian_gain_error)
 
     def plan(self, start: Pose, goal: Pose, base_view, obstacles=(), clearance_px: float = 0.0,
              first: int = 0):
@@ -116,13 +143,8 @@ class GrowToShape:
         return ik
 
     def initial_jacobian(self, module: int, s_start_px: float, kappa_star_px: float) -> np.ndarray:
-        """J0 of a module: the nominal model at the module's length when it starts growing and at
-        its target curvature (the reference holds it), times the configured gain error. The
-        curvature rows scale as 1/s, so a guess taken at a longer length would make the first,
-        shortest — most sensitive — seconds the most aggressive."""
-        k = self.module_px_per_mm[module]
-        J0 = nominal_jacobian(k, self.geometry.offset_mm, s_start_px / k, kappa_star_px * k)
-        return (1.0 + self.config.jacobian_gain_error) * J0
+        """J0 of a module at its own image scale (:meth:`JacobianRestart.guess`)."""
+        return self.restart.guess(self.module_px_per_mm[module], s_start_px, kappa_star_px)
 
 
 def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = None,
@@ -190,7 +212,7 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
                 arc = ctl.estimator.fit_active(*v_now)
             except OrigamiArmError:
                 continue  # a degenerate fit is a missing measurement, never a guess
-            if seq.stopped_at is not None and frame.stamp < seq.stopped_at + cfg.coast_s:
+            if ctl.coast.coasting(seq.stopped_at, frame.stamp):
                 # Captured while the module was still coasting: its tip pose must not become the
                 # next module's base.
                 ctl.estimator.forget_recent_tips()
@@ -198,7 +220,7 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
             fresh.append(Measurement(frame.stamp, (arc.s, arc.kappa)))
         meas = Measurement.mean(fresh)
         state = seq.update(t, len(ctl.estimator.frozen), None if meas is None else meas.f)
-        if state.froze:
+        if ctl.coast.freeze_due(len(ctl.estimator.frozen), state.active):
             ctl.estimator.freeze(last_arc)
             meas = None
             if views is not None:
@@ -208,29 +230,28 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
         if state.phase == Phase.HOLDING and record.done_time is None:
             record.done_time = t
         i = state.active
-        if state.phase in (Phase.GROWING, Phase.SETTLING, Phase.HOLDING) and i != active_servo:
+        if ctl.restart.due(state.phase, i, active_servo):
             # A module starts growing: the Jacobian restarts from its guess (paper §III-D).
             record.initial_jacobians.append(ctl.initial_jacobian(i, last_arc.s, record.targets[i, 1]))
             ctl.servo.activate(record.initial_jacobians[-1], record.targets[i, 0], t)
             record.switch_times.append(t)
             active_servo = i
         lengths = sim.tendon_lengths()
-        if state.phase in (Phase.GROWING, Phase.SETTLING, Phase.HOLDING):
+        if state.phase in SERVOING:
             out = ctl.servo.step(t, meas, state.f_ref, state.fdot_ref, lengths[i], dt)
         else:
             out = ctl.servo.hold(t, "switching")
-        stalled_for = stalled_for + dt if (state.phase == Phase.SETTLING and out.at_limit.any()) else 0.0
-        if stalled_for >= cfg.stall_time_s - 1e-9:
+        stalled_for = ctl.stall.clock(stalled_for, state.phase, bool(out.at_limit.any()), dt)
+        if ctl.stall.expired(stalled_for):
             # The real module sits at a tendon limit short of its target: the px limits the IK
             # used were optimistic (perspective, tendon offset). Re-plan with a wider margin for it.
             stalled_for = 0.0
-            replannable = n - i == 2 and replans_done[i] < cfg.max_replans
-            if not replannable:
+            if not ctl.stall.may_replan(i, n, replans_done[i]):
                 record.failure = (f"module {i + 1} is held at a tendon limit short of its target: the goal "
                                   "is outside what the real arm reaches (re-plans exhausted or not possible)")
                 break
             replans_done[i] += 1
-            ctl.margins[i] += cfg.replan_margin_step
+            ctl.margins[i] = ctl.stall.widened(ctl.margins[i])
             start_pose = base_pose if i == 0 else ctl.estimator.frozen_tips[-1]
             try:
                 ik = ctl.plan(start_pose, goal, base_v, obstacles, clearance_px, first=i)
@@ -247,10 +268,14 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
         gt = sim.ground_truth()
         grown = [sim.project(gt.arcs_mm[m].points(64)) for m in range(i + 1)]
         dev = float(np.max(distance_to_chain(np.vstack(grown), record.desired)))
-        clear = (_clearance(sim, gt.arcs_mm, obstacles), _clearance(sim, gt.arcs_mm[:i + 1], obstacles))
-        rows.append((t, i, meas.f if meas is not None else (np.nan, np.nan), state.f_ref, state.fdot_ref,
-                     out.error, cmd, out.jacobian, out.updated, out.saturated, out.status,
-                     state.phase == Phase.GROWING, gt.features_px, dev, gt.tendon_lengths_mm, ctl.servo.noise(), clear, meas.stamp if meas is not None else np.nan))
+        rows.append(LoopRow(
+            t=t, active=i, f_meas=meas.f if meas is not None else (np.nan, np.nan), f_ref=state.f_ref,
+            fdot_ref=state.fdot_ref, error=out.error, v=cmd, jacobian=out.jacobian, updated=out.updated,
+            saturated=out.saturated, status=out.status, growing=state.phase == Phase.GROWING,
+            true_features=gt.features_px, deviation_px=dev, tendon_mm=gt.tendon_lengths_mm,
+            noise=ctl.servo.noise(), clearance_px=_clearance(sim, gt.arcs_mm, obstacles),
+            clearance_grown_px=_clearance(sim, gt.arcs_mm[:i + 1], obstacles),
+            meas_stamp=meas.stamp if meas is not None else np.nan))
         if t >= next_snapshot - 1e-9:
             record.snapshots.append((t, [g.tolist() for g in _all_modules_px(sim, gt)]))
             next_snapshot += snapshot_every_s
@@ -276,27 +301,27 @@ def _all_modules_px(sim: ArmSimulator, gt) -> list[np.ndarray]:
     return [sim.project(a.points(48)) for a in gt.arcs_mm]
 
 
-def _finish(record: RunRecord, rows: list, wall0: float) -> RunRecord:
+def _finish(record: RunRecord, rows: list[LoopRow], wall0: float) -> RunRecord:
     if rows:
-        cols = list(zip(*rows))
-        record.t = np.array(cols[0])
-        record.active = np.array(cols[1], dtype=int)
-        record.f_meas = np.array(cols[2], dtype=float)
-        record.f_ref = np.array(cols[3])
-        record.fdot_ref = np.array(cols[4])
-        record.error = np.array(cols[5])
-        record.v = np.array(cols[6])
-        record.jacobian = np.array(cols[7])
-        record.updated = np.array(cols[8], dtype=bool)
-        record.saturated = np.array(cols[9], dtype=bool)
-        record.status = list(cols[10])
-        record.growing = np.array(cols[11], dtype=bool)
-        record.true_features = np.array(cols[12])
-        record.deviation_px = np.array(cols[13])
-        record.tendon_mm = np.array(cols[14])
-        record.noise = np.array(cols[15])
-        record.clearance_px = np.array([c[0] for c in cols[16]], dtype=float)
-        record.clearance_grown_px = np.array([c[1] for c in cols[16]], dtype=float)
-        record.meas_stamp = np.array(cols[17], dtype=float)
+        cols = LoopRow(*zip(*rows))  # each field: that field of every cycle, in order
+        record.t = np.array(cols.t)
+        record.active = np.array(cols.active, dtype=int)
+        record.f_meas = np.array(cols.f_meas, dtype=float)
+        record.f_ref = np.array(cols.f_ref)
+        record.fdot_ref = np.array(cols.fdot_ref)
+        record.error = np.array(cols.error)
+        record.v = np.array(cols.v)
+        record.jacobian = np.array(cols.jacobian)
+        record.updated = np.array(cols.updated, dtype=bool)
+        record.saturated = np.array(cols.saturated, dtype=bool)
+        record.status = list(cols.status)
+        record.growing = np.array(cols.growing, dtype=bool)
+        record.true_features = np.array(cols.true_features)
+        record.deviation_px = np.array(cols.deviation_px)
+        record.tendon_mm = np.array(cols.tendon_mm)
+        record.noise = np.array(cols.noise)
+        record.clearance_px = np.array(cols.clearance_px, dtype=float)
+        record.clearance_grown_px = np.array(cols.clearance_grown_px, dtype=float)
+        record.meas_stamp = np.array(cols.meas_stamp, dtype=float)
     record.wall_time_s = time.perf_counter() - wall0
     return record
