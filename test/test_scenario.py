@@ -4,7 +4,7 @@ import pathlib
 import pytest
 
 from origami_arm_vs.errors import ConfigurationError
-from origami_arm_vs.model.ik import CircleObstacle
+from origami_arm_vs.model.obstacles import CircleObstacle
 from origami_arm_vs.evaluation.scenario import load_scenario, random_reachable_goals, scenario_from_dict
 from origami_arm_vs.sim.simulator import SimConfig
 

@@ -46,7 +46,7 @@ import numpy as np
 
 from origami_arm_vs.model.arc import Arc
 from origami_arm_vs.evaluation.baselines import LABELS, SPEED_INDEPENDENT, VARIANTS, variant_config
-from origami_arm_vs.model.ik import CircleObstacle
+from origami_arm_vs.model.obstacles import CircleObstacle
 from origami_arm_vs.sim.loop import LoopConfig, run_closed_loop
 from origami_arm_vs.evaluation.metrics import BODY_RADIUS_PX, collision_metrics, compute_metrics, summarize
 from origami_arm_vs.evaluation.plots import pyplot

@@ -32,7 +32,7 @@ import numpy as np
 from origami_arm_vs.model.arc import Pose, chain
 from origami_arm_vs.sim.pinhole import CameraPose, Intrinsics
 from origami_arm_vs.errors import ConfigurationError
-from origami_arm_vs.model.ik import CircleObstacle, PolygonObstacle
+from origami_arm_vs.model.obstacles import CircleObstacle, PolygonObstacle
 from origami_arm_vs.sim.loop import LoopConfig
 from origami_arm_vs.vision.marker import MarkerMount
 from origami_arm_vs.control.reference import ReferenceConfig

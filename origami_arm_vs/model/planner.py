@@ -14,7 +14,8 @@ from __future__ import annotations
 from typing import Sequence
 
 from origami_arm_vs.model.arc import Pose
-from origami_arm_vs.model.ik import IKResult, ModuleLimits, solve_ik
+from origami_arm_vs.model.ik import IKResult, solve_ik
+from origami_arm_vs.model.limits import ModuleLimits
 from origami_arm_vs.vision.perspective import PlaneScale
 from origami_arm_vs.model.tendon import TendonGeometry
 

@@ -90,10 +90,10 @@ def declare_mounts(node) -> tuple[MarkerMount, MarkerMount]:
 
 def declare_obstacles(node):
     """The shared ``obstacle_circles_px`` parameter ([u, v, r, ...] px floats; absent = none) as
-    :class:`ik.CircleObstacle` s; a malformed list ends the node with one clear line (exit 2)."""
+    :class:`obstacles.CircleObstacle` s; a malformed list ends the node with one clear line (exit 2)."""
     from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException  # noqa: PLC0415
 
-    from origami_arm_vs.model.ik import circles_from_flat  # noqa: PLC0415
+    from origami_arm_vs.model.obstacles import circles_from_flat  # noqa: PLC0415
 
     name = "obstacle_circles_px"
     try:

@@ -18,7 +18,8 @@ import numpy as np
 
 from origami_arm_vs.model.arc import Pose
 from origami_arm_vs.errors import CalibrationError, InvalidInputError, OrigamiArmError
-from origami_arm_vs.model.ik import IKResult, PolygonObstacle
+from origami_arm_vs.model.ik import IKResult
+from origami_arm_vs.model.obstacles import PolygonObstacle
 from origami_arm_vs.vision.marker import MarkerMount
 from origami_arm_vs.model.planner import plan_shape
 from origami_arm_vs.vision.shape import ShapeEstimator
