@@ -5,8 +5,9 @@ import pytest
 
 from origami_arm_vs.model.arc import Arc, Pose, distance_to_chain
 from origami_arm_vs.evaluation.baselines import VARIANTS, variant_config
-from origami_arm_vs.evaluation.bench import (OBSTACLE_GAP_PX, BenchConfig, control_summary, headline_table,
-                                  obstacle_summary, obstacles_beside_curve, update_readme)
+from origami_arm_vs.evaluation.bench import (OBSTACLE_GAP_PX, BenchConfig, control_summary, obstacle_summary,
+                                             obstacles_beside_curve)
+from origami_arm_vs.evaluation.report import headline_table, update_readme
 from origami_arm_vs.errors import ConfigurationError
 from origami_arm_vs.sim.loop import LoopConfig, RunRecord, run_closed_loop
 from origami_arm_vs.evaluation.metrics import BODY_RADIUS_PX, collision_metrics, compute_metrics
