@@ -1,5 +1,6 @@
 """Helpers shared by the tests that run the node graph as real processes: starting the launcher or
 a node, stopping a process group, and an observer rclpy participant with its own context on a private domain."""
+import math
 import os
 import signal
 import subprocess
@@ -22,12 +23,12 @@ def goal_pose(u: float, v: float, yaw_deg: float):
     """A goal_pose message: pixel position (u, v), heading as a rotation about z (msg_defs/GoalPose.msg)."""
     from geometry_msgs.msg import PoseStamped
 
-    from origami_arm_vs.runtime.launch import yaw_quaternion
+    from origami_arm_vs.tool.gesture import yaw_quaternion
 
     msg = PoseStamped()
     msg.pose.position.x, msg.pose.position.y = float(u), float(v)
     q = msg.pose.orientation
-    q.x, q.y, q.z, q.w = yaw_quaternion(yaw_deg)
+    q.x, q.y, q.z, q.w = yaw_quaternion(math.radians(yaw_deg))
     return msg
 
 

@@ -5,25 +5,25 @@ import numpy as np
 import pytest
 import yaml
 
-from origami_arm_vs.runtime import launch
+from origami_arm_vs.runtime import profiles
 from origami_arm_vs.errors import InvalidInputError
 from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
 
 
 def test_hil_setup_starts_the_emulator_first_and_points_driver_and_simulator_at_it(tmp_path):
-    specs = launch.build_specs(launch.select_nodes("hil"), tmp_path / "params.yaml", goal=(1.0, 2.0, 3.0))
-    out = launch.hil_setup(specs, tmp_path)
-    assert out[0].name == launch.EMULATOR_CHILD
+    specs = profiles.build_specs(profiles.select_nodes("hil"), tmp_path / "params.yaml", goal=(1.0, 2.0, 3.0))
+    out = profiles.hil_setup(specs, tmp_path)
+    assert out[0].name == profiles.EMULATOR_CHILD
     assert out[0].argv[1:] == ("-m", "origami_arm_vs.driver.emulator", "--link", str(tmp_path / "tendon_board"))
     overlay = yaml.safe_load((tmp_path / "hil_params.yaml").read_text())
     assert overlay["tendon_driver"]["ros__parameters"]["port"] == str(tmp_path / "tendon_board")
     assert overlay["arm_simulator"]["ros__parameters"]["tendon_source"] == "state"
-    nodes = [s for s in out if s.name in launch.ALL_NODES]
-    assert {s.name for s in nodes} == set(launch.PROFILES["hil"])
+    nodes = [s for s in out if s.name in profiles.ALL_NODES]
+    assert {s.name for s in nodes} == set(profiles.PROFILES["hil"])
     for s in nodes:   # the overlay comes after the main file, so it wins
         assert s.argv[-4:] == ("--params-file", str(tmp_path / "params.yaml"), "--params-file",
                                str(tmp_path / "hil_params.yaml"))
-    assert [s for s in out if s.name == launch.GOAL_CHILD][0].argv == specs[-1].argv
+    assert [s for s in out if s.name == profiles.GOAL_CHILD][0].argv == specs[-1].argv
 
 
 def test_follow_takes_the_lengths_and_captures_interpolated_frames():

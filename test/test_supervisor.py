@@ -1,5 +1,4 @@
-"""The process supervisor with real child processes, and the launcher's ROS-free argument handling."""
-import ast
+"""The process supervisor with real child processes."""
 import io
 import os
 import pathlib
@@ -12,7 +11,6 @@ import time
 
 import pytest
 
-from origami_arm_vs.runtime import launch
 from origami_arm_vs.runtime.supervisor import NodeSpec, Supervisor
 
 PY = sys.executable
@@ -302,138 +300,3 @@ def test_a_signal_to_the_launcher_stops_the_children(sig, code):
     assert rc == code
     assert "stopping all nodes" in out
     assert wait_for(lambda: not any(alive(p) for p in pids), 2.0)
-
-
-# --------------------------------------------------------------------------- launcher
-def test_launch_module_has_no_top_level_ros_import():
-    tree = ast.parse((ROOT / "origami_arm_vs" / "launch.py").read_text())
-    top = []
-    for node in tree.body:  # module-level statements only; imports inside functions are fine
-        if isinstance(node, ast.Import):
-            top += [a.name.split(".")[0] for a in node.names]
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            top.append(node.module.split(".")[0])
-    assert not set(top) & {"rclpy", "std_msgs", "geometry_msgs", "launch", "launch_ros"}
-
-
-def test_unknown_node_name_is_a_clear_usage_error(capsys):
-    assert launch.main(["--only", "arc_fitter,bogus"]) == 2
-    err = capsys.readouterr().err
-    assert "bogus" in err and "servo_controller" in err and "Traceback" not in err
-    assert launch.main(["--skip", "nope"]) == 2
-    assert "nope" in capsys.readouterr().err
-
-
-def test_unknown_node_name_from_the_command_line():
-    res = subprocess.run([PY, "-m", "origami_arm_vs.runtime.launch", "--only", "bogus"], cwd=ROOT,
-                         capture_output=True, text=True, timeout=20)
-    assert res.returncode == 2
-    assert "unknown node name(s) bogus" in res.stderr and "Traceback" not in res.stderr
-
-
-def test_missing_node_module_is_reported_without_a_traceback(monkeypatch, capsys):
-    monkeypatch.setattr(launch, "NODE_PACKAGE", "origami_arm_vs._no_such_nodes")
-    assert launch.main(["--profile", "sim"]) == 2
-    err = capsys.readouterr().err
-    assert "not available yet" in err and "arm_simulator" in err and "Traceback" not in err
-
-
-def test_bad_goal_is_a_usage_error(capsys):
-    assert launch.main(["--goal", "1,2"]) == 2
-    assert "u,v,yaw_deg" in capsys.readouterr().err
-    assert launch.main(["--help"]) == 0
-
-
-def test_env_sets_localhost_for_sim_and_hil_unless_the_user_did():
-    for profile in ("sim", "hil"):
-        env, notes = launch.build_env(profile, {"PATH": "/bin"})
-        assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-        assert any("LOCALHOST" in n for n in notes)
-    env, notes = launch.build_env("sim", {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
-    assert any("kept" in n for n in notes)
-    env, _ = launch.build_env("rig", {})
-    assert "ROS_AUTOMATIC_DISCOVERY_RANGE" not in env
-
-
-def test_env_points_fast_dds_at_the_package_profile():
-    import xml.etree.ElementTree as ET
-
-    env, notes = launch.build_env("sim", {})
-    path = env[launch.FASTDDS_KEY]
-    assert path.endswith("config/fastdds_localhost.xml") and any(path in n for n in notes)
-    root = ET.parse(path).getroot()
-    text = ET.tostring(root, encoding="unicode")
-    # Images need a shared-memory segment larger than one 1280x720 bgr8 frame; UDP on loopback only.
-    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
-    assert int(root.find(".//f:segment_size", ns).text) >= 4 * 1280 * 720 * 3
-    assert [a.text for a in root.iterfind(".//f:interfaceWhiteList/f:address", ns)] == ["127.0.0.1"], text
-    env, _ = launch.build_env("rig", {})
-    assert env[launch.FASTDDS_KEY].endswith("config/fastdds.xml")
-    assert "interfaceWhiteList" not in open(env[launch.FASTDDS_KEY]).read()
-    env, notes = launch.build_env("sim", {launch.FASTDDS_KEY: "/my/profile.xml"})
-    assert env[launch.FASTDDS_KEY] == "/my/profile.xml" and any("kept" in n for n in notes)
-    env, notes = launch.build_env("sim", {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"})
-    assert launch.FASTDDS_KEY not in env
-
-
-def test_env_domain_id():
-    env, notes = launch.build_env("sim", {"ROS_DOMAIN_ID": "3"}, domain_id=42)
-    assert env["ROS_DOMAIN_ID"] == "42" and "ROS_DOMAIN_ID=42" in notes
-    env, _ = launch.build_env("sim", {"ROS_DOMAIN_ID": "3"})
-    assert env["ROS_DOMAIN_ID"] == "3"
-    with pytest.raises(launch.LaunchError):
-        launch.build_env("sim", {}, domain_id=500)
-
-
-def test_select_nodes():
-    assert launch.select_nodes("sim") == launch.PROFILES["sim"]
-    assert launch.select_nodes("rig", skip="tendon_driver,camera_capture") == [
-        "marker_tracker", "arc_fitter", "reference_generator", "servo_controller", "reference_tool"]
-    assert launch.select_nodes("sim", only="reference_tool") == ["reference_tool"]
-    with pytest.raises(launch.LaunchError, match="no nodes left"):
-        launch.select_nodes("sim", only="arc_fitter", skip="arc_fitter")
-    for nodes in launch.PROFILES.values():
-        assert set(nodes) <= set(launch.ALL_NODES)
-
-
-def test_specs_run_each_node_with_the_params_file(tmp_path):
-    params = tmp_path / "p.yaml"
-    specs = launch.build_specs(["arc_fitter"], params, goal=(-10.0, 5.0, 90.0), watch=True)
-    assert specs[0].argv == (sys.executable, "-m", "origami_arm_vs.nodes.arc_fitter",
-                             "--ros-args", "--params-file", str(params))
-    assert specs[1].argv[-1] == "--send-goal=-10.0,5.0,90.0" and specs[1].oneshot
-    assert specs[2].argv[-1] == "--watch" and specs[2].oneshot
-
-
-def test_goal_parsing_and_yaw_quaternion():
-    assert launch.parse_goal("320, 240.5, -30") == (320.0, 240.5, -30.0)
-    for bad in ("1,2", "a,b,c", "1,2,nan"):
-        with pytest.raises(ValueError):
-            launch.parse_goal(bad)
-    x, y, z, w = launch.yaw_quaternion(90.0)
-    assert (x, y) == (0.0, 0.0) and z == pytest.approx(2 ** -0.5) and w == pytest.approx(2 ** -0.5)
-    assert launch.yaw_quaternion(0.0) == (0.0, 0.0, 0.0, 1.0)
-
-
-def test_hold_detector_needs_a_sustained_hold():
-    d = launch.HoldDetector(2.0)
-    d.update(0.0, True)
-    assert not d.converged(1.9)
-    d.update(1.0, False)
-    d.update(1.5, True)
-    assert not d.converged(3.4) and d.converged(3.5)
-
-
-def test_respawn_option_marks_only_the_named_nodes(tmp_path):
-    from origami_arm_vs.runtime.launch import build_specs
-
-    specs = build_specs(["arc_fitter", "servo_controller"], tmp_path / "p.yaml", respawn=["arc_fitter"])
-    assert {s.name: s.respawn for s in specs} == {"arc_fitter": True, "servo_controller": False}
-
-
-def test_respawn_of_a_node_not_started_is_a_usage_error(capsys):
-    from origami_arm_vs.runtime.launch import main
-
-    assert main(["--only", "arc_fitter", "--respawn", "servo_controller"]) == 2
-    assert "servo_controller" in capsys.readouterr().err

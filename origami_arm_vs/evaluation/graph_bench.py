@@ -17,6 +17,7 @@ poses directly (render_images false, marker_tracker skipped) with the simulated 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import pathlib
 import signal
@@ -56,7 +57,7 @@ def run(rate_hz: float, seconds: float, domain: int, source: str = "images") -> 
     from geometry_msgs.msg import PoseStamped
     from std_msgs.msg import Float64MultiArray
 
-    from origami_arm_vs.runtime.launch import yaw_quaternion
+    from origami_arm_vs.tool.gesture import yaw_quaternion
     from origami_arm_vs.nodes.common import RELIABLE_QOS, decode
 
     params = yaml.safe_load((ROOT / "config" / "params.yaml").read_text())
@@ -96,7 +97,7 @@ def run(rate_hz: float, seconds: float, domain: int, source: str = "images") -> 
         goal = PoseStamped()
         goal.pose.position.x, goal.pose.position.y = 726.0, 450.0
         q = goal.pose.orientation
-        q.x, q.y, q.z, q.w = yaw_quaternion(112.0)
+        q.x, q.y, q.z, q.w = yaw_quaternion(math.radians(112.0))
         pub.publish(goal)
         status = []
         node.create_subscription(Float64MultiArray, "goal_status", lambda m: status.append(decode("GoalStatus", m)), RELIABLE_QOS)
