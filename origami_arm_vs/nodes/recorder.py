@@ -22,50 +22,37 @@ import signal
 import sys
 import time
 
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from origami_arm_vs.runtime.record import RecordError, RecordWriter
+
 
 def _message_class(msgtype: str):
     pkg, _, name = msgtype.partition("/msg/")
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m origami_arm_vs.nodes.recorder", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", required=True, help="rosbag2 directory to create (must not exist)")
-    ap.add_argument("--image-every", type=int, default=0,
-                    help="also record every N-th raw image per topic (default 0: no images)")
-    ap.add_argument("--poll-s", type=float, default=0.25, help="graph discovery period (s)")
-    ap.add_argument("--drain-s", type=float, default=1.0, help="keep receiving this long after a stop signal (s)")
-    args, _ros = ap.parse_known_args(argv)
+class RecorderNode(Node):
+    """Subscribes (raw CDR) to each topic that has a publisher, every ``poll_s`` s, with the QoS its
+    publishers offer, and hands every message to ``writer``."""
 
-    import rclpy
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from rclpy.signals import SignalHandlerOptions
+    def __init__(self, writer: RecordWriter, poll_s: float):
+        super().__init__("origami_arm_vs_recorder")
+        self.writer = writer
+        self.clock = self.get_clock()
+        self.subs: dict = {}
+        self.create_timer(poll_s, self.discover)
+        self.discover()
 
-    from origami_arm_vs.runtime.record import RecordError, RecordWriter
-
-    try:
-        writer = RecordWriter(args.out, include_images=args.image_every > 0, image_every=max(1, args.image_every))
-    except RecordError as exc:
-        print(f"recorder: {exc}", file=sys.stderr)
-        return 2
-    stop = {"at": None}
-
-    def on_signal(signum, frame):
-        if stop["at"] is None:
-            stop["at"] = time.monotonic()
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-
-    rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("origami_arm_vs_recorder")
-    clock = node.get_clock()
-    subs: dict = {}
-
-    def discover():
-        for name, types in node.get_topic_names_and_types():
+    def discover(self) -> None:
+        writer, subs = self.writer, self.subs
+        for name, types in self.get_topic_names_and_types():
             if name in subs or not types:
                 continue
-            infos = node.get_publishers_info_by_topic(name)
+            infos = self.get_publishers_info_by_topic(name)
             if not infos:
                 continue                      # subscribers only so far: wait for a publisher
             msgtype = types[0]
@@ -85,11 +72,34 @@ def main(argv=None) -> int:
             except (ImportError, AttributeError):
                 subs[name] = None
                 continue
-            subs[name] = node.create_subscription(
-                cls, name, lambda data, n=name: writer.write(n, clock.now().nanoseconds, data), qos, raw=True)
+            subs[name] = self.create_subscription(
+                cls, name, lambda data, n=name: writer.write(n, self.clock.now().nanoseconds, data), qos, raw=True)
 
-    node.create_timer(args.poll_s, discover)
-    discover()
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m origami_arm_vs.nodes.recorder", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", required=True, help="rosbag2 directory to create (must not exist)")
+    ap.add_argument("--image-every", type=int, default=0,
+                    help="also record every N-th raw image per topic (default 0: no images)")
+    ap.add_argument("--poll-s", type=float, default=0.25, help="graph discovery period (s)")
+    ap.add_argument("--drain-s", type=float, default=1.0, help="keep receiving this long after a stop signal (s)")
+    args, _ros = ap.parse_known_args(argv)
+
+    try:
+        writer = RecordWriter(args.out, include_images=args.image_every > 0, image_every=max(1, args.image_every))
+    except RecordError as exc:
+        print(f"recorder: {exc}", file=sys.stderr)
+        return 2
+    stop = {"at": None}
+
+    def on_signal(signum, frame):
+        if stop["at"] is None:
+            stop["at"] = time.monotonic()
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+
+    rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
+    node = RecorderNode(writer, args.poll_s)
     print(f"recording into {args.out} (images: {'every %d' % args.image_every if args.image_every > 0 else 'no'})",
           flush=True)
     try:
