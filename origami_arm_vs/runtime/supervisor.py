@@ -10,7 +10,8 @@ What it does, and the bounds it keeps:
   go to the child's whole process group, so anything a node forks goes with it.
 - stdout and stderr of a child share one pipe; a reader thread per child writes every line as
   ``[name] line`` to ``log`` (one lock for all writers, so lines never interleave mid-line), and
-  to ``<log_dir>/<name>.log`` when a log directory is given.
+  to ``<log_dir>/<name>.log`` when a log directory is given
+  (:class:`~origami_arm_vs.runtime.line_log.LineLog`).
 - :meth:`Supervisor.poll` reports exits and respawns nodes that ask for it, at most
   ``max_respawns`` times each (then the node counts as dead). When a child's main process exits,
   whatever is left in its process group is killed (SIGKILL): those would be orphans.
@@ -34,6 +35,8 @@ import threading
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Optional, TextIO
+
+from origami_arm_vs.runtime.line_log import LineLog
 
 #: Exit codes of :meth:`Supervisor.run`.
 EXIT_OK = 0
@@ -90,7 +93,6 @@ class _Child:
         self.returncode: Optional[int] = None
         self.respawns = 0
         self.respawn_at = 0.0
-        self.logfile: Optional[TextIO] = None
 
 
 def _live_group_members(pgids: Iterable[int]) -> set[int]:
@@ -144,12 +146,12 @@ class Supervisor:
         if not (stop_timeout_s >= 0 and kill_timeout_s >= 0):
             raise ValueError("timeouts must be >= 0")
         self.log = log
+        self.output = LineLog(log, log_dir)
         self.env = dict(os.environ if env is None else env)
         self.stop_timeout_s = float(stop_timeout_s)
         self.kill_timeout_s = float(kill_timeout_s)
         self.log_dir = log_dir
         self._children = {s.name: _Child(s) for s in self.specs}
-        self._lock = threading.Lock()
         self._started = False
         self._stopping = False
         self._stopped: Optional[dict] = None
@@ -160,35 +162,7 @@ class Supervisor:
     # ----------------------------------------------------------------- output
     def note(self, text: str) -> None:
         """Write a supervisor line, ``[launch] text``."""
-        self._write(None, f"[launch] {text}\n")
-
-    def _write(self, child: Optional[_Child], line: str) -> None:
-        with self._lock:
-            try:
-                self.log.write(line)
-                self.log.flush()
-            except (OSError, ValueError):  # a closed or broken log must not kill a reader
-                pass
-            if child is not None and child.logfile is not None:
-                try:
-                    child.logfile.write(line)
-                    child.logfile.flush()
-                except (OSError, ValueError):
-                    pass
-
-    def _reader(self, child: _Child, stream) -> None:
-        prefix = f"[{child.spec.name}] "
-        try:
-            for raw in iter(stream.readline, b""):
-                text = raw.decode("utf-8", errors="replace").rstrip("\r\n")
-                self._write(child, prefix + text + "\n")
-        except (OSError, ValueError):
-            pass
-        finally:
-            try:
-                stream.close()
-            except OSError:
-                pass
+        self.output.write(None, f"[launch] {text}\n")
 
     # ----------------------------------------------------------------- lifecycle
     def start(self) -> None:
@@ -209,18 +183,14 @@ class Supervisor:
         spec = child.spec
         env = dict(self.env)
         env.update({str(k): str(v) for k, v in spec.env.items()})
-        if self.log_dir and child.logfile is None:
-            child.logfile = open(os.path.join(self.log_dir, f"{spec.name}.log"), "a",
-                                 encoding="utf-8")
+        self.output.open(spec.name)
         proc = subprocess.Popen(spec.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, env=env, start_new_session=True)
         child.proc = proc
         child.state = _RUNNING
         child.returncode = None
         self.history.append((spec.name, proc.pid))
-        reader = threading.Thread(target=self._reader, args=(child, proc.stdout),
-                                  name=f"reader-{spec.name}", daemon=True)
-        reader.start()
+        reader = self.output.follow(spec.name, proc.stdout)
         child.readers = [t for t in child.readers if t.is_alive()] + [reader]
 
     def _reap(self, child: _Child) -> Optional[int]:
@@ -368,11 +338,7 @@ class Supervisor:
             for child in self._children.values():
                 for reader in child.readers:
                     reader.join(timeout=max(0.0, deadline - time.monotonic()))
-            for child in self._children.values():
-                if child.logfile is not None:
-                    with self._lock:
-                        child.logfile.close()
-                        child.logfile = None
+            self.output.close()
             self._stopped = {n: c.returncode for n, c in self._children.items()}
             return dict(self._stopped)
         finally:
