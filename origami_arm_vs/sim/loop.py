@@ -4,7 +4,8 @@ goal → image-space IK → grow module 1 → switch → grow module 2 → hold 
 controller side sees only what the nodes will see: marker poses in frames that arrive late and
 sometimes not at all, the tendon lengths the driver reports, and one click on module 1's tip. The
 plant (:mod:`origami_arm_vs.sim.simulator`) is stepped between control cycles; its ground truth is
-recorded beside every cycle but never fed back.
+recorded beside every cycle but never fed back. The growth rules (coast/freeze, stall → re-plan,
+Jacobian restart) are those of :mod:`origami_arm_vs.control.grow`, which the nodes call too.
 
 Time base: simulated seconds from the start of the run. Image quantities in px; tendon in mm.
 """
