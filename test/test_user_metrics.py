@@ -146,3 +146,16 @@ def test_a_closed_loop_run_on_a_drawn_rig_agrees_with_the_loops_own_ground_truth
     # The same run judged against a goal moved by 10 px is not converged, whatever its features did.
     moved = dataclasses.replace(rec, goal=Pose(rig.goal.u + 10.0, rig.goal.v, rig.goal.psi))
     assert user_metrics(moved, rig.sim)["converged"] is False
+
+
+def test_the_family_bench_reports_a_rig_that_breaks_instead_of_dropping_it():
+    from origami_arm_vs.evaluation.family_bench import run_family, table
+
+    blind = dataclasses.replace(FamilyRanges(), target_along_mm=(5000.0, 5000.0), rig_attempts=1, goal_attempts=2)
+    out = run_family(1, 0, 1.0, workers=1, ranges=blind, progress=lambda line: None)
+    (r,) = out["rigs"]
+    assert "ConfigurationError" in r["error"] and r["converged"] is False
+    assert out["summary"]["broken"] == 1 and out["summary"]["converged"] == 0
+    assert out["family"]["target_along_mm"] == [5000.0, 5000.0]
+    text = table(out["summary"], 1.0)
+    assert "ee_err_px med/worst" in text and "x1" in text
