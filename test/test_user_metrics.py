@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from origami_arm_vs.evaluation.user_metrics import (UserMetricConfig, bending_overshoot, body_deviation_px,
                                                      followable_arc, summarize_user, tip_error, user_metrics)
@@ -45,6 +47,24 @@ def test_a_straight_body_is_off_a_curve_it_could_follow_but_not_off_one_it_canno
     assert body_deviation_px(straight, desired, 0, 100.0, (0.0, 0.0)) == pytest.approx(0.0, abs=1e-9)
     on_curve = desired[0].points(50)
     assert body_deviation_px(on_curve, desired, 0, 100.0, (-2.0, 2.0)) == pytest.approx(0.0, abs=1e-6)
+
+
+@settings(max_examples=100)
+@given(st.floats(-3.0, 3.0), st.floats(10.0, 400.0), st.floats(0.0, 1.0), st.floats(-3.0, 0.0), st.floats(0.0, 3.0),
+       st.floats(-math.pi, math.pi))
+def test_a_body_on_its_followable_curve_deviates_by_nothing(theta_star, s_star, frac, lo, hi, psi):
+    desired = (Arc(Pose(100.0, 50.0, psi), s_star, theta_star / s_star),)
+    body = followable_arc(desired[0], frac * s_star, (lo, hi)).points(40)
+    assert body_deviation_px(body, desired, 0, frac * s_star, (lo, hi)) < 1e-6 * s_star + 1e-9
+
+
+@settings(max_examples=100)
+@given(st.floats(0.1, 3.0), st.sampled_from([-1.0, 1.0]), st.floats(0.0, 0.5), st.floats(0.0, 1.0))
+def test_bending_overshoot_is_the_peak_excess_over_theta_star(mag, sign, over, before):
+    theta_star = sign * mag
+    history = theta_star * np.array([0.0, before, 1.0 + over, 1.0])
+    pct, excess = bending_overshoot(history, theta_star, 0.1)
+    assert pct == pytest.approx(100.0 * over, abs=1e-9) and excess == pytest.approx(mag * over, abs=1e-12)
 
 
 def test_bending_overshoot_is_a_share_of_theta_star():
