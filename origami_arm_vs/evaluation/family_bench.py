@@ -6,7 +6,9 @@ One rig and one goal per run (:func:`origami_arm_vs.sim.rig_family.draw_rig`, ri
 the default controller settings at ``--speed`` × the growth speed, and the ground-truth metrics of
 :mod:`origami_arm_vs.evaluation.user_metrics`. Prints one line per rig as it finishes, then the
 table; ``--json FILE`` writes every number (the family's ranges, each rig's draw and metrics, the
-summary). A rig that breaks the loop (an exception, a NaN) is reported with its index and error,
+summary). With ``--corridors K`` the first K rigs are run a second time in an obstacle corridor
+(:func:`origami_arm_vs.evaluation.bench.obstacles_beside_curve` around the curve the first run
+planned, the IK keeping ``OBSTACLE_CLEARANCE_PX``): whole-body contacts. A rig that breaks the loop (an exception, a NaN) is reported with its index and error,
 not dropped: it counts as not converged.
 """
 
@@ -20,7 +22,10 @@ import sys
 import time
 import traceback
 
+import numpy as np
+
 from origami_arm_vs.evaluation.baselines import variant_config
+from origami_arm_vs.evaluation.bench import OBSTACLE_CLEARANCE_PX, obstacles_beside_curve
 from origami_arm_vs.evaluation.user_metrics import USER_SUMMARY_KEYS, summarize_user, user_metrics
 from origami_arm_vs.sim.loop import LoopConfig, run_closed_loop
 from origami_arm_vs.sim.rig_family import FamilyRanges, draw_rig
@@ -28,8 +33,9 @@ from origami_arm_vs.sim.simulator import ArmSimulator
 
 
 def run_rig(job: tuple) -> dict:
-    """Rig ``k`` of ``seed`` under ``ranges`` at ``speed``: its draw and its user metrics (JSON-ready)."""
-    ranges, seed, k, speed = job
+    """Rig ``k`` of ``seed`` under ``ranges`` at ``speed``: its draw and its user metrics (JSON-ready),
+    and with ``corridor`` the metrics of a second run among discs beside the planned curve."""
+    ranges, seed, k, speed, corridor = job
     out: dict = {"index": k}
     try:
         rig = draw_rig(ranges, seed, k)
@@ -43,6 +49,15 @@ def run_rig(job: tuple) -> dict:
         m["sim_time_s"] = float(rec.t[-1]) if rec.t is not None and len(rec.t) else 0.0
         m["wall_time_s"] = rec.wall_time_s
         m["replans"] = len(rec.replans)
+        if corridor and rec.desired:
+            start_body = np.vstack([np.asarray(mod) for mod in rec.snapshots[0][1]])
+            discs = obstacles_beside_curve(rec.desired, start_body)
+            rec_c = run_closed_loop(ArmSimulator(rig.sim), rig.goal, variant_config(LoopConfig(), "ours", speed),
+                                    obstacles=discs, clearance_px=OBSTACLE_CLEARANCE_PX)
+            mc = user_metrics(rec_c, rig.sim)
+            m["corridor"] = {"discs": [[*o.centre, o.radius] for o in discs], "contacts": mc["contacts"],
+                             "min_clearance_px": mc.get("min_clearance_px"), "converged": mc["converged"],
+                             "failure": mc["failure"], "ee_err_px": mc["ee_err_px"]}
     except Exception as exc:  # noqa: BLE001 - a broken rig is a result to report, not a crash of the bench
         m = {"converged": False, "ik_refused": False, "error": f"{type(exc).__name__}: {exc}",
              "traceback": traceback.format_exc(limit=4)}
@@ -56,8 +71,10 @@ def _line(r: dict, total: int) -> str:
         return "-" if v is None else fmt.format(v)
     state = "ok" if r.get("converged") else ("IK-REFUSED" if r.get("ik_refused") else "not converged")
     why = r.get("error") or r.get("failure") or ""
+    c = r.get("corridor")
+    corridor = "" if not c else f"; corridor: {'-' if c['contacts'] is None else c['contacts']} contact(s)"
     return (f"rig {r['index'] + 1}/{total}: {state}; tip {f('ee_err_px')} px, {f('heading_err_deg')}°, "
-            f"body dev {f('body_dev_px')} px, bend overshoot {f('bend_overshoot_pct', '{:.1f}')} %"
+            f"body dev {f('body_dev_px')} px, bend overshoot {f('bend_overshoot_pct', '{:.1f}')} %{corridor}"
             + (f" [{why}]" if why else ""))
 
 
@@ -76,10 +93,11 @@ def table(summary: dict, speed: float) -> str:
 
 
 def run_family(goals: int, seed: int, speed: float, workers: int = 2, ranges: FamilyRanges | None = None,
-               progress=print) -> dict:
-    """Run ``goals`` rigs; returns ``{"family", "seed", "speed", "summary", "rigs", "wall_time_s"}``."""
+               progress=print, corridors: int = 0) -> dict:
+    """Run ``goals`` rigs (the first ``corridors`` of them also in a corridor); returns
+    ``{"family", "seed", "speed", "summary", "rigs", "wall_time_s"}``."""
     ranges = ranges or FamilyRanges()
-    jobs = [(ranges, seed, k, speed) for k in range(goals)]
+    jobs = [(ranges, seed, k, speed, k < corridors) for k in range(goals)]
     t0 = time.perf_counter()
     results = []
     if workers > 1:
@@ -95,6 +113,8 @@ def run_family(goals: int, seed: int, speed: float, workers: int = 2, ranges: Fa
     summary = summarize_user(results)
     summary["broken"] = sum("error" in r for r in results)
     summary["failures"] = sorted({r["failure"] for r in results if r.get("failure")})
+    judged = [r["corridor"]["contacts"] for r in results if r.get("corridor") and r["corridor"]["contacts"] is not None]
+    summary["corridor_runs"], summary["corridor_contacts"] = len(judged), int(sum(c > 0 for c in judged))
     return {"family": ranges.to_json(), "seed": seed, "speed": speed, "summary": summary, "rigs": results,
             "wall_time_s": time.perf_counter() - t0}
 
@@ -105,13 +125,17 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="family seed (default 0)")
     ap.add_argument("--speed", type=float, default=1.0, help="growth speed factor (default 1.0)")
     ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    ap.add_argument("--corridors", type=int, default=0, help="also run the first N rigs in an obstacle corridor")
     ap.add_argument("--json", help="write every number to this file")
     args = ap.parse_args(argv)
     if args.goals < 1 or args.workers < 1 or not args.speed > 0:
         ap.error("--goals and --workers must be >= 1 and --speed > 0")
-    out = run_family(args.goals, args.seed, args.speed, args.workers)
+    out = run_family(args.goals, args.seed, args.speed, args.workers, corridors=args.corridors)
     print()
     print(table(out["summary"], args.speed))
+    if args.corridors:
+        s = out["summary"]
+        print(f"corridors: {s['corridor_contacts']} of {s['corridor_runs']} runs touched an obstacle (whole body)")
     for r in out["rigs"]:
         if "error" in r:
             print(f"rig {r['index']} broke the loop: {r['error']}")
