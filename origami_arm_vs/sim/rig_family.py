@@ -34,7 +34,6 @@ rig 7 is the same whether 10 or 50 are drawn. Frames and units as in :mod:`.simu
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from dataclasses import dataclass
 from typing import Optional
@@ -298,7 +297,3 @@ def draw_rig(ranges: FamilyRanges, seed: int, index: int, n_modules: int = 2) ->
         f"{ranges.image_margin_px} px inside the image on the way to any goal: widen the camera "
         "distance or narrow the focal length range")
 
-
-def ranges_json(ranges: FamilyRanges) -> str:
-    """The ranges as a JSON string (sorted keys), e.g. for a report."""
-    return json.dumps(ranges.to_json(), sort_keys=True)
