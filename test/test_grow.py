@@ -115,6 +115,7 @@ def _run():
     return run_closed_loop(sim, goal, LoopConfig(jacobian_gain_error=0.5, max_time_s=90.0))
 
 
+@pytest.mark.slow
 def test_a_changed_jacobian_guess_changes_the_loop(monkeypatch):
     base = _run()
     real = grow.JacobianRestart.guess
@@ -127,6 +128,7 @@ def test_a_changed_jacobian_guess_changes_the_loop(monkeypatch):
     assert not np.array_equal(base.v, changed.v)
 
 
+@pytest.mark.slow
 def test_a_changed_freeze_rule_changes_the_loop(monkeypatch):
     base = _run()
     assert base.failure is None and len(base.switch_times) == 2

@@ -29,6 +29,7 @@ def _inside(x, r, tol=1e-12):
     return r[0] - tol <= x <= r[1] + tol
 
 
+@pytest.mark.slow
 @settings(max_examples=20)
 @given(seeds, indices)
 def test_a_seed_and_index_reproduce_the_same_rig(seed, index):

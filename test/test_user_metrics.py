@@ -154,6 +154,7 @@ def test_the_reconstructed_truth_is_the_simulators_under_a_tilted_rolled_camera_
     assert m["ee_err_px"] == pytest.approx(5.0, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_a_closed_loop_run_on_a_drawn_rig_agrees_with_the_loops_own_ground_truth():
     rig = draw_rig(FamilyRanges(), 0, 2)
     rec = run_closed_loop(ArmSimulator(rig.sim), rig.goal, LoopConfig())
