@@ -81,6 +81,21 @@ def start_launcher(profile: str, domain_id: int, log, *args: str) -> subprocess.
                             stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
 
 
+def alive_with(marker: str) -> list[int]:
+    """Live (not zombie) pids whose command line mentions ``marker`` (e.g. a test's private params
+    file): how a test finds every process a launch started, wherever it was reparented."""
+    pids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if marker in (d / "cmdline").read_bytes().decode(errors="ignore"):
+                    if (d / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
+                        pids.append(int(d.name))
+            except OSError:
+                continue
+    return pids
+
+
 def stop_group(proc: subprocess.Popen, timeout_s: float = 20.0) -> None:
     """SIGINT to the process group started with start_new_session=True; SIGKILL if it lingers."""
     if proc.poll() is None:

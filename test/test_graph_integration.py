@@ -1,7 +1,6 @@
 """The node graph as a lab runs it: the launcher's sim profile (separate processes, real Fast DDS,
 private domain, LOCALHOST discovery), a goal from a separate rclpy node, convergence checked from
 that node. Bounded in time; leaves no process behind."""
-import os
 import pathlib
 import shutil
 import time
@@ -11,27 +10,13 @@ import pytest
 
 import rclpy  # CI must never skip the ROS tests silently
 
-from rosgraph import Observer, claim_domain, goal_pose, start_launcher, stop_group  # noqa: E402
+from rosgraph import Observer, alive_with, claim_domain, goal_pose, start_launcher, stop_group  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = claim_domain()
 
-
-def _alive_children(marker: str) -> list[int]:
-    """PIDs whose command line mentions ``marker`` (our private params file)."""
-    pids = []
-    for d in pathlib.Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                if marker in (d / "cmdline").read_bytes().decode(errors="ignore"):
-                    stat = (d / "stat").read_text()
-                    if stat.rsplit(")", 1)[1].split()[0] != "Z":
-                        pids.append(int(d.name))
-            except OSError:
-                continue
-    return pids
 
 
 @pytest.fixture()
@@ -46,9 +31,9 @@ def launched(tmp_path):
         stop_group(proc)
         log.close()
         deadline = time.monotonic() + 5
-        while _alive_children(str(params)) and time.monotonic() < deadline:
+        while alive_with(str(params)) and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert _alive_children(str(params)) == [], "processes left behind"
+        assert alive_with(str(params)) == [], "processes left behind"
 
 
 def test_sim_profile_grows_both_modules_to_the_goal(launched):

@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 import pytest
-from rosgraph import Observer, claim_domain, start_launcher, stop_group
+from rosgraph import Observer, alive_with, claim_domain, start_launcher, stop_group
 
 pytestmark = pytest.mark.ros
 
@@ -17,19 +17,6 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = claim_domain()
 GRACE_S = 0.1    # commands published before the death may still be on their way this long
 
-
-def _alive_with(marker: str) -> list[int]:
-    """Live (not zombie) pids whose command line mentions ``marker``."""
-    pids = []
-    for d in pathlib.Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                if marker in (d / "cmdline").read_bytes().decode(errors="ignore"):
-                    if (d / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
-                        pids.append(int(d.name))
-            except OSError:
-                continue
-    return pids
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGHUP], ids=["SIGKILL", "SIGHUP"])
@@ -51,13 +38,13 @@ def test_nodes_stop_when_the_launcher_dies(tmp_path, sig):
     try:
         obs.spin_for(90, lambda: any(np.any(c != 0) for _, c in commands), alive=proc, log=logfile)
         assert any(np.any(c != 0) for _, c in commands), "the arm never moved:\n" + logfile.read_text()[-3000:]
-        nodes = _alive_with(str(params))
+        nodes = alive_with(str(params))
         assert len(nodes) >= 5, f"expected the sim graph's nodes, found {nodes}"
         os.kill(proc.pid, sig)               # the launcher alone: its children run in their own sessions
         died = time.monotonic()
         proc.wait(10)
-        obs.spin_for(3.0, lambda: not _alive_with(str(params)))
-        left = _alive_with(str(params))
+        obs.spin_for(3.0, lambda: not alive_with(str(params)))
+        left = alive_with(str(params))
         gone_after = time.monotonic() - died
         assert not left, f"{len(left)} node(s) still running 3 s after the launcher got {sig!r}"
         obs.spin_for(0.5)                    # anything still in flight
@@ -70,6 +57,6 @@ def test_nodes_stop_when_the_launcher_dies(tmp_path, sig):
     finally:
         obs.close()
         stop_group(proc)
-        for pid in _alive_with(str(params)):
+        for pid in alive_with(str(params)):
             os.kill(pid, signal.SIGKILL)
         log.close()
