@@ -10,7 +10,7 @@ GOAL ?= 726,450,112
 # DDS must stay on loopback and off other people's domains (doc/design.md §6).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: demo scenario test test-fast lint venv clean bench
+.PHONY: demo scenario test test-fast stress lint venv clean bench
 
 venv: $(STAMP)
 
@@ -44,6 +44,14 @@ test: $(STAMP)
 # The core tier: no ROS processes, no browser, nothing that takes seconds (under a minute on 2 cores).
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -m "not ros and not browser and not slow"
+
+# The ROS-process tests N times in a row, stopping at the first failure: a test that fails one run
+# in twenty fails a submission sooner or later. About 5 min a run on 2 cores.
+N ?= 10
+stress: $(STAMP)
+	@for i in $$(seq 1 $(N)); do echo "== stress run $$i of $(N)"; \
+	  $(BIN)/python -m pytest -q -m ros || { echo "stress: run $$i of $(N) failed"; exit 1; }; done; \
+	  echo "stress: $(N) of $(N) runs passed"
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
