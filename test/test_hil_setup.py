@@ -16,7 +16,7 @@ def test_hil_setup_starts_the_emulator_first_and_points_driver_and_simulator_at_
     assert out[0].name == launch.EMULATOR_CHILD
     assert out[0].argv[1:] == ("-m", "origami_arm_vs.driver.emulator", "--link", str(tmp_path / "tendon_board"))
     overlay = yaml.safe_load((tmp_path / "hil_params.yaml").read_text())
-    assert overlay["tendon_driver"]["ros__parameters"]["port"] == str(tmp_path / "tendon_board")
+    assert overlay["tendon_driver"]["ros__parameters"]["serial_port"] == str(tmp_path / "tendon_board")
     assert overlay["arm_simulator"]["ros__parameters"]["tendon_source"] == "state"
     nodes = [s for s in out if s.name in launch.ALL_NODES]
     assert {s.name for s in nodes} == set(launch.PROFILES["hil"])

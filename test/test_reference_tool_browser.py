@@ -71,9 +71,11 @@ class Graph:
         self.port = _free_port()
         self.calib = tmp / "tip_offset.yaml"
         params = yaml.safe_load((ROOT / "config" / "params.yaml").read_text())
-        params["arm_simulator"]["ros__parameters"].update(render_images=True, auto_tip_click=False)
-        params["arc_fitter"]["ros__parameters"]["tip_offset_file"] = str(self.calib)
-        params["reference_tool"]["ros__parameters"]["port"] = self.port
+        section = {node: params.setdefault(node, {}).setdefault("ros__parameters", {})
+                   for node in ("arm_simulator", "arc_fitter", "reference_tool")}
+        section["arm_simulator"].update(render_images=True, auto_tip_click=False)
+        section["arc_fitter"]["tip_offset_file"] = str(self.calib)
+        section["reference_tool"]["http_port"] = self.port
         pfile = tmp / "params_reference_tool.yaml"
         pfile.write_text(yaml.safe_dump(params))
         env = ros_env(DOMAIN)

@@ -30,7 +30,8 @@ def start_driver(tmp, port):
     import yaml
 
     params = yaml.safe_load((ROOT / "config" / "params.yaml").read_text())
-    params["tendon_driver"]["ros__parameters"].update(port=str(port), telemetry_period_ms=5)
+    params.setdefault("tendon_driver", {"ros__parameters": {}})["ros__parameters"].update(serial_port=str(port),
+                                                                                            telemetry_period_ms=5)
     path = tmp / "driver_params.yaml"
     path.write_text(yaml.safe_dump(params))
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN),

@@ -28,16 +28,21 @@ from typing import Sequence
 import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
+from origami_arm_vs.runtime.parameters import DIMENSIONLESS, param
 
 
 @dataclass(frozen=True)
 class ReferenceConfig:
     #: Arc-length growth speed of the reference (px/s). With 8 mm/s tendon speed saturation and
     #: ~1.2 px/mm the arm grows at most ~10 px/s; the reference must leave room for corrections.
-    speed_px_s: float = 6.0
-    tol_s: float = 0.004         #: switch when mean |e_s| / s* is below this (fraction)
-    tol_theta_rad: float = 0.008  #: ... and mean |e_kappa| s* below this (rad)
-    window: int = 10             #: number of fresh measurements averaged for the switch rule
+    speed_px_s: float = param(6.0, "px/s", "arc-length growth speed of the reference", gt=0.0,
+                              name="growth_speed_px_s")
+    tol_s: float = param(0.004, DIMENSIONLESS, "switch when mean |e_s| / s* is below this", gt=0.0,
+                         name="switch_tol_s")
+    tol_theta_rad: float = param(0.008, "rad", "... and mean |e_kappa| s* below this", gt=0.0,
+                                 name="switch_tol_theta_rad")
+    window: int = param(10, DIMENSIONLESS, "fresh measurements averaged by the switch rule", low=1,
+                        name="switch_window")
     #: Baseline only (``baselines.py``: direct shape servoing, the authors' previous approach): the
     #: reference stands at the final target from the moment a module is activated — no growth, no
     #: feed-forward. The module sequencing and the switch rule are unchanged.

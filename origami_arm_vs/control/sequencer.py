@@ -31,6 +31,9 @@ import numpy as np
 
 from origami_arm_vs.errors import InvalidInputError
 from origami_arm_vs.control.reference import GrowingReference, ReferenceConfig
+from origami_arm_vs.model.tendon import TendonGeometry
+from origami_arm_vs.runtime.parameters import (DIMENSIONLESS, MOUNTS, N_MODULES, NOT_A_NUMBER, OBSTACLES, Param, param,
+                                               params_of)
 
 
 class Phase(enum.IntEnum):
@@ -45,7 +48,8 @@ class Phase(enum.IntEnum):
 @dataclass(frozen=True)
 class SequencerConfig:
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
-    switch_settle_s: float = 2.0   #: at a switch, hold the module still this long before freezing it
+    switch_settle_s: float = param(2.0, "s", "at a switch, hold the module still this long before freezing it",
+                                   low=0.0)
 
 
 @dataclass(frozen=True)
@@ -151,3 +155,29 @@ class GrowSequencer:
                 self.phase, self.stopped_at = Phase.GROWING, None
             return self._state(t, froze)
         return self._state(t)
+
+
+#: The image-space IK's settings; reference_tool's preview uses the same ones as the generator.
+IK_PARAMETERS: tuple[Param, ...] = (
+    Param("ik_margin", 0.08, DIMENSIONLESS, "fraction of the tendon range kept free at each end by the IK",
+          low=0.0, high=0.5),
+    Param("clearance_px", 0.0, "px", "obstacle clearance kept by the IK", low=0.0),
+    *params_of(TendonGeometry),
+    Param("image_width_px", 1280.0, "px", "camera image width (goals are checked against it)", low=1.0),
+    Param("image_height_px", 720.0, "px", "camera image height (goals are checked against it)", low=1.0),
+)
+
+#: reference_generator's parameters.
+GENERATOR_PARAMETERS: tuple[Param, ...] = (
+    N_MODULES,
+    Param("control_rate_hz", 10.0, "Hz", "reference rate", low=0.1, high=1000.0),
+    Param("auto_start", True, NOT_A_NUMBER, "start growing as soon as a goal is accepted"),
+    *params_of(ReferenceConfig),
+    *params_of(SequencerConfig),
+    *IK_PARAMETERS,
+    OBSTACLES,
+    Param("stall_time_s", 3.0, "s", "held at a tendon limit this long while settling: re-plan", low=0.0),
+    Param("replan_margin_step", 0.05, DIMENSIONLESS, "IK margin added to a stalled module per re-plan", low=0.0),
+    Param("max_replans", 3, DIMENSIONLESS, "re-plans per module", low=0),
+    *MOUNTS,
+)

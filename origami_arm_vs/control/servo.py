@@ -43,34 +43,41 @@ import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
 from origami_arm_vs.control.jacobian import broyden_update, damped_pinv, project_to_bounds
+from origami_arm_vs.model.tendon import TendonGeometry
+from origami_arm_vs.runtime.parameters import DIMENSIONLESS, N_MODULES, Param, param, params_of, parameter
 
 
 @dataclass(frozen=True)
 class ServoConfig:
     """Servo parameters. Scaled units: see module docstring (fraction of L, rad)."""
 
-    gain: float = 1.0                    #: lambda of eq. (4), 1/s
-    integral_gain: float = 0.4           #: k_i, 1/s^2, on the scaled error
-    integral_limit: float = 0.02         #: clamp of each component of ∫e~ dt (scaled units · s)
-    eta: float = 0.3                     #: Broyden step, eq. (5), in [0, 1]
-    mu: float = 2.0                      #: Broyden weight, (mm/s)^2; typical |v|^2 here is 4–100
-    damping: float = 0.05                #: rho as a fraction of the largest singular value of J0
+    gain: float = param(1.0, "1/s", "lambda of eq. 4", low=0.0)
+    integral_gain: float = param(0.4, "1/s^2", "integral gain k_i on the scaled error", low=0.0)
+    integral_limit: float = param(0.02, "s (scaled units)", "clamp of each component of the integral of the scaled error",
+                                  low=0.0)
+    eta: float = param(0.3, DIMENSIONLESS, "Broyden step of eq. 5", low=0.0, high=1.0)
+    #: Typical |v|^2 here is 4–100 (mm/s)^2.
+    mu: float = param(2.0, "(mm/s)^2", "Broyden weight of eq. 5", gt=0.0)
+    damping: float = param(0.05, DIMENSIONLESS, "damping rho of the pseudo-inverse, fraction of the largest "
+                           "singular value of J0", gt=0.0)
     jacobian_bounds: tuple[float, float] = (0.1, 10.0)  #: each |J_ij| kept in [lo, hi] x |J0_ij|, sign of J0
-    v_max_mm_s: float = 8.0              #: speed saturation of each channel, mm/s
+    v_max_mm_s: float = param(8.0, "mm/s", "speed limit per tendon channel", gt=0.0)
     min_update_speed_mm_s: float = 0.5   #: skip Broyden updates below this mean |v| (mm/s)
     noise_s_px: float = 1.0              #: floor of the feature noise of s (px)
     noise_theta_rad: float = 0.01        #: floor of the feature noise of kappa*L (rad)
     noise_factor: float = 3.0            #: a change below this many noise σ is "inside the noise"
     noise_warmup_frames: int = 20        #: no Broyden update before the noise estimate has this many samples
-    observer_gain: float = 0.35          #: weight of a new frame in the feature estimate (1 = raw)
-    max_measurement_age_s: float = 0.5   #: older newest frame → stop
+    observer_gain: float = param(0.35, DIMENSIONLESS, "weight of a new frame in the feature estimate (1 = raw)",
+                                 gt=0.0, high=1.0)
+    max_measurement_age_s: float = param(0.5, "s", "newest features older than this: stop", low=0.0)
     max_update_interval_s: float = 2.0   #: longest baseline between two frames paired for an update (s)
-    tendon_min_mm: float = 80.0          #: software limits enforced on the command (mm)
-    tendon_max_mm: float = 200.0
-    limit_margin_mm: float = 0.5         #: stay this far inside the limits (mm)
+    tendon_min_mm: float = param(80.0, "mm", "software lower tendon limit enforced on the command")
+    tendon_max_mm: float = param(200.0, "mm", "software upper tendon limit enforced on the command")
+    limit_margin_mm: float = param(0.5, "mm", "stay this far inside the tendon limits", low=0.0)
     require_tendon_state: bool = True    #: without tendon lengths, stop rather than guess
     predict_latency: bool = True         #: predict the measured features forward to now
-    kappa_gain_length_exponent: float = 4.0  #: kappa gain x min(1, s_ref / s*)^this while the module is short (0 = off)
+    kappa_gain_length_exponent: float = param(4.0, DIMENSIONLESS, "kappa gain x min(1, s_ref / s*)^this while the "
+                                              "module is short (0 = the plain eq. 4 gain)", low=0.0)
 
     def __post_init__(self):
         for name in ("gain", "integral_gain", "integral_limit", "mu", "damping", "v_max_mm_s",
@@ -92,6 +99,17 @@ class ServoConfig:
         object.__setattr__(self, "jacobian_bounds", lo_hi)
         if not self.tendon_min_mm + 2 * self.limit_margin_mm < self.tendon_max_mm:
             raise ConfigurationError("tendon limits leave no room inside the margin")
+
+
+#: servo_controller's parameters: :class:`ServoConfig`'s, then the node's own.
+SERVO_NODE_PARAMETERS: tuple[Param, ...] = (
+    N_MODULES,
+    Param("control_rate_hz", 10.0, "Hz", "control rate", low=0.1, high=1000.0),
+    *params_of(ServoConfig),
+    parameter(params_of(TendonGeometry), "tendon_offset_mm"),
+    Param("initial_jacobian_gain", 1.0, DIMENSIONLESS, "scale of the initial Jacobian guess (experiments)", low=0.0),
+    Param("tendon_state_timeout_s", 0.5, "s", "tendon state older than this is missing", low=0.0),
+)
 
 
 @dataclass(frozen=True)

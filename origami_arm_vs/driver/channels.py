@@ -24,16 +24,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
+from origami_arm_vs.runtime.parameters import DIMENSIONLESS, param
 
 
 @dataclass(frozen=True)
 class ChannelMap:
-    gain: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
-    sign: tuple[int, ...] = (1, 1, 1, 1)
-    zero_length_mm: tuple[float, ...] = (80.0, 80.0, 80.0, 80.0)
-    min_mm: tuple[float, ...] = (80.0, 80.0, 80.0, 80.0)
-    max_mm: tuple[float, ...] = (200.0, 200.0, 200.0, 200.0)
-    lookahead_s: float = 0.3
+    gain: tuple[float, ...] = param((1.0, 1.0, 1.0, 1.0), DIMENSIONLESS, "motor mm per tendon mm, per channel",
+                                    gt=0.0, name="channel_gain")
+    sign: tuple[int, ...] = param((1, 1, 1, 1), DIMENSIONLESS, "+1 or -1 per channel (motor direction)", low=-1,
+                                  high=1, name="channel_sign")
+    zero_length_mm: tuple[float, ...] = param((80.0, 80.0, 80.0, 80.0), "mm", "tendon length at encoder count 0, "
+                                              "per channel")
+    min_mm: tuple[float, ...] = param((80.0, 80.0, 80.0, 80.0), "mm", "software lower limit per channel, inside "
+                                      "the hard stops", name="tendon_min_mm")
+    max_mm: tuple[float, ...] = param((200.0, 200.0, 200.0, 200.0), "mm", "software upper limit per channel, "
+                                      "inside the hard stops", name="tendon_max_mm")
+    lookahead_s: float = param(0.3, "s", "refuse a command that reaches a limit within this", low=0.0,
+                               name="limit_lookahead_s")
 
     def __post_init__(self):
         n = len(self.gain)

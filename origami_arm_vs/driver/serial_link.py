@@ -34,22 +34,25 @@ import numpy as np
 from origami_arm_vs.driver import wire
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
 from origami_arm_vs.driver.channels import ChannelMap
+from origami_arm_vs.runtime.parameters import NOT_A_NUMBER, Param, param, params_of
 
 OK, WARN, ERROR, STALE = 0, 1, 2, 3   # diagnostic levels (as diagnostic_msgs/DiagnosticStatus)
 
 
 @dataclass(frozen=True)
 class LinkConfig:
-    port: str = "/dev/ttyACM0"
-    baud: int = 115200
-    telemetry_period_ms: int = 20
-    telemetry_timeout_s: float = 0.3     #: no telemetry for this long → link lost
-    command_timeout_s: float = 0.15      #: no command for this long → STOP
-    keepalive_s: float = 0.05            #: send a HEARTBEAT when idle this long
-    handshake_timeout_s: float = 0.5     #: per HELLO
+    port: str = param("/dev/ttyACM0", NOT_A_NUMBER, "serial device of the tendon board (a stable name: a udev "
+                      "rule or /dev/serial/by-id/...; a bare /dev/ttyACMn can change on replug)", name="serial_port")
+    baud: int = param(115200, "baud", "serial baud rate", gt=0)
+    telemetry_period_ms: int = param(20, "ms", "telemetry period asked of the board", low=wire.TELEMETRY_PERIOD_MS[0],
+                                     high=wire.TELEMETRY_PERIOD_MS[1])
+    telemetry_timeout_s: float = param(0.3, "s", "no telemetry this long: link lost", gt=0.0)
+    command_timeout_s: float = param(0.15, "s", "no command this long: motors stopped", gt=0.0)
+    keepalive_s: float = param(0.05, "s", "heartbeat when nothing was sent this long", gt=0.0)
+    handshake_timeout_s: float = param(0.5, "s", "wait per HELLO", gt=0.0)
     handshake_tries: int = 3
-    retry_min_s: float = 0.25            #: reconnect back-off, doubling up to retry_max_s
-    retry_max_s: float = 2.0
+    retry_min_s: float = param(0.25, "s", "first reconnect delay, doubling up to retry_max_s", gt=0.0)
+    retry_max_s: float = param(2.0, "s", "longest reconnect delay", low=0.0)
 
     def __post_init__(self):
         pos = ("telemetry_timeout_s", "command_timeout_s", "keepalive_s", "handshake_timeout_s",
@@ -65,6 +68,17 @@ class LinkConfig:
             raise ConfigurationError("telemetry_timeout_s must be longer than the telemetry period")
         if self.retry_max_s < self.retry_min_s or self.handshake_tries < 1 or self.baud <= 0:
             raise ConfigurationError("need retry_max_s >= retry_min_s, handshake_tries >= 1 and baud > 0")
+
+
+#: tendon_driver's parameters: :class:`LinkConfig`'s, :class:`ChannelMap`'s, then the node's own.
+DRIVER_PARAMETERS: tuple[Param, ...] = (
+    *params_of(LinkConfig),
+    *params_of(ChannelMap),
+    Param("joint_names", ("m1_tendon1", "m1_tendons23", "m2_tendon1", "m2_tendons23"), NOT_A_NUMBER,
+          "JointState names of the 4 channels"),
+    Param("poll_rate_hz", 100.0, "Hz", "how often the port is read", gt=0.0),
+    Param("diagnostics_rate_hz", 5.0, "Hz", "diagnostics rate", gt=0.0),
+)
 
 
 def serial_opener(port: str, baud: int):

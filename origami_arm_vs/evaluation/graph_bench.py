@@ -59,13 +59,19 @@ def run(rate_hz: float, seconds: float, domain: int, source: str = "images") -> 
     from origami_arm_vs.runtime.launch import yaw_quaternion
     from origami_arm_vs.nodes.common import RELIABLE_QOS, decode
 
+    from origami_arm_vs.runtime.parameters import parameter
+    from origami_arm_vs.sim.simulator import SIMULATOR_PARAMETERS
+
     params = yaml.safe_load((ROOT / "config" / "params.yaml").read_text())
+    section = {node: params.setdefault(node, {}).setdefault("ros__parameters", {})
+               for node in ("servo_controller", "reference_generator", "arm_simulator")}
     for node in ("servo_controller", "reference_generator"):
-        params[node]["ros__parameters"]["control_rate_hz"] = float(rate_hz)
+        section[node]["control_rate_hz"] = float(rate_hz)
     images = source == "images"
-    params["arm_simulator"]["ros__parameters"]["render_images"] = images
-    cam_latency = 0.0 if images else 0.5 * (params["arm_simulator"]["ros__parameters"]["latency_min_s"]
-                                            + params["arm_simulator"]["ros__parameters"]["latency_max_s"])
+    section["arm_simulator"]["render_images"] = images
+    latency = [section["arm_simulator"].get(n, parameter(SIMULATOR_PARAMETERS, n).default)
+               for n in ("latency_min_s", "latency_max_s")]
+    cam_latency = 0.0 if images else 0.5 * sum(latency)
     tmp = tempfile.NamedTemporaryFile("w", suffix=f"_bench_{rate_hz:g}hz.yaml", delete=False)
     yaml.safe_dump(params, tmp)
     tmp.close()

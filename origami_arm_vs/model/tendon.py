@@ -19,15 +19,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
+from origami_arm_vs.runtime.parameters import param
 
 
 @dataclass(frozen=True)
 class TendonGeometry:
     """Geometry and hard limits of one module's tendons (mm). Rig defaults: d = 40, 80–200 mm."""
 
-    offset_mm: float = 40.0
-    length_min_mm: float = 80.0
-    length_max_mm: float = 200.0
+    offset_mm: float = param(40.0, "mm", "nominal tendon offset d from the backbone", gt=0.0,
+                             name="tendon_offset_mm")
+    length_min_mm: float = param(80.0, "mm", "shortest tendon the IK plans for", low=0.0, name="tendon_min_mm")
+    length_max_mm: float = param(200.0, "mm", "longest tendon the IK plans for", low=0.0, name="tendon_max_mm")
 
     def __post_init__(self):
         vals = (self.offset_mm, self.length_min_mm, self.length_max_mm)

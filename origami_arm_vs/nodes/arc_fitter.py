@@ -11,11 +11,7 @@ Publishes
   ``features``   Features, sensor-data QoS: [s, kappa] of the active module, per frame, stamped
                  with the frame's capture time.
 Parameters
-  n_modules, base_mount_offset_mm, base_mount_angle_rad, ee_mount_offset_mm, ee_mount_angle_rad
-  (marker → backbone point, in the marker's frame), coast_s (frames this soon after a switch stop
-  are not "at rest"), calibration_frames (frames averaged for the tip-offset click),
-  ee_metric_frames (memory of the EE marker's map-shape fit, frames; 0 = fit it per frame),
-  tip_offset_file (YAML the calibration is saved to on a click and reloaded from at start).
+  :data:`origami_arm_vs.vision.shape.FITTER_PARAMETERS` (doc/parameters.md).
 Frames
   image pixels (u right, v down); marker frames in mm.
 """
@@ -32,23 +28,25 @@ from std_msgs.msg import Float64MultiArray
 from origami_arm_vs.vision.tip_offset import load_tip_offsets, save_tip_offsets
 from origami_arm_vs.errors import OrigamiArmError
 from origami_arm_vs.control.sequencer import Phase
-from origami_arm_vs.vision.shape import ShapeEstimator, calibrate_tip_offset
-from origami_arm_vs.nodes.common import (RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, decode_or_warn, encode,
+from origami_arm_vs.vision.shape import FITTER_PARAMETERS, ShapeEstimator, calibrate_tip_offset
+from origami_arm_vs.nodes.common import (RELIABLE_QOS, SENSOR_QOS, declare_parameters, decode_or_warn, encode, mounts,
                      marker_frame_problem, spin)
 
 
 class ArcFitterNode(Node):
     def __init__(self):
         super().__init__("arc_fitter")
-        p = lambda name, default, doc: declare(self, name, default, doc)  # noqa: E731
-        self.n = int(p("n_modules", 2, "number of modules"))
-        self.base_mount, self.ee_mount = declare_mounts(self)
-        self.coast_s = p("coast_s", 0.4, "frames captured this soon after a switch stop are ignored for the freeze (s)")
-        self.calib_frames = int(p("calibration_frames", 30, "frames averaged for the tip-offset click"))
-        self.metric_frames = int(p("ee_metric_frames", 100, "memory (frames) of the fit of the EE marker's "
-                                   "map shape over the image (0 = a free fit per frame)"))
-        self.calib_file = p("tip_offset_file", "", "YAML file the tip-offset calibration is saved to and "
-                            "reloaded from at start ('' = keep it in memory only)")
+        prm = declare_parameters(self, FITTER_PARAMETERS)
+        self.n = prm["n_modules"]
+        try:
+            self.base_mount, self.ee_mount = mounts(prm)
+        except OrigamiArmError as exc:
+            self.get_logger().fatal(f"bad arc_fitter parameters: {exc}")
+            raise SystemExit(2)
+        self.coast_s = prm["coast_s"]
+        self.calib_frames = prm["calibration_frames"]
+        self.metric_frames = prm["ee_metric_frames"]
+        self.calib_file = prm["tip_offset_file"]
         self.estimator: ShapeEstimator | None = None
         self.recent_ee: deque = deque(maxlen=self.calib_frames)
         self.ref_active, self.ref_phase = 0, Phase.IDLE

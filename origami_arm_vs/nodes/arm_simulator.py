@@ -21,12 +21,9 @@ Publishes
                        exact intrinsics (plumb_bob), same stamp and frame.
   ``tip_click``        geometry_msgs/PointStamped, reliable: once, the simulated user's click on
                        module 1's tip in the shrunk state (``auto_tip_click``).
-Parameters (units in the names; defaults in config/params.yaml)
-  tendon_source (command | state), step_rate_hz, state_rate_hz, command_timeout_s, auto_tip_click, tip_click_delay_s,
-  camera_tilt_deg, camera_distance_mm, pixel_noise_px, drop_probability, latency_min_s,
-  latency_max_s, camera_rate_hz, dead_band_mm_s, offset_error, actuator_gain_error,
-  actuator_tau_s, actuator_vmax_mm_s, marker_side_mm, seed, frame_id; rendering: render_images,
-  image_noise_sigma (grey levels), image_blur_sigma_px, obstacle_circles_px (shared, u v r px).
+Parameters
+  :data:`origami_arm_vs.sim.simulator.SIMULATOR_PARAMETERS` (doc/parameters.md); the simulator's
+  defaults are an ideal rig, config/params.yaml makes it an imperfect one.
 Frames
   image pixels of ``frame_id`` (u right, v down); tendon space in mm.
 """
@@ -44,10 +41,11 @@ from std_msgs.msg import Float64MultiArray
 from origami_arm_vs.sim.pinhole import CameraPose
 from origami_arm_vs.vision.camera_info import from_intrinsics
 from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.runtime.parameters import from_parameters
 from origami_arm_vs.vision.image import from_array
 from origami_arm_vs.sim.render import RenderConfig, render_frame
-from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
-from origami_arm_vs.nodes.common import (RELIABLE_QOS, SENSOR_QOS, camera_info_msg, declare, declare_obstacles, encode, image_msg,
+from origami_arm_vs.sim.simulator import SIMULATOR_PARAMETERS, ArmSimulator, SimConfig
+from origami_arm_vs.nodes.common import (RELIABLE_QOS, SENSOR_QOS, camera_info_msg, declare_parameters, obstacles, encode, image_msg,
                      marker_poses_values,
                      now_s, s_to_stamp, spin)
 
@@ -63,38 +61,19 @@ def marker_values(frame, side_mm: float, stamp: float) -> dict:
 class ArmSimulatorNode(Node):
     def __init__(self):
         super().__init__("arm_simulator")
-        p = lambda name, default, doc: declare(self, name, default, doc)  # noqa: E731
-        self.step_rate = p("step_rate_hz", 100.0, "how often the plant is advanced (Hz)")
-        self.command_timeout = p("command_timeout_s", 0.5, "no command for this long → channels stop (s)")
-        state_rate = p("state_rate_hz", 20.0, "tendons/state and ground-truth rate (Hz)")
-        self.auto_click = p("auto_tip_click", True, "publish the simulated tip click once")
-        self.click_delay = p("tip_click_delay_s", 1.5, "delay of the simulated tip click after start (s)")
-        self.frame_id = p("frame_id", "camera_color_optical_frame", "frame id of the image")
-        self.tendon_source = p("tendon_source", "command", "command: integrate tendons/command with the "
-                               "simulated actuators; state: follow tendons/state of real/emulated actuators (hil)")
-        if self.tendon_source not in ("command", "state"):
-            self.get_logger().fatal(f"tendon_source must be 'command' or 'state', got {self.tendon_source!r}")
-            raise SystemExit(2)
-        self.render = p("render_images", True, "publish rendered camera/image_raw for marker_tracker "
-                        "instead of the markers topic directly")
-        n = 2
+        prm = declare_parameters(self, SIMULATOR_PARAMETERS)
+        self.step_rate = prm["step_rate_hz"]
+        self.command_timeout = prm["command_timeout_s"]
+        state_rate = prm["state_rate_hz"]
+        self.auto_click = prm["auto_tip_click"]
+        self.click_delay = prm["tip_click_delay_s"]
+        self.frame_id = prm["frame_id"]
+        self.tendon_source = prm["tendon_source"]
+        self.render = prm["render_images"]
+        n = prm["n_modules"]
         try:
-            cfg = SimConfig(
-                n_modules=n,
-                camera_pose=CameraPose(tilt_deg=p("camera_tilt_deg", 15.0, "camera tilt about the image x axis (deg)"),
-                                       distance_mm=p("camera_distance_mm", 650.0, "camera distance to the robot plane (mm)")),
-                pixel_noise_px=p("pixel_noise_px", 0.5, "σ of the marker corner noise (px)"),
-                drop_probability=p("drop_probability", 0.0, "probability a marker is missed in a frame"),
-                latency_s=(p("latency_min_s", 0.1, "camera latency, min (s)"), p("latency_max_s", 0.1, "camera latency, max (s)")),
-                camera_rate_hz=p("camera_rate_hz", 30.0, "camera frame rate (Hz)"),
-                dead_band_mm_s=p("dead_band_mm_s", 0.2, "actuator dead band (mm/s)"),
-                offset_error=tuple(p("offset_error", [0.2, -0.2], "true tendon offset error per module (fraction)")),
-                actuator_gain_error=tuple(p("actuator_gain_error", [0.0, 0.0], "actuator gain error per module (fraction)")),
-                actuator_tau_s=p("actuator_tau_s", 0.08, "actuator lag time constant (s)"),
-                actuator_vmax_mm_s=p("actuator_vmax_mm_s", 12.0, "actuator speed limit (mm/s)"),
-                marker_side_mm=p("marker_side_mm", 30.0, "printed marker side (mm)"),
-                seed=p("seed", 1, "random seed of noise, drops and latency"),
-            )
+            cfg = from_parameters(SimConfig, prm, n_modules=n, camera_pose=from_parameters(CameraPose, prm),
+                                  latency_s=(prm["latency_min_s"], prm["latency_max_s"]))
         except OrigamiArmError as exc:
             self.get_logger().fatal(f"bad simulator parameters: {exc}")
             raise SystemExit(2)
@@ -108,11 +87,9 @@ class ArmSimulatorNode(Node):
         self.info_pub = self.create_publisher(CameraInfo, "camera/camera_info", SENSOR_QOS) if self.render else None
         self.camera_info = from_intrinsics(cfg.intrinsics)
         try:
-            self.render_cfg = RenderConfig(
-                width=cfg.intrinsics.width, height=cfg.intrinsics.height,
-                noise_sigma=p("image_noise_sigma", 0.0, "σ of the rendered image's pixel noise (grey levels)"),
-                blur_sigma_px=p("image_blur_sigma_px", 0.0, "σ of the rendered image's Gaussian blur (px)"),
-                obstacles=tuple((o.centre[0], o.centre[1], o.radius) for o in declare_obstacles(self)))
+            self.render_cfg = from_parameters(
+                RenderConfig, prm, width=cfg.intrinsics.width, height=cfg.intrinsics.height,
+                obstacles=tuple((o.centre[0], o.centre[1], o.radius) for o in obstacles(self, prm)))
         except OrigamiArmError as exc:
             self.get_logger().fatal(f"bad rendering parameters: {exc}")
             raise SystemExit(2)

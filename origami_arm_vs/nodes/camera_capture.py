@@ -8,18 +8,8 @@ Publishes
   ``camera/camera_info``  sensor_msgs/CameraInfo with every image (same stamp and frame): the
                           ``camera_info_url`` calibration, or camera_info_manager's uncalibrated
                           info (size only, K all zero) when the url is empty.
-Parameters (named as usb_cam names them; defaults in config/params.yaml)
-  video_device   device index ("0"), "/dev/video4", a video file path or a stream URL (rtsp://, http://).
-  image_width, image_height   px asked of a device (0 = the device's default).
-  framerate      frames/s asked of a device; the replay rate of a file.
-  pixel_format   usb_cam name (yuyv, uyvy, mjpeg, rgb24, grey …; "" = device default).
-  frame_id       optical frame of the images.
-  camera_name, camera_info_url   file:///path.yaml, a path, package://pkg/path or "".
-  loop_file      a file source rewinds at its end; when false the node ends (exit 0) after the last frame.
-  reconnect_initial_s, reconnect_max_s   back-off between attempts to (re)open a device or URL (s).
-  file_wait_subscribers, file_wait_timeout_s   a file starts playing once ``camera/image_raw`` has
-                 that many subscribers (or after the timeout, s): a replayed clip is not spent
-                 before the processing nodes have been discovered. 0 = play at once.
+Parameters (named as usb_cam names them)
+  :data:`origami_arm_vs.vision.capture.CAPTURE_PARAMETERS` (doc/parameters.md).
 Behaviour
   A missing device or URL is reported once per attempt and retried with back-off (no crash
   loop); a device that stops delivering is reported and reopened the same way. A missing or
@@ -40,10 +30,11 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 
 from origami_arm_vs.vision.camera_info import load_camera_info, uncalibrated
-from origami_arm_vs.vision.capture import Backoff, CaptureLoop, CaptureSettings, parse_source
+from origami_arm_vs.vision.capture import CAPTURE_PARAMETERS, Backoff, CaptureLoop, CaptureSettings, parse_source
 from origami_arm_vs.errors import CaptureError, OrigamiArmError
 from origami_arm_vs.vision.image import from_array
-from origami_arm_vs.nodes.common import camera_info_msg, declare, image_msg, now_s, spin
+from origami_arm_vs.nodes.common import camera_info_msg, declare_parameters, image_msg, now_s, spin
+from origami_arm_vs.runtime.parameters import from_parameters
 
 DRIVER_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1)
 
@@ -51,24 +42,18 @@ DRIVER_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryP
 class CameraCaptureNode(Node):
     def __init__(self):
         super().__init__("camera_capture")
-        p = lambda name, default, doc: declare(self, name, default, doc)  # noqa: E731
-        device = p("video_device", "0", "device index, /dev/video*, video file or stream URL")
-        self.frame_id = p("frame_id", "camera_color_optical_frame", "optical frame of the images")
-        url = p("camera_info_url", "", "camera calibration YAML (file:///..., path, package://...; '' = uncalibrated)")
-        name = p("camera_name", "camera", "camera name (for the calibration file)")
+        prm = declare_parameters(self, CAPTURE_PARAMETERS)
+        device = prm["video_device"]
+        self.frame_id = prm["frame_id"]
+        url = prm["camera_info_url"]
+        name = prm["camera_name"]
         try:
-            self.settings = CaptureSettings(
-                image_width=int(p("image_width", 1280, "image width asked of the device (px, 0 = default)")),
-                image_height=int(p("image_height", 720, "image height asked of the device (px, 0 = default)")),
-                framerate=float(p("framerate", 30.0, "frames/s asked of the device; replay rate of a file")),
-                pixel_format=p("pixel_format", "", "usb_cam pixel format (yuyv, mjpeg, ...; '' = default)"),
-                loop=bool(p("loop_file", False, "rewind a video file at its end instead of ending")))
+            self.settings = from_parameters(CaptureSettings, prm)
             self.source = parse_source(device)
-            backoff = Backoff(float(p("reconnect_initial_s", 0.5, "first delay before reopening a source (s)")),
-                              float(p("reconnect_max_s", 8.0, "longest delay between reopen attempts (s)")))
+            backoff = Backoff(prm["reconnect_initial_s"], prm["reconnect_max_s"])
             self.info = load_camera_info(url, camera_name=name)
-            self.wait_subs = int(p("file_wait_subscribers", 1, "subscribers a file source waits for before playing"))
-            self.wait_timeout = float(p("file_wait_timeout_s", 10.0, "longest wait for those subscribers (s)"))
+            self.wait_subs = prm["file_wait_subscribers"]
+            self.wait_timeout = prm["file_wait_timeout_s"]
         except OrigamiArmError as exc:
             self.get_logger().fatal(str(exc))
             raise SystemExit(2)

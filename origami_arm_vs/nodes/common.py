@@ -7,6 +7,7 @@ reliable + transient local so a late subscriber still gets it.
 
 from __future__ import annotations
 
+import array
 import math
 import signal
 import sys
@@ -17,13 +18,14 @@ import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from origami_arm_vs.codec import codec_for
 from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.runtime.parameters import OBSTACLES, Param
 from origami_arm_vs.vision.marker import MarkerMount
 
 SENSOR_QOS = qos_profile_sensor_data
@@ -79,36 +81,23 @@ def decode_or_warn(node, name: str, msg: Float64MultiArray, what: str | None = N
         return None
 
 
-def declare_mounts(node) -> tuple[MarkerMount, MarkerMount]:
-    """The base and end-effector marker mounts (marker → backbone point), shared parameters."""
-    base = MarkerMount(tuple(declare(node, "base_mount_offset_mm", [0.0, 0.0], "backbone point in the base marker frame (mm)")),
-                       declare(node, "base_mount_angle_rad", 0.0, "base marker x-axis minus backbone tangent (rad)"))
-    ee = MarkerMount(tuple(declare(node, "ee_mount_offset_mm", [-20.0, 0.0], "backbone tip in the EE marker frame (mm)")),
-                     declare(node, "ee_mount_angle_rad", 0.0, "EE marker x-axis minus backbone tangent (rad)"))
-    return base, ee
+def mounts(prm: dict) -> tuple[MarkerMount, MarkerMount]:
+    """The base and end-effector marker mounts (marker → backbone point) from the shared
+    parameters :data:`~origami_arm_vs.runtime.parameters.MOUNTS` declared into ``prm``."""
+    return (MarkerMount(prm["base_mount_offset_mm"], prm["base_mount_angle_rad"]),
+            MarkerMount(prm["ee_mount_offset_mm"], prm["ee_mount_angle_rad"]))
 
 
-def declare_obstacles(node):
-    """The shared ``obstacle_circles_px`` parameter ([u, v, r, ...] px floats; absent = none) as
-    :class:`ik.CircleObstacle` s; a malformed list ends the node with one clear line (exit 2)."""
-    from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException  # noqa: PLC0415
-
+def obstacles(node, prm: dict):
+    """The shared ``obstacle_circles_px`` (declared by :func:`declare_parameters` into ``prm``;
+    unset = none) as :class:`ik.CircleObstacle` s; a malformed list ends the node with one clear
+    line (exit 2)."""
     from origami_arm_vs.model.ik import circles_from_flat  # noqa: PLC0415
 
-    name = "obstacle_circles_px"
     try:
-        node.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
-            description="obstacles in the image as u, v, r triples (px); rendered by arm_simulator, avoided by the IK"))
-        values = node.get_parameter(name).value
-    except ParameterUninitializedException:
-        values = []
-    except InvalidParameterTypeException as exc:
-        node.get_logger().fatal(f"{name} must be a list of floats (write 650.0, not 650): {exc}")
-        raise SystemExit(2)
-    try:
-        return circles_from_flat(values)
+        return circles_from_flat(prm[OBSTACLES.name] or ())
     except OrigamiArmError as exc:
-        node.get_logger().fatal(f"{name}: {exc}")
+        node.get_logger().fatal(f"{OBSTACLES.name}: {exc}")
         raise SystemExit(2)
 
 
@@ -130,8 +119,6 @@ def marker_poses_values(stamp: float, side_mm: float, base, ee) -> dict:
 def image_msg(fields, stamp_s: float = 0.0, frame_id: str = "", header=None):
     """A sensor_msgs/Image from :class:`image.ImageFields`, stamped ``stamp_s`` (s) in ``frame_id``,
     or carrying ``header`` as it is (an image derived from another keeps its stamp exactly)."""
-    import array  # noqa: PLC0415
-
     from sensor_msgs.msg import Image  # noqa: PLC0415
 
     msg = Image(height=fields.height, width=fields.width, encoding=fields.encoding,
@@ -171,10 +158,59 @@ def s_to_stamp(t: float, stamp) -> None:
     stamp.sec, stamp.nanosec = int(sec), int(round((t - sec) * 1e9)) % 1_000_000_000
 
 
-def declare(node, name: str, default, description: str):
-    """Declare a parameter with a descriptor (unit in the description) and return its value."""
-    node.declare_parameter(name, default, ParameterDescriptor(description=description))
-    return node.get_parameter(name).value
+_INT64 = 2**63 - 1
+
+
+def descriptor(p: Param) -> ParameterDescriptor:
+    """The ROS descriptor of ``p``: description with the unit, and its range where it has bounds
+    (rclpy enforces a range on scalars only; :func:`declare_parameters` checks array elements)."""
+    d = ParameterDescriptor(description=f"{p.description} [{p.unit}]", additional_constraints=p.range_text())
+    # A ROS range is closed: an open lower bound (gt) is checked by declare_parameters.
+    low = p.low if p.low is not None else p.gt
+    if low is None and p.high is None or isinstance(p.default, (tuple, bool)) or p.default is None:
+        return d
+    if isinstance(p.default, int):
+        d.integer_range = [IntegerRange(from_value=-_INT64 if low is None else int(low),
+                                        to_value=_INT64 if p.high is None else int(p.high), step=1)]
+    elif isinstance(p.default, float):
+        d.floating_point_range = [FloatingPointRange(from_value=-math.inf if low is None else float(low),
+                                                     to_value=math.inf if p.high is None else float(p.high), step=0.0)]
+    return d
+
+
+def declare_parameters(node, table) -> dict:
+    """Declare every :class:`~origami_arm_vs.runtime.parameters.Param` of ``table`` on ``node`` with
+    its default and :func:`descriptor`; return name → value (arrays as tuples). A value of the
+    wrong type, outside its range or not among its choices ends the node: one fatal line naming
+    the parameter, the value and what is allowed, and exit status 2."""
+    from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,  # noqa: PLC0415
+                                  ParameterUninitializedException)
+
+    values = {}
+    for p in table:
+        default = list(p.default) if isinstance(p.default, tuple) else p.default
+        try:
+            if default is None:  # no default: a float array that may stay unset
+                node.declare_parameter(p.name, Parameter.Type.DOUBLE_ARRAY, descriptor(p))
+                value = node.get_parameter(p.name).value
+            else:
+                value = node.declare_parameter(p.name, default, descriptor(p)).value
+        except ParameterUninitializedException:
+            value = None
+        except InvalidParameterTypeException as exc:
+            hint = {"double[]": " (a list of floats: write 650.0, not 650)", "double": " (write 1.0, not 1)"}.get(p.type_name, "")
+            node.get_logger().fatal(f"bad parameter {p.name}: it must be a {p.type_name}{hint}: {exc}")
+            raise SystemExit(2)
+        except InvalidParameterValueException as exc:
+            node.get_logger().fatal(f"bad parameter {p.name}: it must be {p.allowed_text()}: {exc}")
+            raise SystemExit(2)
+        value = tuple(value) if isinstance(value, (list, tuple, array.array)) else value
+        problem = None if value is None else p.problem(value)
+        if problem:
+            node.get_logger().fatal(f"bad parameter: {problem}")
+            raise SystemExit(2)
+        values[p.name] = value
+    return values
 
 
 SHUTDOWN_GRACE_S = 1.0   #: how long a RuntimeError may precede the signal's context shutdown (s)
@@ -229,5 +265,5 @@ def spin(node_factory, args=None) -> int:
         rclpy.try_shutdown()
 
 
-__all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "encode", "decode", "decode_or_warn", "declare_mounts", "declare_obstacles", "marker_poses_values", "image_msg", "camera_info_msg", "now_s", "stamp_to_s",
-           "s_to_stamp", "declare", "spin", "Parameter", "marker_frame_problem"]
+__all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "encode", "decode", "decode_or_warn", "mounts", "obstacles", "marker_poses_values", "image_msg", "camera_info_msg", "now_s", "stamp_to_s",
+           "s_to_stamp", "declare_parameters", "descriptor", "spin", "Parameter", "marker_frame_problem"]

@@ -11,10 +11,7 @@ Publishes
   ``markers/debug_image``  sensor_msgs/Image bgr8 with the detections drawn, only when
                     ``publish_debug_image`` is true.
 Parameters (named like ros2_aruco's where they overlap)
-  image_topic, aruco_dictionary_id (e.g. DICT_4X4_50), marker_size (m, printed side of the black
-  square), base_marker_id, ee_marker_id, corner_refinement (NONE, SUBPIX, CONTOUR, APRILTAG),
-  edge_refinement (bool: OpenCV's corners refitted from lines along the four edges, aruco.py),
-  publish_debug_image.
+  :data:`origami_arm_vs.vision.aruco.TRACKER_PARAMETERS` (doc/parameters.md).
 Frames
   image pixels of the incoming image's frame_id.
 """
@@ -26,11 +23,11 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray
 
-from origami_arm_vs.vision.aruco import make_detector
+from origami_arm_vs.vision.aruco import TRACKER_PARAMETERS, make_detector
 from origami_arm_vs.errors import OrigamiArmError
 from origami_arm_vs.vision.image import ImageFields, from_array, to_array, to_bgr
 from origami_arm_vs.vision.marker import pose_from_corners
-from origami_arm_vs.nodes.common import SENSOR_QOS, declare, encode, image_msg, marker_poses_values, spin, stamp_to_s
+from origami_arm_vs.nodes.common import SENSOR_QOS, declare_parameters, encode, image_msg, marker_poses_values, spin, stamp_to_s
 
 
 def marker_values(found: dict, base_id: int, ee_id: int, side_mm: float, stamp: float) -> dict:
@@ -49,17 +46,15 @@ def marker_values(found: dict, base_id: int, ee_id: int, side_mm: float, stamp: 
 class MarkerTrackerNode(Node):
     def __init__(self):
         super().__init__("marker_tracker")
-        p = lambda name, default, doc: declare(self, name, default, doc)  # noqa: E731
-        topic = p("image_topic", "camera/image_raw", "image topic to track markers in")
-        self.side_mm = 1000.0 * p("marker_size", 0.030, "printed side of the markers' black square (m)")
-        self.base_id = int(p("base_marker_id", 0, "ArUco id of the base marker"))
-        self.ee_id = int(p("ee_marker_id", 1, "ArUco id of the end-effector marker"))
-        self.debug = p("publish_debug_image", False, "publish markers/debug_image with detections drawn")
+        prm = declare_parameters(self, TRACKER_PARAMETERS)
+        topic = prm["image_topic"]
+        self.side_mm = 1000.0 * prm["marker_size"]
+        self.base_id = prm["base_marker_id"]
+        self.ee_id = prm["ee_marker_id"]
+        self.debug = prm["publish_debug_image"]
         try:
-            self.detector = make_detector(p("aruco_dictionary_id", "DICT_4X4_50", "ArUco dictionary"),
-                                          p("corner_refinement", "SUBPIX", "corner refinement: NONE, SUBPIX, CONTOUR, APRILTAG"),
-                                          edge_refinement=p("edge_refinement", True,
-                                                            "refit corners from lines along the marker edges (heading ~0.02° instead of ~0.4°)"))
+            self.detector = make_detector(prm["aruco_dictionary_id"], prm["corner_refinement"],
+                                          edge_refinement=prm["edge_refinement"])
         except OrigamiArmError as exc:
             self.get_logger().fatal(f"bad detector parameters: {exc}")
             raise SystemExit(2)

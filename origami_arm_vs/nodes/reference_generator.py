@@ -16,11 +16,7 @@ Publishes
 Services (std_srvs/Trigger)
   ``grow/start`` (start, or resume after a pause), ``grow/pause``, ``grow/reset``.
 Parameters
-  n_modules, control_rate_hz, auto_start, growth_speed_px_s, switch_tol_s, switch_tol_theta_rad,
-  switch_window, switch_settle_s, ik_margin, clearance_px, obstacle_circles_px (shared, u v r px), tendon_offset_mm,
-  tendon_length_min_mm, tendon_length_max_mm, image_width_px, image_height_px, stall_time_s,
-  replan_margin_step, max_replans, base_mount_offset_mm, base_mount_angle_rad,
-  ee_mount_offset_mm, ee_mount_angle_rad.
+  :data:`origami_arm_vs.control.sequencer.GENERATOR_PARAMETERS` (doc/parameters.md).
 Frames
   image pixels (u right, v down); headings rad.
 """
@@ -41,10 +37,11 @@ from origami_arm_vs.errors import OrigamiArmError, UnreachableGoalError
 from origami_arm_vs.model.ik import PolygonObstacle
 from origami_arm_vs.model.planner import plan_shape
 from origami_arm_vs.control.reference import ReferenceConfig
-from origami_arm_vs.control.sequencer import GrowSequencer, Phase, SequencerConfig
+from origami_arm_vs.control.sequencer import GENERATOR_PARAMETERS, GrowSequencer, Phase, SequencerConfig
 from origami_arm_vs.vision.shape import ShapeEstimator
 from origami_arm_vs.model.tendon import TendonGeometry
-from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, declare_obstacles,
+from origami_arm_vs.runtime.parameters import from_parameters
+from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, mounts, obstacles,
                      decode_or_warn, encode,
                      marker_frame_problem, now_s, spin)
 
@@ -71,27 +68,26 @@ def goal_from_pose_msg(msg: PoseStamped, width: float, height: float) -> Pose:
 class ReferenceGeneratorNode(Node):
     def __init__(self):
         super().__init__("reference_generator")
-        p = lambda name, default, doc: declare(self, name, default, doc)  # noqa: E731
-        self.n = int(p("n_modules", 2, "number of modules"))
-        rate = p("control_rate_hz", 10.0, "reference rate (Hz)")
-        self.auto_start = p("auto_start", True, "start growing as soon as a goal is accepted")
-        ref_cfg = ReferenceConfig(speed_px_s=p("growth_speed_px_s", 6.0, "arc-length growth speed (px/s)"),
-                                  tol_s=p("switch_tol_s", 0.004, "switch when mean |e_s|/s* is below this"),
-                                  tol_theta_rad=p("switch_tol_theta_rad", 0.008, "… and mean |e_kappa| s* below this (rad)"),
-                                  window=int(p("switch_window", 10, "fresh measurements averaged by the switch rule")))
-        self.seq = GrowSequencer(SequencerConfig(ref_cfg, p("switch_settle_s", 2.0, "stop and measure at a switch (s)")))
-        self.margin = p("ik_margin", 0.08, "fraction of the tendon range kept free at each end by the IK")
-        self.clearance = p("clearance_px", 0.0, "obstacle clearance (px)")
-        self.obstacles = declare_obstacles(self)
-        self.geometry = TendonGeometry(p("tendon_offset_mm", 40.0, "nominal tendon offset (mm)"),
-                                       p("tendon_length_min_mm", 80.0, "shortest tendon (mm)"),
-                                       p("tendon_length_max_mm", 200.0, "longest tendon (mm)"))
-        self.width = p("image_width_px", 1280.0, "image width (px)")
-        self.height = p("image_height_px", 720.0, "image height (px)")
-        self.stall_time = p("stall_time_s", 3.0, "held at a tendon limit this long while settling → re-plan (s)")
-        self.replan_step = p("replan_margin_step", 0.05, "margin added to a stalled module per re-plan")
-        self.max_replans = int(p("max_replans", 3, "re-plans per module"))
-        self.base_mount, self.ee_mount = declare_mounts(self)
+        prm = declare_parameters(self, GENERATOR_PARAMETERS)
+        self.n = prm["n_modules"]
+        rate = prm["control_rate_hz"]
+        self.auto_start = prm["auto_start"]
+        try:
+            self.seq = GrowSequencer(from_parameters(SequencerConfig, prm,
+                                                     reference=from_parameters(ReferenceConfig, prm)))
+            self.geometry = from_parameters(TendonGeometry, prm)
+            self.base_mount, self.ee_mount = mounts(prm)
+        except OrigamiArmError as exc:
+            self.get_logger().fatal(f"bad reference_generator parameters: {exc}")
+            raise SystemExit(2)
+        self.margin = prm["ik_margin"]
+        self.clearance = prm["clearance_px"]
+        self.obstacles = obstacles(self, prm)
+        self.width = prm["image_width_px"]
+        self.height = prm["image_height_px"]
+        self.stall_time = prm["stall_time_s"]
+        self.replan_step = prm["replan_margin_step"]
+        self.max_replans = prm["max_replans"]
         self.estimator: ShapeEstimator | None = None
         self.base_view = None
         self.px_per_mm: list[float] = []

@@ -1,6 +1,6 @@
 """reference_tool — the click-to-set goal tool: a web page on the annotated camera image.
 
-Serves http://<address>:<port>/ (loopback by default; origami_arm_vs/webtool.py): the live
+Serves http://<address>:<http_port>/ (loopback by default; origami_arm_vs/webtool.py): the live
 annotated image, click = goal position, drag = heading (origami_arm_vs/gesture.py), an IK
 preview before the goal is committed with the reason when it is infeasible (computed here with the
 reference generator's planner on the same markers, origami_arm_vs/preview.py), a tip-offset click
@@ -27,10 +27,8 @@ Service clients (std_srvs/Trigger)
   ``grow/start``, ``grow/pause``, ``grow/reset`` (reference_generator); ``stop``, ``resume``
   (servo_controller) — the page's STOP calls ``stop`` directly.
 Parameters
-  address, port, allowed_hosts, image_topic, annotated_topic, jpeg_quality, image_width_px,
-  image_height_px, service_timeout_s, plot_window_s, n_modules, ik_margin, clearance_px,
-  tendon_offset_mm, tendon_length_min_mm, tendon_length_max_mm (keep the IK ones equal to
-  reference_generator's), base/ee mount parameters, obstacle_circles_px (shared).
+  :data:`origami_arm_vs.tool.server.TOOL_PARAMETERS` (doc/parameters.md); the IK ones are the
+  reference generator's own.
 Frames
   image pixels of the camera frame (u right, v down); goal headings psi = atan2(dv, du), rad.
 """
@@ -59,8 +57,9 @@ from origami_arm_vs.tool.gesture import ClickPair, ImageView, check_inside, fini
 from origami_arm_vs.vision.image import ImageFields, from_array, to_array, to_bgr
 from origami_arm_vs.tool.preview import GoalPreview, rectangle
 from origami_arm_vs.model.tendon import TendonGeometry
-from origami_arm_vs.tool.server import App, FrameSlot, ToolServer, allowed_host_set
-from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, declare_mounts, declare_obstacles, decode_or_warn,
+from origami_arm_vs.tool.server import TOOL_PARAMETERS, App, FrameSlot, ToolServer, allowed_host_set
+from origami_arm_vs.runtime.parameters import from_parameters
+from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, mounts, obstacles, decode_or_warn,
                      encode, image_msg, now_s,
                      s_to_stamp, spin, stamp_to_s)
 
@@ -76,27 +75,25 @@ IDLE_S = 5.0
 class ReferenceToolNode(Node):
     def __init__(self):
         super().__init__("reference_tool")
-        p = lambda name, default, doc: declare(self, name, default, doc)  # noqa: E731
-        address = p("address", "127.0.0.1", "address the web server binds (loopback by default)")
-        port = int(p("port", 8080, "web server port (0 = any free port)"))
-        extra = [h.strip() for h in p("allowed_hosts", "", "comma list of extra host names the page may be "
-                                      "reached by (e.g. a hostname when bound to 0.0.0.0)").split(",")]
-        image_topic = p("image_topic", "camera/image_raw", "camera image topic")
-        annotated = p("annotated_topic", "camera/image_annotated", "annotated image topic (rqt clicks on <it>_mouse_left)")
-        quality = int(p("jpeg_quality", 80, "JPEG quality of the page's image stream (1-100)"))
-        self.size = (p("image_width_px", 1280.0, "image width before the first frame (px)"),
-                     p("image_height_px", 720.0, "image height before the first frame (px)"))
-        self.service_timeout = p("service_timeout_s", 2.0, "how long a button waits for its service (s)")
-        self.plot_window = p("plot_window_s", 300.0, "plot samples kept (s)")
-        n = int(p("n_modules", 2, "number of modules"))
-        geometry = TendonGeometry(p("tendon_offset_mm", 40.0, "nominal tendon offset (mm)"),
-                                  p("tendon_length_min_mm", 80.0, "shortest tendon (mm)"),
-                                  p("tendon_length_max_mm", 200.0, "longest tendon (mm)"))
-        base_mount, ee_mount = declare_mounts(self)
-        self.param_obstacles = tuple(declare_obstacles(self))  # obstacle_circles_px, as the generator's
-        self.preview = GoalPreview(n, base_mount, ee_mount, geometry,
-                                   p("ik_margin", 0.08, "IK margin (as reference_generator's)"),
-                                   p("clearance_px", 0.0, "obstacle clearance (px, as reference_generator's)"))
+        prm = declare_parameters(self, TOOL_PARAMETERS)
+        address = prm["address"]
+        port = prm["http_port"]
+        extra = [h.strip() for h in prm["allowed_hosts"].split(",")]
+        image_topic = prm["image_topic"]
+        annotated = prm["annotated_topic"]
+        quality = prm["jpeg_quality"]
+        self.size = (prm["image_width_px"], prm["image_height_px"])
+        self.service_timeout = prm["service_timeout_s"]
+        self.plot_window = prm["plot_window_s"]
+        n = prm["n_modules"]
+        try:
+            geometry = from_parameters(TendonGeometry, prm)
+            base_mount, ee_mount = mounts(prm)
+        except OrigamiArmError as exc:
+            self.get_logger().fatal(f"bad reference_tool parameters: {exc}")
+            raise SystemExit(2)
+        self.param_obstacles = tuple(obstacles(self, prm))  # obstacle_circles_px, as the generator's
+        self.preview = GoalPreview(n, base_mount, ee_mount, geometry, prm["ik_margin"], prm["clearance_px"])
         self.lock = threading.Lock()
         self.latest = {k: None for k in ("arcs", "desired", "reference", "markers", "state", "status")}
         self.preview_overlay = (None, None, True)  # arcs, goal (u, v, psi), feasible

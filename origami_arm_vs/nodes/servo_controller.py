@@ -15,9 +15,7 @@ Publishes
 Services (std_srvs/Trigger)
   ``stop``: zero the command at once and keep it zero until ``resume``; ``resume``.
 Parameters
-  control_rate_hz, gain, integral_gain, integral_limit, eta, mu, damping, v_max_mm_s,
-  tendon_min_mm, tendon_max_mm, limit_margin_mm, max_measurement_age_s, observer_gain,
-  kappa_gain_length_exponent, tendon_offset_mm, initial_jacobian_gain, tendon_state_timeout_s.
+  :data:`origami_arm_vs.control.servo.SERVO_NODE_PARAMETERS` (doc/parameters.md).
 Frames
   image pixels; tendon space mm.
 """
@@ -33,9 +31,10 @@ from std_srvs.srv import Trigger
 from origami_arm_vs.codec import codec_for
 from origami_arm_vs.errors import OrigamiArmError
 from origami_arm_vs.control.sequencer import Phase
-from origami_arm_vs.control.servo import AdaptiveServo, Measurement, ServoConfig
+from origami_arm_vs.control.servo import SERVO_NODE_PARAMETERS, AdaptiveServo, Measurement, ServoConfig
 from origami_arm_vs.model.tendon import nominal_jacobian
-from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare, decode_or_warn, encode, now_s, spin
+from origami_arm_vs.runtime.parameters import from_parameters
+from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, decode_or_warn, encode, now_s, spin
 
 STATUS = {"ok": "STATUS_OK", "stale": "STATUS_STALE", "invalid": "STATUS_INVALID",
           "no_tendon_state": "STATUS_NO_TENDON_STATE", "inactive": "STATUS_INACTIVE", "hold": "STATUS_HOLD",
@@ -46,33 +45,19 @@ SERVOING = (Phase.GROWING, Phase.SETTLING, Phase.HOLDING)
 class ServoControllerNode(Node):
     def __init__(self):
         super().__init__("servo_controller")
-        p = lambda name, default, doc: declare(self, name, default, doc)  # noqa: E731
-        rate = p("control_rate_hz", 10.0, "control rate (Hz)")
+        prm = declare_parameters(self, SERVO_NODE_PARAMETERS)
+        rate = prm["control_rate_hz"]
         try:
-            self.cfg = ServoConfig(
-                gain=p("gain", 1.0, "lambda of eq. 4 (1/s)"),
-                integral_gain=p("integral_gain", 0.4, "integral gain on the scaled error (1/s^2)"),
-                integral_limit=p("integral_limit", 0.02, "clamp of the integral (scaled units s)"),
-                eta=p("eta", 0.3, "Broyden step of eq. 5, in [0, 1]"),
-                mu=p("mu", 2.0, "Broyden weight of eq. 5 ((mm/s)^2)"),
-                damping=p("damping", 0.05, "damping of the pseudo-inverse, fraction of J0's largest singular value"),
-                v_max_mm_s=p("v_max_mm_s", 8.0, "speed limit per tendon channel (mm/s)"),
-                tendon_min_mm=p("tendon_min_mm", 80.0, "software lower tendon limit (mm)"),
-                tendon_max_mm=p("tendon_max_mm", 200.0, "software upper tendon limit (mm)"),
-                limit_margin_mm=p("limit_margin_mm", 0.5, "stay this far inside the limits (mm)"),
-                max_measurement_age_s=p("max_measurement_age_s", 0.5, "older features → stop (s)"),
-                observer_gain=p("observer_gain", 0.35, "weight of a new frame in the feature estimate"),
-                kappa_gain_length_exponent=p("kappa_gain_length_exponent", 4.0,
-                                             "kappa gain x (s_ref / s*)^this while the module is short"))
+            self.cfg = from_parameters(ServoConfig, prm)
         except OrigamiArmError as exc:
             self.get_logger().fatal(f"bad servo parameters: {exc}")
             raise SystemExit(2)
-        self.offset_mm = p("tendon_offset_mm", 40.0, "nominal tendon offset for the initial Jacobian guess (mm)")
-        self.j0_gain = p("initial_jacobian_gain", 1.0, "scale of the initial Jacobian guess (experiments)")
-        self.state_timeout = p("tendon_state_timeout_s", 0.5, "tendon state older than this is missing (s)")
+        self.offset_mm = prm["tendon_offset_mm"]
+        self.j0_gain = prm["initial_jacobian_gain"]
+        self.state_timeout = prm["tendon_state_timeout_s"]
         self.servo = AdaptiveServo(self.cfg)
         self.dt = 1.0 / rate
-        self.n = 2
+        self.n = prm["n_modules"]
         self.shape = None
         self.ref = None
         self.active = -1

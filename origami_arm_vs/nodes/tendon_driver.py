@@ -15,17 +15,14 @@ Publishes
                        stamped with the time the board sampled it (board clock mapped to host
                        time by the least-delayed recent frame).
   ``/diagnostics``     diagnostic_msgs/DiagnosticArray: one status "tendon_driver: board link"
-                       (hardware_id = port) — connection, last telemetry age, telemetry rate,
+                       (hardware_id = serial_port) — connection, last telemetry age, telemetry rate,
                        faults, CRC error count, refusals, command round-trip time; at
                        ``diagnostics_rate_hz`` and at once on every connection change.
 Services (std_srvs/Trigger)
   ``~/stop``           brake now and ignore commands until ``~/resume`` (whatever the controller
                        keeps publishing); ``~/resume``.
-Parameters (defaults in config/params.yaml, section tendon_driver)
-  port, baud, telemetry_period_ms, telemetry_timeout_s, command_timeout_s, keepalive_s,
-  handshake_timeout_s, retry_min_s, retry_max_s, poll_rate_hz, diagnostics_rate_hz,
-  channel_gain, channel_sign, zero_length_mm, tendon_min_mm, tendon_max_mm, limit_lookahead_s,
-  joint_names.
+Parameters
+  :data:`origami_arm_vs.driver.serial_link.DRIVER_PARAMETERS` (doc/parameters.md).
 Frames
   none (tendon space, mm).
 """
@@ -41,45 +38,28 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from origami_arm_vs.errors import OrigamiArmError
-from origami_arm_vs.driver.serial_link import ERROR, WARN, LinkConfig, TendonLink
+from origami_arm_vs.driver.serial_link import DRIVER_PARAMETERS, ERROR, WARN, LinkConfig, TendonLink
 from origami_arm_vs.driver.channels import ChannelMap
-from origami_arm_vs.nodes.common import RELIABLE_QOS, declare, now_s, s_to_stamp, spin
-
-JOINTS = ["m1_tendon1", "m1_tendons23", "m2_tendon1", "m2_tendons23"]
+from origami_arm_vs.nodes.common import RELIABLE_QOS, declare_parameters, now_s, s_to_stamp, spin
+from origami_arm_vs.runtime.parameters import from_parameters
 
 
 class TendonDriverNode(Node):
     def __init__(self):
         super().__init__("tendon_driver")
-        p = lambda name, default, doc: declare(self, name, default, doc)  # noqa: E731
-        d = LinkConfig()
+        prm = declare_parameters(self, DRIVER_PARAMETERS)
         try:
-            cfg = LinkConfig(
-                port=p("port", d.port, "serial device of the tendon board (a stable udev name or symlink)"),
-                baud=p("baud", d.baud, "baud rate"),
-                telemetry_period_ms=p("telemetry_period_ms", d.telemetry_period_ms, "telemetry period asked of the board (ms)"),
-                telemetry_timeout_s=p("telemetry_timeout_s", d.telemetry_timeout_s, "no telemetry this long → link lost (s)"),
-                command_timeout_s=p("command_timeout_s", d.command_timeout_s, "no command this long → motors stopped (s)"),
-                keepalive_s=p("keepalive_s", d.keepalive_s, "heartbeat when nothing was sent this long (s)"),
-                handshake_timeout_s=p("handshake_timeout_s", d.handshake_timeout_s, "wait per HELLO (s)"),
-                retry_min_s=p("retry_min_s", d.retry_min_s, "first reconnect delay (s), doubling"),
-                retry_max_s=p("retry_max_s", d.retry_max_s, "longest reconnect delay (s)"))
+            cfg = from_parameters(LinkConfig, prm)
             n = 4
-            channels = ChannelMap(
-                gain=tuple(p("channel_gain", [1.0] * n, "motor mm per tendon mm, per channel")),
-                sign=tuple(p("channel_sign", [1] * n, "+1 or -1 per channel (motor direction)")),
-                zero_length_mm=tuple(p("zero_length_mm", [80.0] * n, "tendon length at encoder count 0 (mm)")),
-                min_mm=tuple(p("tendon_min_mm", [80.0] * n, "software lower limit per channel (mm), inside the hard stops")),
-                max_mm=tuple(p("tendon_max_mm", [200.0] * n, "software upper limit per channel (mm), inside the hard stops")),
-                lookahead_s=p("limit_lookahead_s", 0.3, "refuse a command that reaches a limit within this (s)"))
+            channels = from_parameters(ChannelMap, prm)
             if channels.n != n:
                 raise OrigamiArmError(f"need {n} channels, got {channels.n}")
         except OrigamiArmError as exc:
             self.get_logger().fatal(f"bad tendon_driver parameters: {exc}")
             raise SystemExit(2)
-        self.joint_names = list(p("joint_names", JOINTS, "JointState names of the 4 channels"))
-        poll_rate = p("poll_rate_hz", 100.0, "how often the port is read (Hz)")
-        diag_rate = p("diagnostics_rate_hz", 5.0, "diagnostics rate (Hz)")
+        self.joint_names = list(prm["joint_names"])
+        poll_rate = prm["poll_rate_hz"]
+        diag_rate = prm["diagnostics_rate_hz"]
         if len(self.joint_names) != n or not poll_rate > 0 or not diag_rate > 0:
             self.get_logger().fatal("joint_names needs 4 names; poll_rate_hz and diagnostics_rate_hz must be > 0")
             raise SystemExit(2)

@@ -135,14 +135,17 @@ def tool_url(params) -> str:
     logs the address it got)."""
     import yaml
 
-    p = {}
+    from origami_arm_vs.runtime.parameters import parameter
+    from origami_arm_vs.tool.server import TOOL_PARAMETERS
+
+    p = {name: parameter(TOOL_PARAMETERS, name).default for name in ("address", "http_port")}
     for path in ([params] if isinstance(params, (str, Path)) else params):
         try:
             sect = (yaml.safe_load(Path(path).read_text()) or {}).get("reference_tool", {}) or {}
             p.update(sect.get("ros__parameters", {}) or {})
         except (OSError, yaml.YAMLError, AttributeError):
             continue
-    address, port = str(p.get("address", "127.0.0.1")), int(p.get("port", 8080))
+    address, port = str(p["address"]), int(p["http_port"])
     host = "127.0.0.1" if address in ("0.0.0.0", "") else (f"[{address}]" if ":" in address else address)
     return f"http://{host}:{port}/" if port else "(a free port: see the reference_tool log line)"
 
@@ -471,7 +474,7 @@ def hil_setup(specs: Sequence[NodeSpec], directory: Path, python: str = sys.exec
     link = directory / "tendon_board"
     overlay = directory / "hil_params.yaml"
     overlay.write_text("# written by origami_arm_vs_launch --profile hil\n"
-                       f"tendon_driver:\n  ros__parameters:\n    port: {str(link)!r}\n"
+                       f"tendon_driver:\n  ros__parameters:\n    serial_port: {str(link)!r}\n"
                        "arm_simulator:\n  ros__parameters:\n    tendon_source: state\n")
     emulator = NodeSpec(name=EMULATOR_CHILD, argv=(python, "-m", f"{PACKAGE}.driver.emulator", "--link", str(link)))
     out = [emulator]

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
+from origami_arm_vs.runtime.parameters import param
 
 #: Points closer than this (mm) to the camera's image plane, or behind it, cannot be projected.
 MIN_DEPTH_MM = 1e-6
@@ -74,8 +75,10 @@ class CameraPose:
     """Where the camera is, relative to the robot plane (see the module docstring for the conventions)."""
 
     target_mm: tuple[float, float] = (0.0, 230.0)
-    distance_mm: float = 650.0
-    tilt_deg: float = 0.0
+    distance_mm: float = param(650.0, "mm", "camera distance to the robot plane", gt=0.0,
+                               name="camera_distance_mm")
+    tilt_deg: float = param(0.0, "deg", "camera tilt about the image x axis", low=-89.0, high=89.0,
+                            name="camera_tilt_deg")
     pan_deg: float = 0.0
     roll_deg: float = 0.0
 

@@ -30,6 +30,7 @@ import numpy as np
 from origami_arm_vs.model.arc import Pose
 from origami_arm_vs.vision.aruco import _dictionary, _marker_bits, marker_image
 from origami_arm_vs.errors import ConfigurationError
+from origami_arm_vs.runtime.parameters import param
 from origami_arm_vs.vision.marker import marker_corners
 
 #: Base plate size (mm): along the base tangent (behind the base point) and across it.
@@ -55,8 +56,10 @@ class RenderConfig:
     base_id: int = 0
     ee_id: int = 1
     quiet_zone_mm: float = 4.0
-    noise_sigma: float = 0.0
-    blur_sigma_px: float = 0.0
+    noise_sigma: float = param(0.0, "grey levels", "sigma of the rendered image's pixel noise", low=0.0,
+                               name="image_noise_sigma")
+    blur_sigma_px: float = param(0.0, "px", "sigma of the rendered image's Gaussian blur", low=0.0,
+                                 name="image_blur_sigma_px")
     obstacles: tuple[tuple[float, float, float], ...] = ()
     supersample: int = 2
     draw_markers: bool = True

@@ -44,6 +44,8 @@ from origami_arm_vs.sim.pinhole import CameraPose, Intrinsics, PinholeCamera
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
 from origami_arm_vs.vision.marker import MarkerMount, MarkerPose, marker_corners, pose_from_corners
 from origami_arm_vs.model.tendon import TendonGeometry, shape_from_lengths
+from origami_arm_vs.runtime.parameters import DIMENSIONLESS, N_MODULES, NOT_A_NUMBER, OBSTACLES, Param, param, params_of
+from origami_arm_vs.sim.render import RenderConfig
 
 #: Spacing (mm) of the ground-truth backbone points.
 BODY_SPACING_MM = 2.0
@@ -57,25 +59,27 @@ class SimConfig:
 
     n_modules: int = 2
     geometry: TendonGeometry = TendonGeometry()
-    offset_error: tuple[float, ...] = (0.0, 0.0)
-    actuator_gain_error: tuple[float, ...] = (0.0, 0.0)
-    actuator_tau_s: float = 0.08
-    actuator_vmax_mm_s: float = 12.0
-    dead_band_mm_s: float = 0.0
+    offset_error: tuple[float, ...] = param((0.0, 0.0), DIMENSIONLESS, "true tendon offset error per module, a "
+                                            "fraction of the nominal offset", gt=-1.0)
+    actuator_gain_error: tuple[float, ...] = param((0.0, 0.0), DIMENSIONLESS, "actuator gain error per module, a "
+                                                   "fraction", gt=-1.0)
+    actuator_tau_s: float = param(0.08, "s", "actuator lag time constant", low=0.0)
+    actuator_vmax_mm_s: float = param(12.0, "mm/s", "actuator speed limit", gt=0.0)
+    dead_band_mm_s: float = param(0.0, "mm/s", "actuator dead band", low=0.0)
     initial_lengths_mm: Optional[tuple[tuple[float, float], ...]] = None
     base_xy_mm: tuple[float, float] = (0.0, 0.0)
     base_heading_rad: float = math.pi / 2
-    marker_side_mm: float = 30.0
+    marker_side_mm: float = param(30.0, "mm", "printed marker side", gt=0.0)
     base_mount: MarkerMount = MarkerMount()
     ee_mount: MarkerMount = MarkerMount(offset_mm=(-20.0, 0.0))
     intrinsics: Intrinsics = Intrinsics()
     camera_pose: CameraPose = CameraPose()
-    pixel_noise_px: float = 0.0
-    drop_probability: float = 0.0
+    pixel_noise_px: float = param(0.0, "px", "sigma of the marker corner noise", low=0.0)
+    drop_probability: float = param(0.0, DIMENSIONLESS, "probability a marker is missed in a frame", low=0.0, high=1.0)
     latency_s: tuple[float, float] = (0.1, 0.1)
-    camera_rate_hz: float = 30.0
+    camera_rate_hz: float = param(30.0, "Hz", "camera frame rate", gt=0.0)
     physics_dt_s: float = 0.002
-    seed: int = 0
+    seed: int = param(0, DIMENSIONLESS, "random seed of noise, drops and latency")
 
     def __post_init__(self):
         n = self.n_modules
@@ -123,6 +127,29 @@ class SimConfig:
     def true_offsets_mm(self) -> np.ndarray:
         """True tendon offset of each module (mm): nominal × (1 + offset_error)."""
         return self.geometry.offset_mm * (1.0 + np.asarray(self.offset_error))
+
+
+#: arm_simulator's parameters: the node's own, then :class:`SimConfig`'s (its camera's tilt and
+#: distance, its latency as two bounds) and :class:`~origami_arm_vs.sim.render.RenderConfig`'s.
+SIMULATOR_PARAMETERS: tuple[Param, ...] = (
+    N_MODULES,
+    Param("step_rate_hz", 100.0, "Hz", "how often the plant is advanced", low=1.0, high=10000.0),
+    Param("state_rate_hz", 20.0, "Hz", "tendons/state and ground-truth rate", low=0.1, high=10000.0),
+    Param("command_timeout_s", 0.5, "s", "no command for this long: channels stop", low=0.0),
+    Param("auto_tip_click", True, NOT_A_NUMBER, "publish the simulated tip click once"),
+    Param("tip_click_delay_s", 1.5, "s", "delay of the simulated tip click after start", low=0.0),
+    Param("frame_id", "camera_color_optical_frame", NOT_A_NUMBER, "frame id of the image"),
+    Param("tendon_source", "command", NOT_A_NUMBER, "command: integrate tendons/command with the simulated "
+          "actuators; state: follow tendons/state of real or emulated actuators (hil)", choices=("command", "state")),
+    Param("render_images", True, NOT_A_NUMBER, "publish rendered camera/image_raw for marker_tracker instead of "
+          "the markers topic directly"),
+    *params_of(CameraPose),
+    Param("latency_min_s", SimConfig.latency_s[0], "s", "camera latency, min", low=0.0),
+    Param("latency_max_s", SimConfig.latency_s[1], "s", "camera latency, max", low=0.0),
+    *params_of(SimConfig),
+    *params_of(RenderConfig),
+    OBSTACLES,
+)
 
 
 @dataclass(frozen=True, eq=False)

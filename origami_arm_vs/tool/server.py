@@ -37,7 +37,9 @@ from pathlib import Path
 from typing import Callable, Mapping, Optional
 from urllib.parse import parse_qs, urlsplit
 
+from origami_arm_vs.control.sequencer import IK_PARAMETERS
 from origami_arm_vs.errors import InvalidInputError, OrigamiArmError
+from origami_arm_vs.runtime.parameters import DIMENSIONLESS, MOUNTS, N_MODULES, NOT_A_NUMBER, OBSTACLES, Param
 
 ASSET_DIR = Path(__file__).resolve().parent / "web"
 #: URL path → (file in ASSET_DIR, content type).
@@ -345,3 +347,22 @@ class ToolServer:
         self.httpd.app.frames.close()
         self.httpd.shutdown()
         self.httpd.server_close()
+
+
+#: reference_tool's parameters: the web server's, then the IK preview's (the generator's own).
+TOOL_PARAMETERS: tuple[Param, ...] = (
+    Param("address", "127.0.0.1", NOT_A_NUMBER, "address the web server binds (loopback by default)"),
+    Param("http_port", 8080, DIMENSIONLESS, "web server TCP port (0 = any free port)", low=0, high=65535),
+    Param("allowed_hosts", "", NOT_A_NUMBER, "comma list of extra host names the page may be reached by "
+          "(e.g. a hostname when bound to 0.0.0.0)"),
+    Param("image_topic", "camera/image_raw", NOT_A_NUMBER, "camera image topic"),
+    Param("annotated_topic", "camera/image_annotated", NOT_A_NUMBER,
+          "annotated image topic (rqt clicks on <it>_mouse_left)"),
+    Param("jpeg_quality", 80, DIMENSIONLESS, "JPEG quality of the page's image stream", low=1, high=100),
+    Param("service_timeout_s", 2.0, "s", "how long a button waits for its service", low=0.0),
+    Param("plot_window_s", 300.0, "s", "plot samples kept", low=0.0),
+    N_MODULES,
+    *IK_PARAMETERS,
+    *MOUNTS,
+    OBSTACLES,
+)

@@ -32,6 +32,7 @@ import math
 import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
+from origami_arm_vs.runtime.parameters import DIMENSIONLESS, NOT_A_NUMBER, Param
 
 #: Corner refinement names accepted by :func:`make_detector` (``cv2.aruco.CORNER_REFINE_<name>``).
 CORNER_REFINEMENTS = ("NONE", "SUBPIX", "CONTOUR", "APRILTAG")
@@ -161,6 +162,20 @@ def make_detector(dictionary: str = "DICT_4X4_50", corner_refinement: str = "SUB
     d = _dictionary(dictionary)
     p = _parameters(aruco, corner_refinement, params)
     return Detector(dictionary, d, p, legacy=not hasattr(aruco, "ArucoDetector"), edge_refinement=edge_refinement)
+
+
+#: marker_tracker's parameters (named like ros2_aruco's where they overlap).
+TRACKER_PARAMETERS: tuple[Param, ...] = (
+    Param("image_topic", "camera/image_raw", NOT_A_NUMBER, "image topic to track markers in"),
+    Param("aruco_dictionary_id", "DICT_4X4_50", NOT_A_NUMBER, "ArUco dictionary (an OpenCV predefined one)"),
+    Param("marker_size", 0.030, "m", "printed side of the markers' black square", gt=0.0),
+    Param("base_marker_id", 0, DIMENSIONLESS, "ArUco id of the base marker", low=0),
+    Param("ee_marker_id", 1, DIMENSIONLESS, "ArUco id of the end-effector marker", low=0),
+    Param("corner_refinement", "SUBPIX", NOT_A_NUMBER, "OpenCV's corner refinement", choices=CORNER_REFINEMENTS),
+    Param("edge_refinement", True, NOT_A_NUMBER, "refit OpenCV's corners from lines along the marker edges "
+          "(heading ~0.02° instead of ~0.4°; refine_edges)"),
+    Param("publish_debug_image", False, NOT_A_NUMBER, "publish markers/debug_image with the detections drawn"),
+)
 
 
 #: Edge refinement settings: profile half length across the edge and its sampling step (px); the

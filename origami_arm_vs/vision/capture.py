@@ -30,6 +30,7 @@ from typing import Callable, Optional, Union
 import numpy as np
 
 from origami_arm_vs.errors import CaptureError, ConfigurationError
+from origami_arm_vs.runtime.parameters import DIMENSIONLESS, NOT_A_NUMBER, Param, param, params_of
 
 #: usb_cam ``pixel_format`` names → the V4L2 FourCC OpenCV is asked for (it converts to BGR).
 PIXEL_FORMATS = {"yuyv": "YUYV", "yuyv2rgb": "YUYV", "uyvy": "UYVY", "uyvy2rgb": "UYVY",
@@ -96,11 +97,14 @@ class CaptureSettings:
     ``pixel_format`` a usb_cam name, ``loop`` rewinds a file at its end instead of ending.
     """
 
-    image_width: int = 1280
-    image_height: int = 720
-    framerate: float = 30.0
-    pixel_format: str = ""
-    loop: bool = False
+    image_width: int = param(1280, "px", "image width asked of a device (0 = the device's default)", low=0)
+    image_height: int = param(720, "px", "image height asked of a device (0 = the device's default)", low=0)
+    framerate: float = param(30.0, "1/s", "frames/s asked of a device; the replay rate of a file",
+                             gt=0.0, high=1000.0)
+    pixel_format: str = param("", NOT_A_NUMBER, "usb_cam pixel format (yuyv, uyvy, mjpeg, rgb24, grey ...; "
+                              "'' = the device's default)")
+    loop: bool = param(False, NOT_A_NUMBER, "a file source rewinds at its end; when false the node ends "
+                       "(exit 0) after the last frame", name="loop_file")
 
     def __post_init__(self):
         for name in ("image_width", "image_height"):
@@ -110,6 +114,24 @@ class CaptureSettings:
         if not (isinstance(self.framerate, (int, float)) and 0 < self.framerate <= 1000):
             raise ConfigurationError(f"framerate must be in (0, 1000] frames/s, got {self.framerate!r}")
         fourcc_for(self.pixel_format)
+
+
+#: camera_capture's parameters, named as usb_cam names them.
+CAPTURE_PARAMETERS: tuple[Param, ...] = (
+    Param("video_device", "0", NOT_A_NUMBER, "device index (\"0\"), /dev/video*, a video file path or a stream "
+          "URL (rtsp://, http://)"),
+    Param("frame_id", "camera_color_optical_frame", NOT_A_NUMBER, "optical frame of the images"),
+    Param("camera_info_url", "", NOT_A_NUMBER, "camera calibration YAML: file:///path.yaml, a path, "
+          "package://pkg/path or '' (uncalibrated)"),
+    Param("camera_name", "camera", NOT_A_NUMBER, "camera name (for the calibration file)"),
+    *params_of(CaptureSettings),
+    Param("reconnect_initial_s", 0.5, "s", "first delay before reopening a device or URL, doubling", low=0.0),
+    Param("reconnect_max_s", 8.0, "s", "longest delay between reopen attempts", low=0.0),
+    Param("file_wait_subscribers", 1, DIMENSIONLESS, "a file starts playing once camera/image_raw has this many "
+          "subscribers (or after file_wait_timeout_s), so a clip is not spent before the processing nodes "
+          "are discovered; 0 = play at once", low=0),
+    Param("file_wait_timeout_s", 10.0, "s", "longest wait for those subscribers", low=0.0),
+)
 
 
 class Backoff:

@@ -30,6 +30,7 @@ import numpy as np
 
 from origami_arm_vs.model.arc import Arc, Pose, fit_arc
 from origami_arm_vs.errors import CalibrationError, InvalidInputError
+from origami_arm_vs.runtime.parameters import DIMENSIONLESS, MOUNTS, N_MODULES, NOT_A_NUMBER, Param
 from origami_arm_vs.vision.marker import MarkerMount
 from origami_arm_vs.vision.perspective import MarkerView, MetricField, PlaneScale, checked_corners
 
@@ -191,3 +192,19 @@ class ShapeEstimator:
     def arcs(self, active_arc: Arc) -> tuple[Arc, ...]:
         """Frozen arcs followed by the active one: the whole estimated body so far."""
         return tuple(self.frozen) + (active_arc,)
+
+
+#: arc_fitter's parameters.
+FITTER_PARAMETERS: tuple[Param, ...] = (
+    N_MODULES,
+    *MOUNTS,
+    Param("coast_s", 0.4, "s", "frames captured this soon after a switch stop are not at rest: ignored for "
+          "the freeze", low=0.0),
+    Param("calibration_frames", 30, DIMENSIONLESS, "frames averaged for the tip-offset click", low=1),
+    Param("ee_metric_frames", 100, DIMENSIONLESS, "memory (frames) of the fit of the EE marker's map shape "
+          "(scale, shear from the tilt) over the image; each frame fits only its rotation and position "
+          "(0 = a free fit per frame, a noisier tip)", low=0),
+    Param("tip_offset_file", "", NOT_A_NUMBER, "YAML file the tip-offset calibration is saved to on a click and "
+          "reloaded from at start ('' = keep it in memory only; on a rig e.g. "
+          "~/.ros/origami_arm_vs/tip_offset.yaml)"),
+)
