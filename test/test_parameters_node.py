@@ -47,10 +47,15 @@ def test_a_running_node_describes_its_parameters(tmp_path):
             client = node.create_client(srv, f"/servo_controller/{name}")
             obs.spin_for(20.0, client.service_is_ready, alive=proc, log=log_path)
             assert client.service_is_ready(), log_path.read_text()
-            future = client.call_async(request)
-            obs.spin_for(10.0, future.done, alive=proc, log=log_path)
-            assert future.done(), f"no answer from {name}"
-            return future.result()
+            # The server's reply writer can match the client a moment after the request path does
+            # (DDS discovery), and a request sent in between goes unanswered: ask again, bounded.
+            for _ in range(4):
+                future = client.call_async(request)
+                obs.spin_for(5.0, future.done, alive=proc, log=log_path)
+                if future.done():
+                    return future.result()
+                client.remove_pending_request(future)
+            raise AssertionError(f"no answer from {name} in 4 requests")
 
         listed = set(call(ListParameters, "list_parameters", ListParameters.Request()).result.names)
         assert listed - {"use_sim_time", "start_type_description_service"} == {p.name for p in table}
