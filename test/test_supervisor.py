@@ -306,7 +306,7 @@ def test_a_signal_to_the_launcher_stops_the_children(sig, code):
 
 # --------------------------------------------------------------------------- launcher
 def test_launch_module_has_no_top_level_ros_import():
-    tree = ast.parse((ROOT / "origami_arm_vs" / "launch.py").read_text())
+    tree = ast.parse((ROOT / "origami_arm_vs" / "runtime" / "launch.py").read_text())
     top = []
     for node in tree.body:  # module-level statements only; imports inside functions are fine
         if isinstance(node, ast.Import):
