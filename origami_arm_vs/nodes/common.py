@@ -25,7 +25,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from origami_arm_vs.codec import codec_for
 from origami_arm_vs.errors import OrigamiArmError
-from origami_arm_vs.runtime.parameters import OBSTACLES, Param
+from origami_arm_vs.runtime.parameters import NOT_A_NUMBER, OBSTACLES, Param
 from origami_arm_vs.vision.marker import MarkerMount
 
 SENSOR_QOS = qos_profile_sensor_data
@@ -164,7 +164,8 @@ _INT64 = 2**63 - 1
 def descriptor(p: Param) -> ParameterDescriptor:
     """The ROS descriptor of ``p``: description with the unit, and its range where it has bounds
     (rclpy enforces a range on scalars only; :func:`declare_parameters` checks array elements)."""
-    d = ParameterDescriptor(description=f"{p.description} [{p.unit}]", additional_constraints=p.range_text())
+    unit = "" if p.unit == NOT_A_NUMBER else f" [{p.unit}]"
+    d = ParameterDescriptor(description=p.description + unit, additional_constraints=p.range_text())
     # A ROS range is closed: an open lower bound (gt) is checked by declare_parameters.
     low = p.low if p.low is not None else p.gt
     if low is None and p.high is None or isinstance(p.default, (tuple, bool)) or p.default is None:
