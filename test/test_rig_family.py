@@ -16,8 +16,8 @@ from origami_arm_vs.errors import ConfigurationError
 from origami_arm_vs.model.arc import wrap_angle
 from origami_arm_vs.sim.pinhole import CameraPose
 from origami_arm_vs.sim.rig_family import RANGE_FIELDS, FamilyRanges, Rig, draw_rig, nominal_rig
-from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
-from origami_arm_vs.vision.marker import MarkerMount
+from origami_arm_vs.runtime.parameters import from_parameters
+from origami_arm_vs.sim.simulator import SIMULATOR_PARAMETERS, ArmSimulator, SimConfig
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 FAMILY = FamilyRanges()
@@ -149,18 +149,13 @@ def test_bad_ranges_are_refused(bad):
 
 def test_the_nominal_rig_is_the_demos_rig():
     """Today's demo: ``make demo`` starts arm_simulator with config/params.yaml and GOAL."""
+    # The node's own construction: the parameter table's defaults, params.yaml laid over them.
     params = yaml.safe_load((ROOT / "config" / "params.yaml").read_text())
-    shared, p = params["/**"]["ros__parameters"], params["arm_simulator"]["ros__parameters"]
-    demo = SimConfig(
-        n_modules=shared["n_modules"],
-        camera_pose=CameraPose(tilt_deg=p["camera_tilt_deg"], distance_mm=p["camera_distance_mm"]),
-        pixel_noise_px=p["pixel_noise_px"], drop_probability=p["drop_probability"],
-        latency_s=(p["latency_min_s"], p["latency_max_s"]), camera_rate_hz=p["camera_rate_hz"],
-        dead_band_mm_s=p["dead_band_mm_s"], offset_error=tuple(p["offset_error"]),
-        actuator_gain_error=tuple(p["actuator_gain_error"]), actuator_tau_s=p["actuator_tau_s"],
-        actuator_vmax_mm_s=p["actuator_vmax_mm_s"], marker_side_mm=p["marker_side_mm"], seed=p["seed"],
-        base_mount=MarkerMount(tuple(shared["base_mount_offset_mm"]), shared["base_mount_angle_rad"]),
-        ee_mount=MarkerMount(tuple(shared["ee_mount_offset_mm"]), shared["ee_mount_angle_rad"]))
+    prm = {q.name: q.default for q in SIMULATOR_PARAMETERS}
+    prm.update(params["/**"]["ros__parameters"])
+    prm.update(params["arm_simulator"]["ros__parameters"])
+    demo = from_parameters(SimConfig, prm, n_modules=prm["n_modules"], camera_pose=from_parameters(CameraPose, prm),
+                           latency_s=(prm["latency_min_s"], prm["latency_max_s"]))
     rig = nominal_rig()
     assert isinstance(rig, Rig) and rig.name == "nominal"
     assert rig.sim == demo

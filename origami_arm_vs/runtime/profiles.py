@@ -141,7 +141,7 @@ def hil_setup(specs: Sequence[NodeSpec], directory: Path, python: str = sys.exec
     link = directory / "tendon_board"
     overlay = directory / "hil_params.yaml"
     overlay.write_text("# written by origami_arm_vs_launch --profile hil\n"
-                       f"tendon_driver:\n  ros__parameters:\n    port: {str(link)!r}\n"
+                       f"tendon_driver:\n  ros__parameters:\n    serial_port: {str(link)!r}\n"
                        "arm_simulator:\n  ros__parameters:\n    tendon_source: state\n")
     emulator = NodeSpec(name=EMULATOR_CHILD, argv=(python, "-m", f"{PACKAGE}.driver.emulator", "--link", str(link)))
     out = [emulator]
