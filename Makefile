@@ -3,6 +3,9 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# The interface package origami_arm_vs_msgs, built into the venv (doc/messages.md).
+MSGS_STAMP := $(VENV)/.msgs-built
+MSGS_SRC   := $(wildcard msg_defs/msg/*.msg) msg_defs/CMakeLists.txt msg_defs/package.xml msg_defs/build_in_venv.py
 SCENARIO ?= config/scenario_s_shape.yaml
 # The paper's S-shape on the right side (the goal config/scenario_s_shape.yaml aims at): u, v px, yaw deg.
 GOAL ?= 726,450,112
@@ -12,21 +15,36 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
 .PHONY: demo scenario test venv clean bench
 
-venv: $(STAMP)
+venv: $(MSGS_STAMP)
 
 $(STAMP): requirements.txt setup.py package.xml
 	@# The browser tests drive Debian's chromium (doc/design.md §6): install it when missing and we can.
 	@test -x /usr/bin/chromium || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
 	  { apt-get update -qq; apt-get install -y --no-install-recommends chromium; }; } || echo "no /usr/bin/chromium: browser tests skip (fail under CI)"
+	@# The message package's type supports are C and C++ (doc/messages.md): the compilers, make, cmake.
+	@command -v gcc >/dev/null && command -v g++ >/dev/null && command -v make >/dev/null && command -v cmake >/dev/null || \
+	  { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+	    { apt-get update -qq; apt-get install -y --no-install-recommends gcc g++ make cmake; }; } || \
+	  echo "gcc, g++, make or cmake missing and not root: install them, then run make venv again"
+	@# A Debian Python keeps Python.h in python3-dev; a python.org or pyenv build has it already.
+	@$(PYTHON) -c "import sysconfig, os, sys; sys.exit(not os.path.isfile(os.path.join(sysconfig.get_paths()['include'], 'Python.h')))" || \
+	  { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+	    { apt-get update -qq; apt-get install -y --no-install-recommends python3-dev; }; } || \
+	  echo "no Python.h for $(PYTHON) and not root: install its headers (python3-dev), then run make venv again"
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade pip
 	$(BIN)/python -m pip install -r requirements.txt
 	$(BIN)/python -m pip install --no-deps -e .
 	touch $@
 
+# Rebuilt when a definition or the build changes; a re-run with nothing changed does nothing.
+$(MSGS_STAMP): $(STAMP) $(MSGS_SRC)
+	$(BIN)/python msg_defs/build_in_venv.py --build-base build/origami_arm_vs_msgs
+	touch $@
+
 # The node graph on the simulator (separate processes, Fast DDS on loopback). HEADLESS=1 exits 0
 # once the arm has grown to shape, printing the summary and the run folder; otherwise Ctrl-C ends it.
-demo: $(STAMP)
+demo: $(MSGS_STAMP)
 ifeq ($(HEADLESS),1)
 	$(BIN)/origami_arm_vs_launch --profile sim --skip reference_tool --goal $(GOAL) --until-converged
 else
@@ -34,16 +52,16 @@ else
 endif
 
 # The same core in one process, no ROS: a scenario file, metrics and paper-style plots.
-scenario: $(STAMP)
+scenario: $(MSGS_STAMP)
 	$(BIN)/origami_arm_vs_scenario $(SCENARIO)
 
 # pytest exits 5 when it collects nothing; make treats any non-zero exit as failure.
-test: $(STAMP)
+test: $(MSGS_STAMP)
 	$(BIN)/python -m pytest
 
 # Benchmarks (issue 7): ours vs baselines on random goals, obstacles, pipeline timings → doc/bench/
 # (report.md, PNG figures, results.json) and the README's headline table. Prints numbers; ~5-6 min on 2 cores.
-bench: $(STAMP)
+bench: $(MSGS_STAMP)
 	$(BIN)/python -m origami_arm_vs.evaluation.bench --out doc/bench --update-readme README.md
 
 clean:

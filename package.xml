@@ -12,6 +12,8 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <!-- The messages of the package's own topics (msg_defs/, built by colcon beside this package). -->
+  <exec_depend>origami_arm_vs_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

@@ -18,7 +18,6 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
-        (f"share/{PACKAGE}/msg_defs", glob("msg_defs/*")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

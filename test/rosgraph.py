@@ -19,7 +19,7 @@ def ros_env(domain_id: int, **extra) -> dict:
 
 
 def goal_pose(u: float, v: float, yaw_deg: float):
-    """A goal_pose message: pixel position (u, v), heading as a rotation about z (msg_defs/GoalPose.msg)."""
+    """A goal_pose message: pixel position (u, v), heading as a rotation about z (msg_defs/README.md, goal_pose)."""
     from geometry_msgs.msg import PoseStamped
 
     from origami_arm_vs.runtime.launch import yaw_quaternion

@@ -21,13 +21,13 @@ def start(node, overrides: dict, log, tmp):
 
 
 def features_within(seconds):
-    from std_msgs.msg import Float64MultiArray
+    from origami_arm_vs_msgs.msg import Features
 
     from origami_arm_vs.nodes.common import SENSOR_QOS
 
     obs = Observer(DOMAIN, "calibration_probe")
     got = []
-    obs.node.create_subscription(Float64MultiArray, "features", got.append, SENSOR_QOS)
+    obs.node.create_subscription(Features, "features", got.append, SENSOR_QOS)
     try:
         obs.spin_for(seconds, lambda: len(got) >= 5)
         return len(got)

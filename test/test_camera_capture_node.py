@@ -26,7 +26,7 @@ def start(node, overrides: dict, tmp, log):
 def test_video_file_to_tracker_then_end_of_file(tmp_path):
     """30 rendered frames at 1280x720 through camera_capture → marker_tracker; the node ends at EOF."""
     from sensor_msgs.msg import CameraInfo, Image
-    from std_msgs.msg import Float64MultiArray
+    from origami_arm_vs_msgs.msg import MarkerPoses
 
     from origami_arm_vs.nodes.common import SENSOR_QOS, decode, stamp_to_s
 
@@ -39,7 +39,7 @@ def test_video_file_to_tracker_then_end_of_file(tmp_path):
         (m.width, m.height, m.encoding, stamp_to_s(m.header.stamp), m.header.frame_id)), SENSOR_QOS)
     obs.node.create_subscription(CameraInfo, "camera/camera_info", lambda m: infos.append(
         (m.width, m.height, stamp_to_s(m.header.stamp), m.k[0])), SENSOR_QOS)
-    obs.node.create_subscription(Float64MultiArray, "markers", lambda m: markers.append(decode("MarkerPoses", m)),
+    obs.node.create_subscription(MarkerPoses, "markers", lambda m: markers.append(decode("MarkerPoses", m)),
                                  SENSOR_QOS)
     tracker = start("marker_tracker", {}, tmp_path, log)
     cap = None

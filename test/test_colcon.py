@@ -1,20 +1,25 @@
-"""ROS-install compatibility: ``colcon build`` of the package, and its executables run.
+"""ROS-install compatibility: ``colcon build`` of the two packages, and their executables run.
 
-On a full ROS install (apt Jazzy) the package must build with ``colcon build`` and run with
-``ros2 run origami_arm_vs <node>`` (doc/design.md §6). Here colcon-common-extensions and
-ros-jazzy-ament-package from PyPI (requirements.txt) build it into a temporary workspace —
-both a plain and a ``--symlink-install`` build (the ``[install]`` and ``[develop]`` sections of
-setup.cfg) — and the test checks the isolated install prefix ``install/origami_arm_vs``:
+On a full ROS install (apt Jazzy) both packages — origami_arm_vs (ament_python, the repository
+root) and its interface package origami_arm_vs_msgs (ament_cmake, ``msg_defs/``) — must build with
+``colcon build`` and run with ``ros2 run origami_arm_vs <node>`` (doc/design.md §6,
+doc/messages.md). Here colcon and the ament/rosidl wheels from PyPI (requirements.txt; the venv is
+the underlay, as ``make venv`` prepares it) build both into a temporary workspace — a plain and a
+``--symlink-install`` build (the ``[install]`` and ``[develop]`` sections of setup.cfg) — and the
+test checks the isolated install prefixes ``install/origami_arm_vs`` and
+``install/origami_arm_vs_msgs``:
 
 * every console script of setup.py's entry points — the four nodes plus origami_arm_vs_launch and
   origami_arm_vs_scenario — is an executable in ``lib/origami_arm_vs/`` (where ``ros2 run`` looks);
-* the package is in the ament index (``share/ament_index/resource_index/packages/origami_arm_vs``)
-  and ``share/origami_arm_vs/`` holds package.xml, config/params.yaml and every msg_defs/*.msg;
+* both packages are in the ament index, ``share/origami_arm_vs/`` holds package.xml and
+  config/params.yaml, ``share/origami_arm_vs_msgs/msg/`` every msg_defs/msg/*.msg, and the
+  interface package is registered as ``rosidl_interfaces``;
 * colcon's ``setup.bash`` sets exactly the PYTHONPATH / AMENT_PREFIX_PATH the test then uses;
+* the installed (not the venv's) ``origami_arm_vs_msgs`` imports with its C type support;
 * each node executable, run with ``--ros-args --params-file <installed params.yaml>`` on loopback
-  in a private domain with that environment, imports the *installed* package, joins the ROS graph,
-  is alive after ~3 s and exits 0 on SIGINT; ``origami_arm_vs_launch --help`` and
-  ``origami_arm_vs_scenario --help`` exit 0.
+  in a private domain with that environment, imports the *installed* package, joins the ROS graph
+  with its topics typed ``origami_arm_vs_msgs/msg/*``, is alive after ~3 s and exits 0 on SIGINT;
+  ``origami_arm_vs_launch --help`` and ``origami_arm_vs_scenario --help`` exit 0.
 
 colcon is looked up next to ``sys.executable``. Without it the test skips — except under CI,
 where it fails.
@@ -42,6 +47,11 @@ from rclpy.signals import SignalHandlerOptions  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "origami_arm_vs"
+MSGS = "origami_arm_vs_msgs"
+#: The package's own topics and their types, as the running nodes must advertise them.
+TYPED_TOPICS = {"/features": "Features", "/reference": "Reference", "/desired_shape": "DesiredShape",
+                "/controller_state": "ControllerState", "/markers": "MarkerPoses", "/arcs": "ModuleArcs",
+                "/goal_status": "GoalStatus", "/obstacles": "Obstacles"}
 #: Started together by the run test (camera_capture and tendon_driver need a device or port).
 NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller", "marker_tracker",
          "reference_tool")
@@ -82,6 +92,7 @@ class Workspace:
         self.symlink = symlink
         self.install = root / "install"
         self.prefix = self.install / PACKAGE
+        self.msgs_prefix = self.install / MSGS
         self.lib = self.prefix / "lib" / PACKAGE
         self.share = self.prefix / "share" / PACKAGE
         self.build_log = ""
@@ -89,11 +100,17 @@ class Workspace:
 
     def build(self, colcon: str) -> None:
         env = dict(os.environ, COLCON_HOME=str(self.root / "colcon_home"), PYTHONDONTWRITEBYTECODE="1")
-        cmd = [colcon, "--log-base", str(self.root / "log"), "build", "--base-paths", str(REPO),
+        # Without an apt ROS underlay the venv is one (the wheels' share/, lib/, include/).
+        env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+        env.setdefault("CMAKE_PREFIX_PATH", sys.prefix)
+        env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
+        # The repository root is a package, so colcon does not look below it: msg_defs/ is named.
+        cmd = [colcon, "--log-base", str(self.root / "log"), "build", "--base-paths", str(REPO), str(REPO / "msg_defs"),
                "--build-base", str(self.root / "build"), "--install-base", str(self.install),
                "--event-handlers", "console_direct+", "desktop_notification-"]
         if self.symlink:
             cmd.append("--symlink-install")
+        cmd += ["--cmake-args", f"-DPython3_EXECUTABLE={sys.executable}", "-DBUILD_TESTING=OFF"]
         t0 = time.monotonic()
         try:
             res = subprocess.run(cmd, cwd=str(self.root), env=env, stdin=subprocess.DEVNULL, capture_output=True,
@@ -109,19 +126,32 @@ class Workspace:
         assert len(found) == 1, f"expected one lib/python3*/site-packages under {self.prefix}, found {found}"
         return found[0]
 
+    def msgs_site_packages(self) -> Path:
+        found = sorted((self.msgs_prefix / "lib").glob("python3*/site-packages"))
+        assert len(found) == 1, f"expected one lib/python3*/site-packages under {self.msgs_prefix}, found {found}"
+        return found[0]
+
     def python_path(self) -> list[Path]:
-        """What colcon's setup puts on PYTHONPATH: the installed site-packages, and for a symlink
-        (develop) install the build directory in front of it."""
-        paths = [self.site_packages()]
+        """What colcon's setup puts on PYTHONPATH: the installed site-packages of origami_arm_vs
+        (for a symlink (develop) install the build directory in front of it), then the message
+        package's, which it depends on."""
+        paths = [self.site_packages(), self.msgs_site_packages()]
         if self.symlink:
             paths.insert(0, self.root / "build" / PACKAGE)
         return paths
+
+    def prefixes(self) -> list[Path]:
+        """AMENT_PREFIX_PATH as colcon's setup sets it: the dependent package first."""
+        return [self.prefix, self.msgs_prefix]
 
     def env(self) -> dict:
         """The environment colcon's setup.bash gives, on loopback in this module's private domain;
         nothing of the source checkout on PYTHONPATH, ROS logs inside the workspace."""
         env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "AMENT_PREFIX_PATH", "ROS_STATIC_PEERS")}
-        env.update(PYTHONPATH=os.pathsep.join(str(p) for p in self.python_path()), AMENT_PREFIX_PATH=str(self.prefix),
+        # The message package's libraries (colcon's setup adds them to LD_LIBRARY_PATH as well).
+        ld = [str(self.msgs_prefix / "lib")] + [p for p in os.environ.get("LD_LIBRARY_PATH", "").split(os.pathsep) if p]
+        env.update(PYTHONPATH=os.pathsep.join(str(p) for p in self.python_path()),
+                   AMENT_PREFIX_PATH=os.pathsep.join(str(p) for p in self.prefixes()), LD_LIBRARY_PATH=os.pathsep.join(ld),
                    ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                    ROS_LOG_DIR=str(self.root / "ros_log"), PYTHONUNBUFFERED="1",
                    RCUTILS_LOGGING_BUFFERED_STREAM="0", PYTHONDONTWRITEBYTECODE="1")
@@ -173,9 +203,13 @@ def test_ament_index_and_share_files(workspace):
     assert (workspace.prefix / "share" / "ament_index" / "resource_index" / "packages" / PACKAGE).is_file()
     assert (workspace.share / "package.xml").is_file()
     assert (workspace.share / "config" / "params.yaml").is_file()
-    want = sorted(p.name for p in (REPO / "msg_defs").glob("*.msg"))
-    got = sorted(p.name for p in (workspace.share / "msg_defs").glob("*.msg"))
+    index = workspace.msgs_prefix / "share" / "ament_index" / "resource_index"
+    assert (index / "packages" / MSGS).is_file()
+    interfaces = (index / "rosidl_interfaces" / MSGS).read_text().split()
+    want = sorted(p.name for p in (REPO / "msg_defs" / "msg").glob("*.msg"))
+    got = sorted(p.name for p in (workspace.msgs_prefix / "share" / MSGS / "msg").glob("*.msg"))
     assert want and got == want
+    assert sorted(f"msg/{n}" for n in want) == sorted(i for i in interfaces if i.endswith(".msg"))
 
 
 def test_reference_tool_page_is_installed(workspace):
@@ -199,22 +233,34 @@ def test_colcon_setup_sets_the_environment_the_test_uses(workspace):
                          capture_output=True, timeout=60, start_new_session=True)
     assert res.returncode == 0, res.stderr.decode(errors="replace")
     sourced = dict(kv.split("=", 1) for kv in res.stdout.decode().split("\0") if "=" in kv)
-    assert [Path(p) for p in sourced["PYTHONPATH"].split(os.pathsep) if p] == workspace.python_path()
-    assert [Path(p) for p in sourced["AMENT_PREFIX_PATH"].split(os.pathsep) if p] == [workspace.prefix]
+    def ours(var):
+        """The workspace's entries of ``var``, which must come before the underlay's: setup.bash
+        also sources the prefixes the workspace was built on (/opt/ros/jazzy on a ROS install;
+        here the venv, which ``make venv`` made a colcon prefix)."""
+        paths = [Path(p) for p in sourced.get(var, "").split(os.pathsep) if p]
+        mine = [p for p in paths if workspace.root in (p, *p.parents)]
+        assert paths[:len(mine)] == mine, (var, paths)
+        return mine
+    assert ours("PYTHONPATH") == workspace.python_path()
+    assert ours("AMENT_PREFIX_PATH") == workspace.prefixes()
+    assert workspace.msgs_prefix / "lib" in ours("LD_LIBRARY_PATH")
 
 
-def test_installed_package_is_used(workspace):
-    """The executables import the installed copy and find its msg_defs through the ament prefix."""
-    res = subprocess.run(
-        [sys.executable, "-c", "import origami_arm_vs.codec as c; print(c.__file__); print(c.default_directory())"],
-        cwd=str(workspace.root), env=workspace.env(), capture_output=True, text=True, timeout=60)
+def test_installed_packages_are_used(workspace):
+    """The executables import the installed origami_arm_vs and the workspace's message package
+    (not the copy ``make venv`` built into the venv), whose C type support loads."""
+    code = ("import origami_arm_vs.messages as m, origami_arm_vs_msgs.msg as msg; "
+            "from rclpy.type_support import check_for_type_support; "
+            "check_for_type_support(msg.Features); print(m.__file__); print(msg.__file__)")
+    res = subprocess.run([sys.executable, "-c", code], cwd=str(workspace.root), env=workspace.env(),
+                         capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
-    module_file, msg_dir = (Path(x) for x in res.stdout.split())
+    module_file, msgs_file = (Path(x) for x in res.stdout.split())
     if workspace.symlink:  # the build directory links back to the sources
-        assert module_file.resolve() == (REPO / PACKAGE / "codec.py").resolve()
+        assert module_file.resolve() == (REPO / PACKAGE / "messages.py").resolve()
     else:
         assert workspace.prefix in module_file.parents, f"imported {module_file}, not the installed copy"
-        assert msg_dir == workspace.share / "msg_defs", msg_dir
+    assert workspace.msgs_prefix in msgs_file.parents, f"imported {msgs_file}, not the workspace's {MSGS}"
 
 
 @pytest.mark.parametrize("tool", TOOLS)
@@ -276,6 +322,13 @@ def test_node_executables_run_and_stop_cleanly(workspace):
                 break
             time.sleep(0.01)
         assert seen == set(NODES), f"only {sorted(seen)} of {NODES} joined the ROS graph"
+        types: dict = {}
+        for _ in range(500):  # bounded: ~5 s at most; every typed topic is created at start-up
+            types = {name: t for name, t in probe.get_topic_names_and_types() if name in TYPED_TOPICS}
+            if len(types) == len(TYPED_TOPICS):
+                break
+            time.sleep(0.01)
+        assert types == {name: [f"{MSGS}/msg/{t}"] for name, t in TYPED_TOPICS.items()}, types
         time.sleep(RUN_S)
         for name, proc in procs.items():
             assert proc.poll() is None, f"{name} exited {proc.returncode} within {RUN_S} s:\n{read(name)}"

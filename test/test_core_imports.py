@@ -6,7 +6,7 @@ import pytest
 
 PKG = pathlib.Path(__file__).resolve().parents[1] / "origami_arm_vs"
 FORBIDDEN = ("rclpy", "std_msgs", "sensor_msgs", "geometry_msgs", "diagnostic_msgs", "std_srvs",
-             "builtin_interfaces", "rosidl_runtime_py", "launch", "launch_ros")
+             "builtin_interfaces", "rosidl_runtime_py", "launch", "launch_ros", "origami_arm_vs_msgs")
 # Node adapters and the launcher are the shell; everything else is core.
 SHELL_DIRS = {"nodes"}
 SHELL_FILES = {"launch.py", "graph_bench.py"}

@@ -1,9 +1,13 @@
 """The node graph as a lab runs it: the launcher's sim profile (separate processes, real Fast DDS,
 private domain, LOCALHOST discovery), a goal from a separate rclpy node, convergence checked from
-that node. Bounded in time; leaves no process behind."""
+that node. The package's topics are typed ``origami_arm_vs_msgs/msg/*`` in the graph, and a plain
+rclpy process of the venv (no path or library variables set) receives the features by field
+name. Bounded in time; leaves no process behind."""
 import os
 import pathlib
 import shutil
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -18,6 +22,35 @@ from rosgraph import Observer, goal_pose, start_launcher, stop_group  # noqa: E4
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = 40 + os.getpid() % 60
+#: What the running graph must advertise, with the types of origami_arm_vs_msgs.
+TYPED_TOPICS = {"/features": "Features", "/reference": "Reference", "/desired_shape": "DesiredShape",
+                "/controller_state": "ControllerState", "/markers": "MarkerPoses", "/arcs": "ModuleArcs"}
+#: A separate subscriber that knows nothing of this package but the message type.
+LISTENER = """
+import sys, time
+import rclpy
+from rclpy.qos import qos_profile_sensor_data
+from origami_arm_vs_msgs.msg import Features
+rclpy.init()
+node = rclpy.create_node("typed_features_listener")
+got = []
+node.create_subscription(Features, "features", got.append, qos_profile_sensor_data)
+end = time.monotonic() + 30.0
+while len(got) < 3 and time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.1)
+for m in got:
+    print(m.header.stamp.sec, m.header.frame_id, m.active, repr(m.s), repr(m.kappa), m.frames)
+sys.exit(0 if len(got) >= 3 else 1)
+"""
+
+
+def _typed_features_listener(tmp_path) -> subprocess.Popen:
+    """LISTENER in the venv's Python, outside the checkout, without PYTHONPATH or LD_LIBRARY_PATH."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONPATH", "LD_LIBRARY_PATH", "AMENT_PREFIX_PATH", "_ROS_WHEELS_BOOTSTRAP_COMPLETE")}
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN), ROS_LOG_DIR=str(tmp_path / "ros_log"))
+    return subprocess.Popen([sys.executable, "-c", LISTENER], cwd=str(tmp_path), env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
 
 
 def _alive_children(marker: str) -> list[int]:
@@ -54,20 +87,20 @@ def launched(tmp_path):
 
 def test_sim_profile_grows_both_modules_to_the_goal(launched):
     from geometry_msgs.msg import PoseStamped
+    from origami_arm_vs_msgs.msg import Features, GoalStatus, Reference
     from std_msgs.msg import Float64MultiArray
 
-    from origami_arm_vs.codec import codec_for
     from origami_arm_vs.nodes.common import RELIABLE_QOS, SENSOR_QOS, decode
 
     proc, logfile = launched
-    holding = codec_for("Reference").constants["PHASE_HOLDING"]
+    holding = Reference.PHASE_HOLDING
     obs = Observer(DOMAIN, "integration_observer")
     node = obs.node
     seen = {"features": [], "reference": [], "command": [], "status": []}
-    node.create_subscription(Float64MultiArray, "features", lambda m: seen["features"].append((time.monotonic(), decode("Features", m))), SENSOR_QOS)
-    node.create_subscription(Float64MultiArray, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))), RELIABLE_QOS)
+    node.create_subscription(Features, "features", lambda m: seen["features"].append((time.monotonic(), decode("Features", m))), SENSOR_QOS)
+    node.create_subscription(Reference, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))), RELIABLE_QOS)
     node.create_subscription(Float64MultiArray, "tendons/command", lambda m: seen["command"].append((time.monotonic(), list(m.data))), RELIABLE_QOS)
-    node.create_subscription(Float64MultiArray, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)), RELIABLE_QOS)
+    node.create_subscription(GoalStatus, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)), RELIABLE_QOS)
     goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
 
     def spin_for(seconds, stop=lambda: False):
@@ -77,6 +110,20 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
         # The graph is up and calibrated once module 1's features flow (simulated tip click).
         spin_for(40, lambda: bool(seen["features"]))
         assert seen["features"], "no features within 40 s:\n" + logfile.read_text()[-3000:]
+        types = {name: t for name, t in node.get_topic_names_and_types() if name in TYPED_TOPICS}
+        assert types == {name: [f"origami_arm_vs_msgs/msg/{t}"] for name, t in TYPED_TOPICS.items()}, types
+        listener = _typed_features_listener(logfile.parent)
+        try:
+            spin_for(45, lambda: listener.poll() is not None)
+            out, err = listener.communicate(timeout=15)
+        finally:
+            if listener.poll() is None:
+                listener.kill()
+                listener.wait(timeout=5)
+        assert listener.returncode == 0, f"the separate listener got no features:\n{out}\n{err}"
+        rows = [line.split() for line in out.splitlines()]
+        assert len(rows) >= 3 and all(r[1] == "camera_color_optical_frame" and r[2] == "0" and float(r[3]) > 0
+                                      and int(r[5]) >= 1 for r in rows), out
         goal = goal_pose(726.0, 450.0, 110.0)
         obs.send_until_accepted(goal_pub, goal, seen["status"], 10, alive=proc, log=logfile)
         assert seen["status"] and seen["status"][-1]["accepted"] == 1, seen["status"]
@@ -94,7 +141,7 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
         goal_pub.publish(far)
         spin_for(5, lambda: len(seen["status"]) > n_status)
         rejected = seen["status"][n_status:]
-        too_far = codec_for("GoalStatus").constants["REASON_TOO_FAR"]
+        too_far = GoalStatus.REASON_TOO_FAR
         assert rejected and rejected[-1]["accepted"] == 0 and rejected[-1]["reason"] == too_far, rejected
         spin_for(2)
         assert all(r["phase"] == holding for _, r in seen["reference"][n_ref:])
@@ -127,21 +174,22 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
 
 def test_services_pause_resume_stop_and_reset(launched):
     from geometry_msgs.msg import PoseStamped
+    from origami_arm_vs_msgs.msg import Features, GoalStatus, Reference
     from std_msgs.msg import Float64MultiArray
     from std_srvs.srv import Trigger
 
-    from origami_arm_vs.codec import codec_for
+    from origami_arm_vs.messages import constants
     from origami_arm_vs.nodes.common import RELIABLE_QOS, SENSOR_QOS, decode
 
     proc, logfile = launched
-    phases = codec_for("Reference").constants
+    phases = constants(Reference)
     obs = Observer(DOMAIN, "service_probe")
     node = obs.node
     seen = {"features": [], "reference": [], "command": [], "status": []}
-    node.create_subscription(Float64MultiArray, "features", lambda m: seen["features"].append(m), SENSOR_QOS)
-    node.create_subscription(Float64MultiArray, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))), RELIABLE_QOS)
+    node.create_subscription(Features, "features", lambda m: seen["features"].append(m), SENSOR_QOS)
+    node.create_subscription(Reference, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))), RELIABLE_QOS)
     node.create_subscription(Float64MultiArray, "tendons/command", lambda m: seen["command"].append((time.monotonic(), list(m.data))), RELIABLE_QOS)
-    node.create_subscription(Float64MultiArray, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)), RELIABLE_QOS)
+    node.create_subscription(GoalStatus, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)), RELIABLE_QOS)
     goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
     clients = {name: node.create_client(Trigger, name) for name in ("grow/start", "grow/pause", "grow/reset", "stop", "resume")}
 

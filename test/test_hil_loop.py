@@ -24,9 +24,8 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
+    from origami_arm_vs_msgs.msg import Features, GoalStatus, Reference
 
-    from origami_arm_vs.codec import codec_for
     from origami_arm_vs.nodes.common import RELIABLE_QOS, SENSOR_QOS, decode
 
     params = tmp_path / "hil_params_under_test.yaml"
@@ -34,13 +33,13 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
     logfile = tmp_path / "launch.log"
     log = open(logfile, "w")
     proc = start_launcher("hil", DOMAIN, log, "--params", str(params))
-    holding = codec_for("Reference").constants["PHASE_HOLDING"]
+    holding = Reference.PHASE_HOLDING
     obs = Observer(DOMAIN, "hil_observer")
     node = obs.node
     seen = {"features": [], "reference": [], "status": [], "state": [], "diag": []}
-    node.create_subscription(Float64MultiArray, "features", lambda m: seen["features"].append(decode("Features", m)), SENSOR_QOS)
-    node.create_subscription(Float64MultiArray, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))), RELIABLE_QOS)
-    node.create_subscription(Float64MultiArray, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)), RELIABLE_QOS)
+    node.create_subscription(Features, "features", lambda m: seen["features"].append(decode("Features", m)), SENSOR_QOS)
+    node.create_subscription(Reference, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))), RELIABLE_QOS)
+    node.create_subscription(GoalStatus, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)), RELIABLE_QOS)
     node.create_subscription(JointState, "tendons/state", lambda m: seen["state"].append(m), RELIABLE_QOS)
     node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: seen["diag"].append(m.status[0]), 10)
     goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)

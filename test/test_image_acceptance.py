@@ -35,9 +35,8 @@ RUN_TIMEOUT_S = 200.0
 
 @pytest.mark.parametrize("name", sorted(GOALS))
 def test_image_based_loop_reaches_goal(name, tmp_path):
-    from std_msgs.msg import Float64MultiArray
+    from origami_arm_vs_msgs.msg import DesiredShape, MarkerPoses, ModuleArcs, Reference
 
-    from origami_arm_vs.codec import codec_for
     from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, decode
 
     u, v, yaw = GOALS[name]
@@ -45,16 +44,16 @@ def test_image_based_loop_reaches_goal(name, tmp_path):
     log_path = tmp_path / "launch.log"
     log = open(log_path, "w")
     proc = start_launcher("sim", domain, log, f"--goal={u},{v},{yaw}")
-    holding = codec_for("Reference").constants["PHASE_HOLDING"]
+    holding = Reference.PHASE_HOLDING
     obs = Observer(domain, f"image_acceptance_{name}")
     seen = {"markers": [], "reference": [], "truth": [], "desired": []}
     sub = obs.node.create_subscription
-    sub(Float64MultiArray, "markers", lambda m: seen["markers"].append(decode("MarkerPoses", m)), SENSOR_QOS)
-    sub(Float64MultiArray, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))),
+    sub(MarkerPoses, "markers", lambda m: seen["markers"].append(decode("MarkerPoses", m)), SENSOR_QOS)
+    sub(Reference, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))),
         RELIABLE_QOS)
-    sub(Float64MultiArray, "sim/ground_truth", lambda m: seen["truth"].append((time.monotonic(), decode("ModuleArcs", m))),
+    sub(ModuleArcs, "sim/ground_truth", lambda m: seen["truth"].append((time.monotonic(), decode("ModuleArcs", m))),
         RELIABLE_QOS)
-    sub(Float64MultiArray, "desired_shape", lambda m: seen["desired"].append(decode("DesiredShape", m)), LATCHED_QOS)
+    sub(DesiredShape, "desired_shape", lambda m: seen["desired"].append(decode("DesiredShape", m)), LATCHED_QOS)
 
     def hold_start():
         ts = [t for t, r in seen["reference"] if r["phase"] == holding]

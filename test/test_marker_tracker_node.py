@@ -27,7 +27,7 @@ def start(node, overrides: dict, tmp, log):
 
 def test_debug_image_on_request(tmp_path):
     from sensor_msgs.msg import Image
-    from std_msgs.msg import Float64MultiArray
+    from origami_arm_vs_msgs.msg import MarkerPoses
 
     from origami_arm_vs.vision.image import ImageFields, to_array
     from origami_arm_vs.nodes.common import SENSOR_QOS, decode, stamp_to_s
@@ -37,7 +37,7 @@ def test_debug_image_on_request(tmp_path):
     obs = Observer(DOMAIN, "debug_probe")
     debug, markers = [], []
     obs.node.create_subscription(Image, "markers/debug_image", debug.append, SENSOR_QOS)
-    obs.node.create_subscription(Float64MultiArray, "markers", lambda m: markers.append(decode("MarkerPoses", m)),
+    obs.node.create_subscription(MarkerPoses, "markers", lambda m: markers.append(decode("MarkerPoses", m)),
                                  SENSOR_QOS)
     procs = [start("arm_simulator", {"auto_tip_click": False}, tmp_path, log),
              start("marker_tracker", {"publish_debug_image": True}, tmp_path, log)]
@@ -67,7 +67,7 @@ def test_debug_image_on_request(tmp_path):
 def test_external_profile_tracks_another_image_source(tmp_path):
     """`--profile external --params config/external.yaml`: only the processing nodes; the images
     come from camera_capture replaying a file the simulator rendered; no debug image by default."""
-    from std_msgs.msg import Float64MultiArray
+    from origami_arm_vs_msgs.msg import MarkerPoses
 
     from origami_arm_vs.nodes.common import SENSOR_QOS, decode
 
@@ -80,7 +80,7 @@ def test_external_profile_tracks_another_image_source(tmp_path):
     launcher = start_launcher("external", DOMAIN, log, "--params", str(overlay))
     obs = Observer(DOMAIN, "external_probe")
     markers = []
-    obs.node.create_subscription(Float64MultiArray, "markers", lambda m: markers.append(decode("MarkerPoses", m)),
+    obs.node.create_subscription(MarkerPoses, "markers", lambda m: markers.append(decode("MarkerPoses", m)),
                                  SENSOR_QOS)
     cap = None
     try:

@@ -2,9 +2,10 @@
 
 Every node runs alone as a real process (``python -m origami_arm_vs.nodes.<name> --ros-args
 --params-file config/params.yaml``) in a private ROS domain on loopback; the test is a second
-rclpy participant that sends, on each of the node's input topics, an empty ``Float64MultiArray``,
-one whose layout names another (or no such) message, one with NaN / infinity in its data and one
-of the wrong length — plus inputs that decode but make no sense (marker quads of 1e50 px, a
+rclpy participant that sends, on each of the node's typed input topics (``origami_arm_vs_msgs``),
+messages with NaN / infinity in a float field or inside an array, an unbounded array one element
+short or long of its ``n_*`` count, an enum value that is none of the message's constants and a
+stamp whose nanoseconds overflow — plus inputs that pass those checks but make no sense (marker quads of 1e50 px, a
 1e-300 mm marker, a desired shape with a missing curvature, a reference curvature of 1e307 /px),
 and for reference_generator goals outside the image, NaN goals, tilted orientations and goals
 before any marker frame. For each node it checks that
@@ -41,9 +42,10 @@ from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
+from origami_arm_vs_msgs.msg import ControllerState, DesiredShape, Features, GoalStatus, MarkerPoses, ModuleArcs, Reference  # noqa: E402,E501
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension  # noqa: E402
 
-from origami_arm_vs.codec import codec_for  # noqa: E402
+from origami_arm_vs.messages import constants  # noqa: E402
 from origami_arm_vs.nodes.arm_simulator import marker_values  # noqa: E402
 from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, decode, encode  # noqa: E402
 from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig  # noqa: E402
@@ -219,33 +221,52 @@ def f64(dims=(), data=()) -> Float64MultiArray:
     return msg
 
 
-def dims_of(msg):
-    return [(d.label, d.size, d.stride) for d in msg.layout.dim]
+def malformed(name: str, valid: dict) -> list:
+    """Variants of a valid ``name`` message that every node must refuse whole (each breaks one rule
+    of :func:`origami_arm_vs.messages.check`): NaN, +inf and -inf in a float field; NaN inside a
+    float array; an unbounded array one element short and one too long; each enum field one past
+    its largest constant; a stamp with 1e9 ns. Fields are set on the typed message directly, as a
+    careless sender would (rclpy checks nothing on assignment by default)."""
+    types = type(encode(name, valid)).get_fields_and_field_types()
+    out = []
 
+    def variant(field, value=None, *, edit=None):
+        m = encode(name, valid)
+        if edit is not None:
+            edit(m)
+        else:
+            setattr(m, field, value)
+        out.append(m)
 
-def with_data(msg, data):
-    return f64(dims_of(msg), data)
-
-
-def malformed(name: str, valid: dict, other: Float64MultiArray) -> list[Float64MultiArray]:
-    """Undecodable variants of a valid ``name`` message: empty; the layout of another message
-    (``other``); a message name that does not exist; no layout; NaN and infinity in a float field;
-    one value short; one value too many; a field size that disagrees with the .msg."""
+    floats = [f for f, t in types.items() if t == "double"]
+    variant(floats[0], math.nan)
+    variant(floats[-1], math.inf)
+    variant(floats[0], -math.inf)
+    arrays = [f for f, t in types.items() if t.startswith(("double[", "sequence<double"))]
     good = encode(name, valid)
-    data = list(good.data)
-    renamed = dims_of(good)
-    renamed[0] = ("origami_arm_vs/NoSuchMessage", 0, 0)
-    resized = dims_of(good)
-    resized[1] = (resized[1][0], 2, 2)
-    return [f64(),
-            other,
-            f64(renamed, data),
-            f64((), data),
-            with_data(good, [math.nan] + data[1:]),
-            with_data(good, data[:-1] + [math.inf]),
-            with_data(good, data[:-1]),
-            with_data(good, data + [1.0]),
-            f64(resized, data + [0.0])]
+    for f in arrays[:1]:
+        variant(f, [math.nan] + list(getattr(good, f))[1:])
+    seqs = [f for f, t in types.items() if t.startswith("sequence<")]
+    for f in seqs[:1]:
+        variant(f, list(getattr(good, f))[:-1])
+        variant(f, list(getattr(good, f)) + list(getattr(good, f))[-1:])
+    consts = constants(good)
+    for f in types:
+        allowed = [v for k, v in consts.items() if k.startswith(f.upper() + "_")]
+        if allowed:
+            variant(f, max(allowed) + 1)
+
+    def bad_stamp(m):
+        m.header.stamp.nanosec = 1_000_000_000
+    variant("header", edit=bad_stamp)
+    return out
+
+
+def changed(msg, **fields):
+    """``msg`` with ``fields`` set directly, past :func:`encode`'s checks (as a careless sender)."""
+    for k, v in fields.items():
+        setattr(msg, k, v)
+    return msg
 
 
 def features(t: float, active: int = 0, s: float = 100.0, kappa: float = 0.001) -> dict:
@@ -259,7 +280,7 @@ def reference(t: float, active: int = 0, phase: int = 1, s_ref: float = 100.0, k
 
 def controller_state(t: float) -> dict:
     return {"stamp": t, "measurement_stamp": t, "active": 0, "error_s": 0.0, "error_kappa": 0.0,
-            "jacobian": (1.0, 2.0, -0.001, 0.001), "saturated": (0, 0), "at_limit": (0, 0), "updated": 0,
+            "jacobian": (1.0, 2.0, -0.001, 0.001), "saturated": (False, False), "at_limit": (False, False), "updated": False,
             "status": 0}
 
 
@@ -287,7 +308,7 @@ class SimFrames:
         self.i += 1
         return marker_values(f, self.side, stamp)
 
-    def msg(self, stamp: float) -> Float64MultiArray:
+    def msg(self, stamp: float) -> MarkerPoses:
         return encode("MarkerPoses", self.values(stamp))
 
     def tip_click(self) -> PointStamped:
@@ -296,8 +317,8 @@ class SimFrames:
         return click
 
 
-def nonsense_markers(frames: SimFrames, stamp: float) -> list[Float64MultiArray]:
-    """MarkerPoses that decode (finite, right layout) but describe no possible image: a 1e-300 mm
+def nonsense_markers(frames: SimFrames, stamp: float) -> list[MarkerPoses]:
+    """MarkerPoses that pass the message checks (finite, right lengths) but describe no possible image: a 1e-300 mm
     marker, quads 1e50 px across, a collapsed (zero-area) base, a mirrored end effector, a
     non-positive marker side. The tiny marker comes first, as the first frame a node sees."""
     sq = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
@@ -326,7 +347,7 @@ def nonsense_markers(frames: SimFrames, stamp: float) -> list[Float64MultiArray]
 def test_arm_simulator_ignores_garbage_commands(run_node):
     proc, probe = run_node("arm_simulator")
     states = probe.record(JointState, "tendons/state", RELIABLE_QOS)
-    truth = probe.record(Float64MultiArray, "sim/ground_truth", RELIABLE_QOS)
+    truth = probe.record(ModuleArcs, "sim/ground_truth", RELIABLE_QOS)
     cmd = probe.publisher(Float64MultiArray, "tendons/command", RELIABLE_QOS)
     probe.wait_matched([cmd], proc)
     assert probe.spin_until(lambda: len(states) >= 3 and len(truth) >= 3, 10.0), "no tendons/state from arm_simulator"
@@ -338,7 +359,6 @@ def test_arm_simulator_ignores_garbage_commands(run_node):
     fwd = [10.0, 10.0, 10.0, 10.0]
     garbage = [f64(), f64(data=fwd[:3]), f64(data=fwd + [10.0]), f64(data=[math.nan] + fwd[1:]),
                f64(data=fwd[:3] + [math.inf]), f64(data=[-math.inf] * 4),
-               encode("Features", features(1.0, s=10.0)),                      # another message's layout
                f64([("origami_arm_vs/Reference", 0, 0)], [math.nan, 10.0, 10.0, 10.0])]
     n_before = len(states)
     for _ in range(10):                                   # ~1.5 s of garbage at ~20 Hz per kind
@@ -351,7 +371,7 @@ def test_arm_simulator_ignores_garbage_commands(run_node):
         assert np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)), (js.position, js.velocity)
         np.testing.assert_allclose(pos, base_pos, atol=1e-9, err_msg="a garbage command moved the arm")
         np.testing.assert_allclose(vel, 0.0, atol=1e-9)
-    gt = decode("ModuleArcs", truth[-1])                  # decodes: finite by the codec's contract
+    gt = decode("ModuleArcs", truth[-1])                  # passes the checks: finite, right lengths
     np.testing.assert_allclose(gt["s"], base_truth["s"], atol=1e-9)
     np.testing.assert_allclose(gt["kappa"], base_truth["kappa"], atol=1e-12)
 
@@ -369,19 +389,19 @@ def test_arm_simulator_ignores_garbage_commands(run_node):
 
 def test_arc_fitter_publishes_nothing_from_garbage_and_recovers(run_node):
     proc, probe = run_node("arc_fitter")
-    feats = probe.record(Float64MultiArray, "features", SENSOR_QOS)
-    arcs = probe.record(Float64MultiArray, "arcs", SENSOR_QOS)
-    markers = probe.publisher(Float64MultiArray, "markers", SENSOR_QOS)
+    feats = probe.record(Features, "features", SENSOR_QOS)
+    arcs = probe.record(ModuleArcs, "arcs", SENSOR_QOS)
+    markers = probe.publisher(MarkerPoses, "markers", SENSOR_QOS)
     click = probe.publisher(PointStamped, "tip_click", RELIABLE_QOS)
-    ref = probe.publisher(Float64MultiArray, "reference", RELIABLE_QOS)
+    ref = probe.publisher(Reference, "reference", RELIABLE_QOS)
     probe.wait_matched([markers, click, ref], proc)
     frames = SimFrames()
     t = probe.now()
 
     probe.send(click, [frames.tip_click()])                                   # before any marker
-    probe.send(ref, malformed("Reference", reference(t, phase=0), encode("Features", features(t))))
+    probe.send(ref, malformed("Reference", reference(t, phase=0)))
     bad_stamp = 4242.0                                                        # marks garbage frames
-    probe.send(markers, malformed("MarkerPoses", frames.values(bad_stamp), encode("Features", features(bad_stamp))))
+    probe.send(markers, malformed("MarkerPoses", frames.values(bad_stamp)))
     probe.send(markers, nonsense_markers(frames, bad_stamp))
     probe.spin_for(0.5)
     assert proc.alive(), f"arc_fitter died on garbage:\n{proc.log()}"
@@ -413,14 +433,14 @@ def test_arc_fitter_publishes_nothing_from_garbage_and_recovers(run_node):
     assert feats and arcs, f"arc_fitter fits no arc from good frames after garbage:\n{proc.log()}"
 
     # Garbage again, now that the estimator runs: still nothing from it, good frames still fitted.
-    probe.send(markers, malformed("MarkerPoses", frames.values(bad_stamp), encode("Features", features(bad_stamp))))
+    probe.send(markers, malformed("MarkerPoses", frames.values(bad_stamp)))
     probe.send(markers, nonsense_markers(frames, bad_stamp))
     n_feats = len(feats)
     probe.send(markers, good(20), pause_s=0.02)
     probe.spin_for(0.3)
     assert len(feats) > n_feats, f"arc_fitter stopped fitting after the second garbage burst:\n{proc.log()}"
     for msg in feats:
-        f = decode("Features", msg)                       # right layout, finite (codec contract)
+        f = decode("Features", msg)                       # passes the checks: finite, known enums
         assert f["stamp"] in good_stamps and f["s"] > 0 and f["active"] == 0, f
     for msg in arcs:
         a = decode("ModuleArcs", msg)
@@ -431,16 +451,16 @@ def test_arc_fitter_publishes_nothing_from_garbage_and_recovers(run_node):
 
 def test_reference_generator_rejects_bad_goals_and_garbage(run_node):
     proc, probe = run_node("reference_generator")
-    status = probe.record(Float64MultiArray, "goal_status", RELIABLE_QOS)
-    shapes = probe.record(Float64MultiArray, "desired_shape", LATCHED_QOS)
-    refs = probe.record(Float64MultiArray, "reference", RELIABLE_QOS)
+    status = probe.record(GoalStatus, "goal_status", RELIABLE_QOS)
+    shapes = probe.record(DesiredShape, "desired_shape", LATCHED_QOS)
+    refs = probe.record(Reference, "reference", RELIABLE_QOS)
     goal = probe.publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
-    markers = probe.publisher(Float64MultiArray, "markers", SENSOR_QOS)
-    feats = probe.publisher(Float64MultiArray, "features", SENSOR_QOS)
-    cstate = probe.publisher(Float64MultiArray, "controller_state", RELIABLE_QOS)
+    markers = probe.publisher(MarkerPoses, "markers", SENSOR_QOS)
+    feats = probe.publisher(Features, "features", SENSOR_QOS)
+    cstate = probe.publisher(ControllerState, "controller_state", RELIABLE_QOS)
     probe.wait_matched([goal, markers, feats, cstate], proc)
     assert probe.spin_until(lambda: len(refs) >= 2, 10.0), "no reference from reference_generator"
-    reasons = codec_for("GoalStatus").constants
+    reasons = constants(GoalStatus)
     invalid, uncalibrated = reasons["REASON_INVALID_GOAL"], reasons["REASON_NOT_CALIBRATED"]
 
     def pose(u, v, q=(0.0, 0.0, math.sin(-0.75), math.cos(-0.75))):
@@ -463,11 +483,11 @@ def test_reference_generator_rejects_bad_goals_and_garbage(run_node):
     probe.send(goal, [g for g, _, _ in goals])
     t = probe.now()
     frames = SimFrames()
-    probe.send(markers, malformed("MarkerPoses", frames.values(t), encode("Features", features(t))))
+    probe.send(markers, malformed("MarkerPoses", frames.values(t)))
     probe.send(markers, nonsense_markers(frames, t))
-    probe.send(feats, malformed("Features", features(t), encode("Reference", reference(t))))
+    probe.send(feats, malformed("Features", features(t)))
     probe.send(feats, [encode("Features", features(t, s=-1.0)), encode("Features", features(t, s=0.0))])
-    probe.send(cstate, malformed("ControllerState", controller_state(t), encode("Features", features(t))))
+    probe.send(cstate, malformed("ControllerState", controller_state(t)))
     # The nonsense frames must not count as a marker frame: a good goal is still "not calibrated".
     goals.append((pose(600.0, 250.0), uncalibrated, 600.0))
     probe.send(goal, [goals[-1][0]])
@@ -484,8 +504,8 @@ def test_reference_generator_rejects_bad_goals_and_garbage(run_node):
     assert shapes == [], "reference_generator published a desired shape without an accepted goal"
     assert len(refs) > n_refs, "reference_generator stopped publishing its reference"
     for msg in refs:
-        r = decode("Reference", msg)                      # right layout, finite (codec contract)
-        assert r["phase"] == codec_for("Reference").constants["PHASE_IDLE"] and r["active"] == 0, r
+        r = decode("Reference", msg)                      # passes the checks: finite, known enums
+        assert r["phase"] == Reference.PHASE_IDLE and r["active"] == 0, r
     finish(proc, "goal rejected (invalid_goal)", "goal rejected: no frame with both markers yet",
            "ignored a markers message", "ignored a frame", "ignored a features message",
            "ignored features with s <= 0", "ignored a controller_state message")
@@ -494,10 +514,10 @@ def test_reference_generator_rejects_bad_goals_and_garbage(run_node):
 def test_servo_controller_commands_only_zeros_on_garbage(run_node):
     proc, probe = run_node("servo_controller")
     cmds = probe.record(Float64MultiArray, "tendons/command", RELIABLE_QOS)
-    cstates = probe.record(Float64MultiArray, "controller_state", RELIABLE_QOS)
-    feats = probe.publisher(Float64MultiArray, "features", SENSOR_QOS)
-    ref = probe.publisher(Float64MultiArray, "reference", RELIABLE_QOS)
-    shape = probe.publisher(Float64MultiArray, "desired_shape", LATCHED_QOS)
+    cstates = probe.record(ControllerState, "controller_state", RELIABLE_QOS)
+    feats = probe.publisher(Features, "features", SENSOR_QOS)
+    ref = probe.publisher(Reference, "reference", RELIABLE_QOS)
+    shape = probe.publisher(DesiredShape, "desired_shape", LATCHED_QOS)
     tendons = probe.publisher(JointState, "tendons/state", RELIABLE_QOS)
     probe.wait_matched([feats, ref, shape, tendons], proc)
     assert probe.spin_until(lambda: len(cmds) >= 2, 10.0), "no tendons/command from servo_controller"
@@ -508,19 +528,20 @@ def test_servo_controller_commands_only_zeros_on_garbage(run_node):
         js.position = [float(x) for x in pos]
         return js
 
-    # The three Float64MultiArray inputs share one 2 s-throttled warning: one topic per burst.
+    # Each message type has its own 2 s-throttled warning; bursts are spaced anyway.
     t = probe.now()
     probe.send(tendons, [JointState(), joint_state([150.0, math.nan, 150.0, 150.0]), joint_state([150.0] * 3),
                          joint_state([150.0, math.inf, 150.0, 150.0])])
-    probe.send(feats, malformed("Features", features(t), encode("Reference", reference(t))))
+    probe.send(feats, malformed("Features", features(t)))
     probe.spin_for(THROTTLE_GAP_S)
-    probe.send(ref, malformed("Reference", reference(t), encode("Features", features(t))))
+    probe.send(ref, malformed("Reference", reference(t)))
     probe.spin_for(THROTTLE_GAP_S)
-    probe.send(shape, malformed("DesiredShape", desired_shape(t), encode("Reference", reference(t))))
-    # Decodable shapes whose arrays disagree with n_modules or whose scales are not positive.
-    probe.send(shape, [encode("DesiredShape", desired_shape(t, s_star=(150.0,))),
+    probe.send(shape, malformed("DesiredShape", desired_shape(t)))
+    # Shapes whose arrays disagree with n_modules (refused by the message checks) or whose
+    # scales are not positive (refused by the servo itself).
+    probe.send(shape, [changed(encode("DesiredShape", desired_shape(t)), s_star=[150.0]),
                        encode("DesiredShape", desired_shape(t, px_per_mm=(0.9, 0.0))),
-                       encode("DesiredShape", desired_shape(t, kappa_star=(0.001,))),
+                       changed(encode("DesiredShape", desired_shape(t)), kappa_star=[0.001]),
                        encode("DesiredShape", desired_shape(t, s_star=(150.0, -1.0)))], pause_s=0.1)
     probe.spin_for(0.5)
     assert proc.alive(), f"servo_controller died on garbage:\n{proc.log()}"
@@ -541,7 +562,7 @@ def test_servo_controller_commands_only_zeros_on_garbage(run_node):
             probe.spin_for(0.05)
 
     # A shape whose curvature list is one short, then a growing reference for module 2.
-    stream(1.0, 1, encode("DesiredShape", desired_shape(probe.now(), kappa_star=(0.001,))), {"phase": 1})
+    stream(1.0, 1, changed(encode("DesiredShape", desired_shape(probe.now())), kappa_star=[0.001]), {"phase": 1})
     # A shape with a curvature of 1e308 /px: no initial Jacobian exists for it.
     stream(1.0, 0, encode("DesiredShape", desired_shape(probe.now(), kappa_star=(1e308, 1e308))), {"phase": 1})
     # A sound shape but a reference curvature of 1e307 /px (would give a NaN command).
@@ -554,10 +575,10 @@ def test_servo_controller_commands_only_zeros_on_garbage(run_node):
         v = np.array(m.data)
         assert v.shape == (4,) and np.all(np.isfinite(v)), m.data
         assert np.all(v == 0.0), f"non-zero command {m.data} from garbage input"
-    consts = codec_for("ControllerState").constants
+    consts = constants(ControllerState)
     # inactive: no usable shape; invalid: shape/reference refused; hold: a period without features
     allowed = {consts["STATUS_INACTIVE"], consts["STATUS_INVALID"], consts["STATUS_HOLD"]}
-    seen = {decode("ControllerState", m)["status"] for m in cstates}  # decodes: finite by contract
+    seen = {decode("ControllerState", m)["status"] for m in cstates}  # passes the checks: finite, known enums
     assert seen <= allowed, seen
     assert consts["STATUS_INVALID"] in seen, "the nonsense shape/reference never reached the servo step"
     finish(proc, "ignored tendon state", "ignored a Features message", "ignored a Reference message",

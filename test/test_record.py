@@ -2,6 +2,10 @@
 independent reader (the ``mcap`` library with its ROS 2 decoder, which parses the message
 definitions embedded in the file as Foxglove does), and the counts match what was published:
 
+* the package's own topics are recorded as their ``origami_arm_vs_msgs/msg/*`` types with full
+  definitions: the independent reader decodes them field by field (header stamp, s, kappa, ...)
+  to the same values our reader gives;
+
 * a probe topic published by this test (reliable, after the recorder has subscribed): the record
   must hold exactly the published messages, in order;
 * the graph's reliable, stamped topics (reference, controller_state, tendons/state): a separate
@@ -60,8 +64,8 @@ def recorded(tmp_path_factory):
                       durability=DurabilityPolicy.VOLATILE)
     seen = {t: [] for t in STAMPED}
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
-    types = {"/reference": Float64MultiArray, "/controller_state": Float64MultiArray, "/tendons/state": JointState}
+    from origami_arm_vs_msgs.msg import ControllerState, Reference
+    types = {"/reference": Reference, "/controller_state": ControllerState, "/tendons/state": JointState}
     for topic in STAMPED:
         node.create_subscription(types[topic], topic, lambda data, t=topic: seen[t].append(bytes(data)), keep, raw=True)
     probe = node.create_publisher(UInt32, "record_probe", QoSProfile(
@@ -114,7 +118,7 @@ def test_reliable_graph_topics_match_an_independent_subscriber(recorded):
         assert common >= 0.9 * min(len(rec), len(observed)), (topic, common, len(rec), len(observed))
 
 
-def test_codecd_types_standard_types_and_no_raw_images_by_default_decimation(recorded):
+def test_package_types_standard_types_and_no_raw_images_by_default_decimation(recorded):
     from origami_arm_vs.runtime.record import package_message, read_record, topic_counts
 
     counts = topic_counts(recorded["bag"])
@@ -123,31 +127,46 @@ def test_codecd_types_standard_types_and_no_raw_images_by_default_decimation(rec
         assert counts.get(topic, 0) > 0, (topic, counts)
     # Images were asked for every 30th frame: some, far fewer than the camera_info messages.
     assert 0 < counts["/camera/image_raw"] <= counts["/camera/camera_info"] // 30 + 2
-    names = {package_message(m.msg)[0] for m in read_record(recorded["bag"], ["/features", "/reference", "/desired_shape"])}
-    assert names == {"Features", "Reference", "DesiredShape"}
+    topics = ["/features", "/reference", "/desired_shape", "/controller_state", "/arcs", "/markers"]
+    names = {package_message(m.msgtype, m.msg)[0] for m in read_record(recorded["bag"], topics)}
+    assert names == {"Features", "Reference", "DesiredShape", "ControllerState", "ModuleArcs", "MarkerPoses"}
     meta = (recorded["bag"] / "metadata.yaml").read_text()
-    assert "storage_identifier: mcap" in meta and "std_msgs/msg/Float64MultiArray" in meta
+    assert "storage_identifier: mcap" in meta and "origami_arm_vs_msgs/msg/Features" in meta
+    # tendons/command stays the standard forward-command type
+    assert "std_msgs/msg/Float64MultiArray" in meta
 
 
 def test_an_independent_mcap_reader_decodes_every_message(recorded):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    from origami_arm_vs.runtime.record import topic_counts
+    from origami_arm_vs.runtime.record import read_record, topic_counts
 
     files = list(recorded["bag"].glob("*.mcap"))
     assert len(files) == 1
-    counts, probe = {}, []
+    counts, probe, features, schemas = {}, [], [], {}
     with open(files[0], "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for schema, channel, message, decoded in reader.iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            schemas[channel.topic] = schema.name
             if channel.topic == "/record_probe":
                 probe.append(decoded.data)
+            if channel.topic == "/features":
+                features.append((decoded.header.stamp.sec, decoded.header.stamp.nanosec, decoded.header.frame_id,
+                                 decoded.active, decoded.s, decoded.kappa, decoded.frames))
             assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
     # (a topic that was subscribed to but never published on has a channel and no messages)
     assert counts == {t: n for t, n in topic_counts(recorded["bag"]).items() if n}
     assert probe == list(range(PROBE_COUNT))
+    for topic, name in (("/features", "Features"), ("/reference", "Reference"), ("/desired_shape", "DesiredShape"),
+                        ("/controller_state", "ControllerState"), ("/markers", "MarkerPoses"), ("/arcs", "ModuleArcs")):
+        assert schemas[topic] == f"origami_arm_vs_msgs/msg/{name}", (topic, schemas[topic])
+    # Field by field, the independent decoder agrees with ours (rosbags from the stored definitions).
+    ours = [(m.msg.header.stamp.sec, m.msg.header.stamp.nanosec, m.msg.header.frame_id, m.msg.active, m.msg.s,
+             m.msg.kappa, m.msg.frames) for m in read_record(recorded["bag"], ["/features"])]
+    assert len(features) > 20 and features == ours
+    assert all(f[2] == "camera_color_optical_frame" and f[4] > 0 and f[6] >= 1 for f in features), features[:3]
 
 
 def test_plot_command_draws_the_figures_from_the_record(recorded):

@@ -63,6 +63,7 @@ class Graph:
 
     def __init__(self, tmp: pathlib.Path):
         from geometry_msgs.msg import Point, PointStamped, PoseStamped
+        from origami_arm_vs_msgs.msg import ControllerState, GoalStatus, ModuleArcs, Obstacles
         from std_msgs.msg import Float64MultiArray
 
         from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, decode
@@ -98,10 +99,10 @@ class Graph:
             m.pose.position.x, m.pose.position.y, 2 * math.atan2(m.pose.orientation.z, m.pose.orientation.w))), RELIABLE_QOS)
         node.create_subscription(PointStamped, "tip_click", keep("tip", lambda m: (m.point.x, m.point.y)), RELIABLE_QOS)
         node.create_subscription(Float64MultiArray, "tendons/command", keep("command", lambda m: list(m.data)), RELIABLE_QOS)
-        node.create_subscription(Float64MultiArray, "goal_status", keep("status", lambda m: decode("GoalStatus", m)), RELIABLE_QOS)
-        node.create_subscription(Float64MultiArray, "sim/ground_truth", keep("truth", lambda m: decode("ModuleArcs", m)), RELIABLE_QOS)
-        node.create_subscription(Float64MultiArray, "controller_state", keep("state", lambda m: decode("ControllerState", m)), RELIABLE_QOS)
-        node.create_subscription(Float64MultiArray, "obstacles", keep("obstacles", lambda m: decode("Obstacles", m)), LATCHED_QOS)
+        node.create_subscription(GoalStatus, "goal_status", keep("status", lambda m: decode("GoalStatus", m)), RELIABLE_QOS)
+        node.create_subscription(ModuleArcs, "sim/ground_truth", keep("truth", lambda m: decode("ModuleArcs", m)), RELIABLE_QOS)
+        node.create_subscription(ControllerState, "controller_state", keep("state", lambda m: decode("ControllerState", m)), RELIABLE_QOS)
+        node.create_subscription(Obstacles, "obstacles", keep("obstacles", lambda m: decode("Obstacles", m)), LATCHED_QOS)
         self.subs = list(node.subscriptions)
         self.goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
         self.rqt_pub = node.create_publisher(Point, "camera/image_annotated_mouse_left", RELIABLE_QOS)

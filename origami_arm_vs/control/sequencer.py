@@ -1,7 +1,7 @@
 """The grow-to-shape sequence as one state machine (doc/design.md §4), shared by the one-process loop and
 the ``reference_generator`` node.
 
-Phases (numbers as in ``msg_defs/Reference.msg``)::
+Phases (numbers as in ``msg_defs/msg/Reference.msg``)::
 
     IDLE ──start──▶ GROWING(i) ──reference at s*──▶ SETTLING(i) ──switch rule──▶ SWITCHING(i)
        ▲                                                                           │ settle_s at rest

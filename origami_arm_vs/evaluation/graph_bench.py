@@ -54,7 +54,7 @@ def _cpu_s(pid: int) -> float:
 def run(rate_hz: float, seconds: float, domain: int, source: str = "images") -> dict:
     import rclpy
     from geometry_msgs.msg import PoseStamped
-    from std_msgs.msg import Float64MultiArray
+    from origami_arm_vs_msgs.msg import ControllerState, Features, GoalStatus
 
     from origami_arm_vs.runtime.launch import yaw_quaternion
     from origami_arm_vs.nodes.common import RELIABLE_QOS, decode
@@ -80,10 +80,10 @@ def run(rate_hz: float, seconds: float, domain: int, source: str = "images") -> 
     node = rclpy.create_node("graph_bench", context=ctx)
     lat = []
     feats = []
-    node.create_subscription(Float64MultiArray, "controller_state",
+    node.create_subscription(ControllerState, "controller_state",
                              lambda m: lat.append(decode("ControllerState", m)), RELIABLE_QOS)
     from origami_arm_vs.nodes.common import SENSOR_QOS
-    node.create_subscription(Float64MultiArray, "features", lambda m: feats.append(1), SENSOR_QOS)
+    node.create_subscription(Features, "features", lambda m: feats.append(1), SENSOR_QOS)
     pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
     ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
@@ -99,7 +99,7 @@ def run(rate_hz: float, seconds: float, domain: int, source: str = "images") -> 
         q.x, q.y, q.z, q.w = yaw_quaternion(112.0)
         pub.publish(goal)
         status = []
-        node.create_subscription(Float64MultiArray, "goal_status", lambda m: status.append(decode("GoalStatus", m)), RELIABLE_QOS)
+        node.create_subscription(GoalStatus, "goal_status", lambda m: status.append(decode("GoalStatus", m)), RELIABLE_QOS)
         pids = _node_pids(tmp.name)
         cpu0 = {k: _cpu_s(p) for k, p in pids.items()}
         t0 = time.monotonic()

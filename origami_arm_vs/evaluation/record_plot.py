@@ -33,13 +33,12 @@ def load_streams(path) -> dict:
     image = None
     for m in read_record(path):
         t = m.stamp_ns * 1e-9
-        if m.msgtype == "std_msgs/msg/Float64MultiArray":
-            pkg = package_message(m.msg)
-            if pkg is not None:
-                name, fields = pkg
-                out.setdefault(name, []).append({**fields, "t": t})
-            elif m.topic.endswith("tendons/command"):
-                out["commands"].append([t] + [float(x) for x in m.msg.data])
+        pkg = package_message(m.msgtype, m.msg)
+        if pkg is not None:
+            name, fields = pkg
+            out.setdefault(name, []).append({**fields, "t": t})
+        elif m.msgtype == "std_msgs/msg/Float64MultiArray" and m.topic.endswith("tendons/command"):
+            out["commands"].append([t] + [float(x) for x in m.msg.data])
         elif m.msgtype == "sensor_msgs/msg/Image" and m.topic.endswith("camera/image_raw"):
             image = m.msg
     if image is not None:

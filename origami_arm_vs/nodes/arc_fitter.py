@@ -1,10 +1,10 @@
 """arc_fitter — fits one constant-curvature arc per module from the two markers (paper §III-A).
 
 Subscribes
-  ``markers``    MarkerPoses (msg_defs), sensor-data QoS: base and end-effector marker corners.
+  ``markers``    MarkerPoses (origami_arm_vs_msgs), sensor-data QoS: base and end-effector marker corners.
   ``tip_click``  geometry_msgs/PointStamped, reliable: module 1's tip clicked while the arm is
                  fully shrunk (x, y = pixel u, v) — the tip-offset calibration.
-  ``reference``  Reference (msg_defs), reliable: which module is active and the phase, so the
+  ``reference``  Reference (origami_arm_vs_msgs), reliable: which module is active and the phase, so the
                  finished module is frozen at the switch (measured at rest, doc/design.md §4).
 Publishes
   ``arcs``       ModuleArcs, sensor-data QoS: frozen arcs and the active one, per frame.
@@ -27,7 +27,7 @@ from collections import deque
 import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
+from origami_arm_vs_msgs.msg import Features, MarkerPoses, ModuleArcs, Reference
 
 from origami_arm_vs.vision.tip_offset import load_tip_offsets, save_tip_offsets
 from origami_arm_vs.errors import OrigamiArmError
@@ -54,11 +54,11 @@ class ArcFitterNode(Node):
         self.ref_active, self.ref_phase = 0, Phase.IDLE
         self.switch_seen_at: float | None = None
         self.last_arc = None
-        self.arcs_pub = self.create_publisher(Float64MultiArray, "arcs", SENSOR_QOS)
-        self.features_pub = self.create_publisher(Float64MultiArray, "features", SENSOR_QOS)
-        self.create_subscription(Float64MultiArray, "markers", self.on_markers, SENSOR_QOS)
+        self.arcs_pub = self.create_publisher(ModuleArcs, "arcs", SENSOR_QOS)
+        self.features_pub = self.create_publisher(Features, "features", SENSOR_QOS)
+        self.create_subscription(MarkerPoses, "markers", self.on_markers, SENSOR_QOS)
         self.create_subscription(PointStamped, "tip_click", self.on_click, RELIABLE_QOS)
-        self.create_subscription(Float64MultiArray, "reference", self.on_reference, RELIABLE_QOS)
+        self.create_subscription(Reference, "reference", self.on_reference, RELIABLE_QOS)
 
     def _estimator(self, side_mm: float) -> ShapeEstimator:
         if self.estimator is None:
@@ -73,7 +73,7 @@ class ArcFitterNode(Node):
                     self.get_logger().warn(str(exc))
         return self.estimator
 
-    def on_markers(self, msg: Float64MultiArray) -> None:
+    def on_markers(self, msg: MarkerPoses) -> None:
         m = decode_or_warn(self, "MarkerPoses", msg, "markers")
         if m is None:
             return
@@ -108,12 +108,12 @@ class ArcFitterNode(Node):
         arcs = est.arcs(arc)
         active = len(est.frozen)
         self.features_pub.publish(encode("Features", {
-            "stamp": m["stamp"], "active": active, "s": arc.s, "kappa": arc.kappa, "frames": 1}))
+            "stamp": m["stamp"], "frame_id": m["frame_id"], "active": active, "s": arc.s, "kappa": arc.kappa, "frames": 1}))
         self.arcs_pub.publish(encode("ModuleArcs", {
-            "stamp": m["stamp"], "n_modules": len(arcs), "active": active,
+            "stamp": m["stamp"], "frame_id": m["frame_id"], "n_modules": len(arcs), "active": active,
             "base_u": tuple(a.base.u for a in arcs), "base_v": tuple(a.base.v for a in arcs),
             "base_psi": tuple(a.base.psi for a in arcs), "s": tuple(a.s for a in arcs),
-            "kappa": tuple(a.kappa for a in arcs), "frozen": tuple(int(k < active) for k in range(len(arcs)))}))
+            "kappa": tuple(a.kappa for a in arcs), "frozen": tuple(k < active for k in range(len(arcs)))}))
 
     def on_click(self, msg: PointStamped) -> None:
         if not self.recent_ee or self.estimator is None:
@@ -139,7 +139,7 @@ class ArcFitterNode(Node):
             except OSError as exc:
                 self.get_logger().error(f"could not save the tip-offset calibration to {self.calib_file}: {exc}")
 
-    def on_reference(self, msg: Float64MultiArray) -> None:
+    def on_reference(self, msg: Reference) -> None:
         r = decode_or_warn(self, "Reference", msg, "reference")
         if r is None:
             return

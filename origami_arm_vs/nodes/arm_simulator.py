@@ -4,7 +4,7 @@ Subscribes
   ``tendons/command``  std_msgs/Float64MultiArray, reliable: 4 tendon-length velocities (mm/s),
                        [m1 tendon 1, m1 tendons 2+3, m2 tendon 1, m2 tendons 2+3]; + = lengthen.
 Publishes
-  ``markers``          MarkerPoses (msg_defs), sensor-data QoS: each simulated camera frame's base
+  ``markers``          MarkerPoses (origami_arm_vs_msgs), sensor-data QoS: each simulated camera frame's base
                        and end-effector marker corners and poses (px), stamped with its capture
                        time, delivered after the simulated latency; drops as configured.
   ``tendons/state``    sensor_msgs/JointState, reliable: tendon lengths (mm) and velocities (mm/s),
@@ -12,7 +12,7 @@ Publishes
                        ``tendon_source: state`` (hardware in the loop) it is *subscribed* instead:
                        the actuators are real or emulated (tendon_driver publishes their state),
                        the arm follows those lengths, and ``tendons/command`` is not used here.
-  ``sim/ground_truth`` ModuleArcs (msg_defs), reliable: the true image arcs of all modules (for
+  ``sim/ground_truth`` ModuleArcs (origami_arm_vs_msgs), reliable: the true image arcs of all modules (for
                        tests and plots only — nothing in the loop may use them).
   ``camera/image_raw`` sensor_msgs/Image bgr8, sensor-data QoS, instead of ``markers`` when
                        ``render_images`` is true: the rendered camera view (arm, base plate, ArUco
@@ -39,6 +39,7 @@ import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
+from origami_arm_vs_msgs.msg import MarkerPoses, ModuleArcs
 from std_msgs.msg import Float64MultiArray
 
 from origami_arm_vs.sim.pinhole import CameraPose
@@ -103,7 +104,7 @@ class ArmSimulatorNode(Node):
         self.cmd = np.zeros(2 * n)
         self.cmd_time = -math.inf
         self.t0 = now_s(self)
-        self.markers_pub = None if self.render else self.create_publisher(Float64MultiArray, "markers", SENSOR_QOS)
+        self.markers_pub = None if self.render else self.create_publisher(MarkerPoses, "markers", SENSOR_QOS)
         self.image_pub = self.create_publisher(Image, "camera/image_raw", SENSOR_QOS) if self.render else None
         self.info_pub = self.create_publisher(CameraInfo, "camera/camera_info", SENSOR_QOS) if self.render else None
         self.camera_info = from_intrinsics(cfg.intrinsics)
@@ -120,7 +121,7 @@ class ArmSimulatorNode(Node):
         self.follow = self.tendon_source == "state"
         self.followed = None   # (lengths, velocities) of the newest tendons/state, in hil mode
         self.state_pub = None if self.follow else self.create_publisher(JointState, "tendons/state", RELIABLE_QOS)
-        self.truth_pub = self.create_publisher(Float64MultiArray, "sim/ground_truth", RELIABLE_QOS)
+        self.truth_pub = self.create_publisher(ModuleArcs, "sim/ground_truth", RELIABLE_QOS)
         self.click_pub = self.create_publisher(PointStamped, "tip_click", RELIABLE_QOS)
         if self.follow:
             self.create_subscription(JointState, "tendons/state", self.on_tendon_state, RELIABLE_QOS)
@@ -177,7 +178,8 @@ class ArmSimulatorNode(Node):
                 self._publish_image(now_s(self))
         else:
             for frame in frames:
-                self.markers_pub.publish(encode("MarkerPoses", marker_values(frame, side, self.t0 + frame.stamp)))
+                self.markers_pub.publish(encode("MarkerPoses", {**marker_values(frame, side, self.t0 + frame.stamp),
+                                                                "frame_id": self.frame_id}))
         if not self.clicked and t >= self.click_delay:
             click = PointStamped()
             s_to_stamp(now_s(self), click.header.stamp)
@@ -203,13 +205,13 @@ class ArmSimulatorNode(Node):
             self.state_pub.publish(js)
         gt = self.sim.ground_truth()
         self.truth_pub.publish(encode("ModuleArcs", {
-            "stamp": stamp, "n_modules": self.n, "active": 0,
+            "stamp": stamp, "frame_id": self.frame_id, "n_modules": self.n, "active": 0,
             "base_u": tuple(p.u for p in gt.module_bases_pose_px),
             "base_v": tuple(p.v for p in gt.module_bases_pose_px),
             "base_psi": tuple(p.psi for p in gt.module_bases_pose_px),
             "s": tuple(float(x) for x in gt.features_px[:, 0]),
             "kappa": tuple(float(x) for x in gt.features_px[:, 1]),
-            "frozen": (0,) * self.n}))
+            "frozen": (False,) * self.n}))
 
 
 def main(args=None) -> int:

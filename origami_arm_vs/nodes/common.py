@@ -1,4 +1,4 @@
-"""What every node shares: QoS profiles, the codec on Float64MultiArray, time, the run loop.
+"""What every node shares: QoS profiles, the package messages to and from plain values, time, the run loop.
 
 QoS (README "Topics"): sensor streams (markers, arcs, features, images) use sensor-data QoS —
 best effort, keep the newest few; commands and state use reliable QoS; the desired shape is
@@ -20,10 +20,10 @@ from rclpy.parameter import Parameter
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+import origami_arm_vs_msgs.msg
 
-from origami_arm_vs.codec import codec_for
-from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.errors import OrigamiArmError, ProtocolError
+from origami_arm_vs.messages import as_dict, check
 from origami_arm_vs.vision.marker import MarkerMount
 
 SENSOR_QOS = qos_profile_sensor_data
@@ -32,18 +32,87 @@ LATCHED_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=History
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def encode(name: str, values: dict) -> Float64MultiArray:
-    """A package message (msg_defs/<name>.msg) as a labelled Float64MultiArray."""
-    dims, data = codec_for(name).encode(values)
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=l, size=int(s), stride=int(st)) for l, s, st in dims]
-    msg.data = [float(x) for x in data]
+def message_class(name: str):
+    """The class of package message ``name`` (``"Features"``: ``origami_arm_vs_msgs/msg/Features``)."""
+    cls = getattr(origami_arm_vs_msgs.msg, name, None)
+    if not isinstance(cls, type):
+        raise ProtocolError(f"no message {name!r} in origami_arm_vs_msgs")
+    return cls
+
+
+def _set_time(t: float, stamp, where: str) -> None:
+    if not math.isfinite(t):
+        raise ProtocolError(f"{where} must be finite, got {t}")
+    s_to_stamp(t, stamp)
+
+
+#: Integer field ranges. rclpy checks types and ranges on assignment only when
+#: ROS_PYTHON_CHECK_FIELDS=1, so encode checks them itself.
+_INT_RANGES = {f"{u}int{b}": ((0, 2**b - 1) if u else (-2**(b - 1), 2**(b - 1) - 1))
+               for u in ("", "u") for b in (8, 16, 32, 64)}
+_INT_RANGES["octet"] = (0, 255)
+
+
+def _convert(ros_type: str, v, where: str):
+    """A plain value as rclpy wants it for a field of ``ros_type`` (bools and ints exactly)."""
+    base = ros_type.split("[")[0].removeprefix("sequence<").removesuffix(">")
+    if isinstance(v, (str, bytes)) or v is None:
+        raise ProtocolError(f"{where}: not a number or sequence of numbers: {v!r}")
+    seq = ros_type.endswith("]") or ros_type.startswith("sequence<")
+    if seq != (np.ndim(v) == 1):
+        raise ProtocolError(f"{where}: expected {'a flat sequence' if seq else 'one value'}, got {v!r}")
+    items = list(v) if seq else [v]
+    if base == "boolean":
+        out = [bool(x) for x in items]
+    elif base == "double" or base == "float":
+        out = [float(x) for x in items]
+    else:
+        out = [int(x) for x in items]
+        if any(o != x for o, x in zip(out, items)):
+            raise ProtocolError(f"{where}: {base} needs integral values, got {v!r}")
+        lo, hi = _INT_RANGES.get(base, (-math.inf, math.inf))
+        if any(not lo <= o <= hi for o in out):
+            raise ProtocolError(f"{where}: out of the range of {base} [{lo}, {hi}], got {v!r}")
+    return out if seq else out[0]
+
+
+def encode(name: str, values: dict):
+    """Package message ``name`` from plain values: field name → number or sequence; ``stamp`` (s,
+    and an optional ``frame_id``) fill the header, a ``Time`` field takes seconds. Raises
+    ProtocolError for a missing or unknown field or a value :func:`messages.check` refuses: a
+    node never publishes what its subscribers would reject."""
+    cls = message_class(name)
+    types = cls.get_fields_and_field_types()
+    names = [("stamp" if f == "header" else f) for f in types]
+    optional = {"frame_id"} if "header" in types else set()
+    missing = [n for n in names if n not in values]
+    extra = sorted(str(k) for k in values if k not in names and k not in optional)
+    if missing or extra:
+        raise ProtocolError(f"{name}: missing fields {missing}, unknown fields {extra}")
+    msg = cls()
+    try:
+        for f, ros_type in types.items():
+            where = f"{name}.{f}"
+            if ros_type == "std_msgs/Header":
+                _set_time(float(values["stamp"]), msg.header.stamp, where + ".stamp")
+                msg.header.frame_id = str(values.get("frame_id", ""))
+            elif ros_type == "builtin_interfaces/Time":
+                _set_time(float(values[f]), getattr(msg, f), where)
+            else:
+                setattr(msg, f, _convert(ros_type, values[f], where))
+    except (AssertionError, TypeError, ValueError) as exc:   # rclpy's setters assert types and ranges
+        raise ProtocolError(f"{name}: {exc}") from None
+    check(msg)
     return msg
 
 
-def decode(name: str, msg: Float64MultiArray) -> dict:
-    """Inverse of :func:`encode`; raises ProtocolError (nothing half-decoded) on a bad message."""
-    return codec_for(name).decode(msg.layout.dim, msg.data, data_offset=msg.layout.data_offset)
+def decode(name: str, msg) -> dict:
+    """A received package message as plain values (:func:`messages.as_dict`) after
+    :func:`messages.check`; raises ProtocolError (nothing half-decoded) on a bad message."""
+    if type(msg).__name__ != name:
+        raise ProtocolError(f"expected a {name} message, got {type(msg).__name__}")
+    check(msg)
+    return as_dict(msg)
 
 
 #: No camera image is this many px across: marker corners beyond it are garbage (and would overflow
@@ -64,7 +133,7 @@ def marker_frame_problem(m: dict) -> str | None:
     return None
 
 
-def decode_or_warn(node, name: str, msg: Float64MultiArray, what: str | None = None):
+def decode_or_warn(node, name: str, msg, what: str | None = None):
     """:func:`decode`, or ``None`` after a throttled warning naming the message and the problem."""
     try:
         return decode(name, msg)
@@ -114,11 +183,11 @@ def declare_obstacles(node):
 
 def marker_poses_values(stamp: float, side_mm: float, base, ee) -> dict:
     """MarkerPoses fields; ``base``/``ee`` are ``(MarkerPose, corners (4, 2))`` or ``None`` when the
-    marker was not detected (flag 0 and zeros: a lost marker is explicit, never a stale pose)."""
+    marker was not detected (flag false and zeros: a lost marker is explicit, never a stale pose)."""
     vals = {"stamp": stamp, "marker_side_mm": side_mm}
     for key, det in (("base", base), ("ee", ee)):
         pose, corners = det if det is not None else (None, None)
-        vals[f"{key}_detected"] = int(det is not None)
+        vals[f"{key}_detected"] = det is not None
         vals[f"{key}_corners"] = tuple(np.asarray(corners, dtype=float).ravel()) if det else (0.0,) * 8
         vals[f"{key}_u"] = pose.u if det else 0.0
         vals[f"{key}_v"] = pose.v if det else 0.0
@@ -229,5 +298,5 @@ def spin(node_factory, args=None) -> int:
         rclpy.try_shutdown()
 
 
-__all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "encode", "decode", "decode_or_warn", "declare_mounts", "declare_obstacles", "marker_poses_values", "image_msg", "camera_info_msg", "now_s", "stamp_to_s",
+__all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "message_class", "encode", "decode", "decode_or_warn", "declare_mounts", "declare_obstacles", "marker_poses_values", "image_msg", "camera_info_msg", "now_s", "stamp_to_s",
            "s_to_stamp", "declare", "spin", "Parameter", "marker_frame_problem"]

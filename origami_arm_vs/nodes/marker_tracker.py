@@ -5,7 +5,7 @@ Subscribes
                     bgra8, rgba8, mono8, mono16, yuv422 (UYVY), yuv422_yuy2 (YUYV). Only the newest
                     frame is processed (sensor-data QoS keeps one; a slow detector drops, never queues).
 Publishes
-  ``markers``       MarkerPoses (msg_defs), sensor-data QoS, one per image, stamped with the image's
+  ``markers``       MarkerPoses (origami_arm_vs_msgs), sensor-data QoS, one per image, stamped with the image's
                     capture stamp: both markers' corners (px, ArUco order) and poses, and a detected
                     flag per marker — a lost marker is explicit (flag 0, zeros), never a stale pose.
   ``markers/debug_image``  sensor_msgs/Image bgr8 with the detections drawn, only when
@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import Image
-from std_msgs.msg import Float64MultiArray
+from origami_arm_vs_msgs.msg import MarkerPoses
 
 from origami_arm_vs.vision.aruco import make_detector
 from origami_arm_vs.errors import OrigamiArmError
@@ -63,7 +63,7 @@ class MarkerTrackerNode(Node):
         except OrigamiArmError as exc:
             self.get_logger().fatal(f"bad detector parameters: {exc}")
             raise SystemExit(2)
-        self.pub = self.create_publisher(Float64MultiArray, "markers", SENSOR_QOS)
+        self.pub = self.create_publisher(MarkerPoses, "markers", SENSOR_QOS)
         self.debug_pub = self.create_publisher(Image, "markers/debug_image", SENSOR_QOS) if self.debug else None
         self.create_subscription(Image, topic, self.on_image, SENSOR_QOS)
         self.lost = {self.base_id: False, self.ee_id: False}
@@ -84,7 +84,7 @@ class MarkerTrackerNode(Node):
                 (self.get_logger().warn if lost else self.get_logger().info)(
                     f"marker {mid} ({key}) {'lost' if lost else 'found again'}")
                 self.lost[mid] = lost
-        self.pub.publish(encode("MarkerPoses", vals))
+        self.pub.publish(encode("MarkerPoses", {**vals, "frame_id": msg.header.frame_id}))
         if self.debug_pub is not None:
             import cv2
 

@@ -3,7 +3,7 @@
 Subscribes
   ``goal_pose``         geometry_msgs/PoseStamped, reliable: goal end-effector pose in the image
                         (position.x, .y = pixel u, v; orientation = rotation about z by the tip
-                        heading psi = atan2(dv, du)); see msg_defs/GoalPose.msg.
+                        heading psi = atan2(dv, du)); see msg_defs/README.md, goal_pose.
   ``markers``           MarkerPoses, sensor-data: base pose and the plane's scale for the IK.
   ``features``          Features, sensor-data: the active module's measured [s, kappa].
   ``controller_state``  ControllerState, reliable: tendon-limit flags (re-plan on a stall).
@@ -32,11 +32,10 @@ import math
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
+from origami_arm_vs_msgs.msg import ControllerState, DesiredShape, Features, GoalStatus, MarkerPoses, Obstacles, Reference
 from std_srvs.srv import Trigger
 
 from origami_arm_vs.model.arc import Pose
-from origami_arm_vs.codec import codec_for
 from origami_arm_vs.errors import OrigamiArmError, UnreachableGoalError
 from origami_arm_vs.model.ik import PolygonObstacle
 from origami_arm_vs.model.planner import plan_shape
@@ -104,26 +103,28 @@ class ReferenceGeneratorNode(Node):
         self.fresh: list = []
         self.stalled_for = 0.0
         self.at_limit = False
+        self.frame_id = ""  # the camera frame of the markers, for the headers of what this node publishes
         self.dt = 1.0 / rate
-        self.ref_pub = self.create_publisher(Float64MultiArray, "reference", RELIABLE_QOS)
-        self.shape_pub = self.create_publisher(Float64MultiArray, "desired_shape", LATCHED_QOS)
-        self.status_pub = self.create_publisher(Float64MultiArray, "goal_status", RELIABLE_QOS)
+        self.ref_pub = self.create_publisher(Reference, "reference", RELIABLE_QOS)
+        self.shape_pub = self.create_publisher(DesiredShape, "desired_shape", LATCHED_QOS)
+        self.status_pub = self.create_publisher(GoalStatus, "goal_status", RELIABLE_QOS)
         self.create_subscription(PoseStamped, "goal_pose", self.on_goal, RELIABLE_QOS)
-        self.create_subscription(Float64MultiArray, "markers", self.on_markers, SENSOR_QOS)
-        self.create_subscription(Float64MultiArray, "features", self.on_features, SENSOR_QOS)
-        self.create_subscription(Float64MultiArray, "controller_state", self.on_controller_state, RELIABLE_QOS)
+        self.create_subscription(MarkerPoses, "markers", self.on_markers, SENSOR_QOS)
+        self.create_subscription(Features, "features", self.on_features, SENSOR_QOS)
+        self.create_subscription(ControllerState, "controller_state", self.on_controller_state, RELIABLE_QOS)
         self.drawn_obstacles: tuple = ()  # from the obstacles topic (the click tool), beside the parameter's
-        self.create_subscription(Float64MultiArray, "obstacles", self.on_obstacles, LATCHED_QOS)
+        self.create_subscription(Obstacles, "obstacles", self.on_obstacles, LATCHED_QOS)
         self.create_service(Trigger, "grow/start", self.on_start)
         self.create_service(Trigger, "grow/pause", self.on_pause)
         self.create_service(Trigger, "grow/reset", self.on_reset)
         self.create_timer(self.dt, self.on_tick)
 
     # -- inputs ------------------------------------------------------------------------
-    def on_markers(self, msg: Float64MultiArray) -> None:
+    def on_markers(self, msg: MarkerPoses) -> None:
         m = decode_or_warn(self, "MarkerPoses", msg, "markers")
         if m is None:
             return
+        self.frame_id = m["frame_id"]
         if not (m["base_detected"] and m["ee_detected"]):
             return
         problem = marker_frame_problem(m) or (None if m["base_px_per_mm"] > 0 else "base px/mm is not positive")
@@ -141,7 +142,7 @@ class ReferenceGeneratorNode(Node):
         self.base_scale.append(m["base_px_per_mm"])
         self.base_scale = self.base_scale[-300:]
 
-    def on_features(self, msg: Float64MultiArray) -> None:
+    def on_features(self, msg: Features) -> None:
         f = decode_or_warn(self, "Features", msg, "features")
         if f is None:
             return
@@ -150,13 +151,13 @@ class ReferenceGeneratorNode(Node):
             return
         self.fresh.append((int(f["active"]), f["s"], f["kappa"]))
 
-    def on_controller_state(self, msg: Float64MultiArray) -> None:
+    def on_controller_state(self, msg: ControllerState) -> None:
         c = decode_or_warn(self, "ControllerState", msg, "controller_state")
         if c is None:
             return
         self.at_limit = any(c["at_limit"])
 
-    def on_obstacles(self, msg: Float64MultiArray) -> None:
+    def on_obstacles(self, msg: Obstacles) -> None:
         o = decode_or_warn(self, "Obstacles", msg, "obstacles")
         if o is None:
             return
@@ -170,9 +171,8 @@ class ReferenceGeneratorNode(Node):
         self.get_logger().info(f"{len(rects)} obstacle rectangle(s) for the next plan")
 
     def _status(self, accepted: bool, reason: str, goal) -> None:
-        consts = codec_for("GoalStatus").constants
         self.status_pub.publish(encode("GoalStatus", {
-            "stamp": now_s(self), "accepted": int(accepted), "reason": consts[reason],
+            "stamp": now_s(self), "frame_id": self.frame_id, "accepted": accepted, "reason": getattr(GoalStatus, reason),
             "goal_u": goal[0], "goal_v": goal[1], "goal_psi": goal[2]}))
 
     def _plan(self, goal: Pose, first: int = 0):
@@ -213,7 +213,7 @@ class ReferenceGeneratorNode(Node):
     def _publish_shape(self, ik) -> None:
         arcs = ik.best.arcs
         self.shape_pub.publish(encode("DesiredShape", {
-            "stamp": now_s(self), "n_modules": len(arcs), "goal_u": self.goal.u, "goal_v": self.goal.v,
+            "stamp": now_s(self), "frame_id": self.frame_id, "n_modules": len(arcs), "goal_u": self.goal.u, "goal_v": self.goal.v,
             "goal_psi": self.goal.psi, "base_u": tuple(a.base.u for a in arcs), "base_v": tuple(a.base.v for a in arcs),
             "base_psi": tuple(a.base.psi for a in arcs), "s_star": tuple(a.s for a in arcs),
             "kappa_star": tuple(a.kappa for a in arcs), "px_per_mm": tuple(self.px_per_mm), "cost": ik.best.cost}))
@@ -262,7 +262,7 @@ class ReferenceGeneratorNode(Node):
             self.get_logger().info(f"module {state.active} done; module {state.active + 1} next")
         self._stall_check(t, state)
         self.ref_pub.publish(encode("Reference", {
-            "stamp": t, "active": max(state.active, 0), "s_ref": float(state.f_ref[0]),
+            "stamp": t, "frame_id": self.frame_id, "active": max(state.active, 0), "s_ref": float(state.f_ref[0]),
             "kappa_ref": float(state.f_ref[1]), "s_dot_ref": float(state.fdot_ref[0]),
             "kappa_dot_ref": float(state.fdot_ref[1]), "phase": int(state.phase),
             "n_modules": self.n}))

@@ -19,7 +19,7 @@ Publishes
   ``<annotated_topic>`` (camera/image_annotated)  sensor_msgs/Image bgr8, sensor-data QoS, one per
                                         camera frame, only while someone subscribes (the overlay is
                                         not drawn at all while neither it nor a page is watched).
-  ``goal_pose``                         geometry_msgs/PoseStamped, reliable (msg_defs/GoalPose.msg).
+  ``goal_pose``                         geometry_msgs/PoseStamped, reliable (msg_defs/README.md, goal_pose).
   ``tip_click``                         geometry_msgs/PointStamped, reliable: module 1's tip (px).
   ``obstacles``                         Obstacles, reliable + transient local: the page's rectangles,
                                         for the reference generator's IK.
@@ -48,12 +48,13 @@ from geometry_msgs.msg import Point, PointStamped, PoseStamped
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
-from std_msgs.msg import Float64MultiArray
+from origami_arm_vs_msgs.msg import (ControllerState, DesiredShape, Features, GoalStatus, MarkerPoses, ModuleArcs, Obstacles,
+                                     Reference)
 from std_srvs.srv import Trigger
 
 from origami_arm_vs.tool.annotate import Overlay, draw
 from origami_arm_vs.model.arc import Pose
-from origami_arm_vs.codec import codec_for
+from origami_arm_vs.messages import constants
 from origami_arm_vs.errors import InvalidInputError, OrigamiArmError, UnreachableGoalError
 from origami_arm_vs.tool.gesture import ClickPair, ImageView, check_inside, finite, goal_from_drag, yaw_quaternion
 from origami_arm_vs.vision.image import ImageFields, from_array, to_array, to_bgr
@@ -107,22 +108,22 @@ class ReferenceToolNode(Node):
         self.t0 = time.monotonic()
         self.features = deque()
         self.references = deque()
-        self.goal_consts = codec_for("GoalStatus").constants
+        self.goal_consts = constants(GoalStatus)
         self.reason_names = {v: k[len("REASON_"):].lower() for k, v in self.goal_consts.items() if k.startswith("REASON_")}
 
         self.annot_pub = self.create_publisher(Image, annotated, SENSOR_QOS)
         self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
         self.tip_pub = self.create_publisher(PointStamped, "tip_click", RELIABLE_QOS)
-        self.obstacles_pub = self.create_publisher(Float64MultiArray, "obstacles", LATCHED_QOS)
+        self.obstacles_pub = self.create_publisher(Obstacles, "obstacles", LATCHED_QOS)
         self.clients_ = {k: self.create_client(Trigger, v) for k, v in SERVICES.items()}
         self.create_subscription(Image, image_topic, self.on_image, IMAGE_QOS)
-        self.create_subscription(Float64MultiArray, "markers", self.on_markers, SENSOR_QOS)
-        self.create_subscription(Float64MultiArray, "arcs", self._keep("arcs", "ModuleArcs"), SENSOR_QOS)
-        self.create_subscription(Float64MultiArray, "desired_shape", self._keep("desired", "DesiredShape"), LATCHED_QOS)
-        self.create_subscription(Float64MultiArray, "controller_state", self._keep("state", "ControllerState"), RELIABLE_QOS)
-        self.create_subscription(Float64MultiArray, "goal_status", self.on_goal_status, RELIABLE_QOS)
-        self.create_subscription(Float64MultiArray, "reference", self.on_reference, RELIABLE_QOS)
-        self.create_subscription(Float64MultiArray, "features", self.on_features, SENSOR_QOS)
+        self.create_subscription(MarkerPoses, "markers", self.on_markers, SENSOR_QOS)
+        self.create_subscription(ModuleArcs, "arcs", self._keep("arcs", "ModuleArcs"), SENSOR_QOS)
+        self.create_subscription(DesiredShape, "desired_shape", self._keep("desired", "DesiredShape"), LATCHED_QOS)
+        self.create_subscription(ControllerState, "controller_state", self._keep("state", "ControllerState"), RELIABLE_QOS)
+        self.create_subscription(GoalStatus, "goal_status", self.on_goal_status, RELIABLE_QOS)
+        self.create_subscription(Reference, "reference", self.on_reference, RELIABLE_QOS)
+        self.create_subscription(Features, "features", self.on_features, SENSOR_QOS)
         self.create_subscription(Point, f"{annotated}_mouse_left", self.on_rqt_click, RELIABLE_QOS)
         self.create_timer(0.1, self.on_no_image_tick)
 
@@ -331,7 +332,7 @@ class ReferenceToolNode(Node):
                 raise InvalidInputError(f"obstacles op must be 'add' or 'clear', got {op!r}")
             rects = [(min(a, c), min(b, d), max(a, c), max(b, d)) for a, b, c, d in self.obstacles]
         self.obstacles_pub.publish(encode("Obstacles", {
-            "stamp": now_s(self), "n_obstacles": len(rects), "u_min": tuple(r[0] for r in rects),
+            "stamp": now_s(self), "frame_id": self.frame_id, "n_obstacles": len(rects), "u_min": tuple(r[0] for r in rects),
             "v_min": tuple(r[1] for r in rects), "u_max": tuple(r[2] for r in rects), "v_max": tuple(r[3] for r in rects)}))
         return {"obstacles": rects}
 

@@ -27,10 +27,10 @@ from __future__ import annotations
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from origami_arm_vs_msgs.msg import ControllerState, DesiredShape, Features, Reference
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from origami_arm_vs.codec import codec_for
 from origami_arm_vs.errors import OrigamiArmError
 from origami_arm_vs.control.sequencer import Phase
 from origami_arm_vs.control.servo import AdaptiveServo, Measurement, ServoConfig
@@ -82,10 +82,10 @@ class ServoControllerNode(Node):
         self.lengths_time = -1e9
         self.stopped = False
         self.cmd_pub = self.create_publisher(Float64MultiArray, "tendons/command", RELIABLE_QOS)
-        self.state_pub = self.create_publisher(Float64MultiArray, "controller_state", RELIABLE_QOS)
-        self.create_subscription(Float64MultiArray, "features", self.on_features, SENSOR_QOS)
-        self.create_subscription(Float64MultiArray, "reference", self.on_reference, RELIABLE_QOS)
-        self.create_subscription(Float64MultiArray, "desired_shape", self.on_shape, LATCHED_QOS)
+        self.state_pub = self.create_publisher(ControllerState, "controller_state", RELIABLE_QOS)
+        self.create_subscription(Features, "features", self.on_features, SENSOR_QOS)
+        self.create_subscription(Reference, "reference", self.on_reference, RELIABLE_QOS)
+        self.create_subscription(DesiredShape, "desired_shape", self.on_shape, LATCHED_QOS)
         self.create_subscription(JointState, "tendons/state", self.on_tendons, RELIABLE_QOS)
         self.create_service(Trigger, "stop", self.on_stop)
         self.create_service(Trigger, "resume", self.on_resume)
@@ -141,7 +141,7 @@ class ServoControllerNode(Node):
             "error_s": float(err[0]), "error_kappa": float(err[1]), "jacobian": tuple(float(x) for x in J),
             "saturated": tuple(int(x) for x in sat), "at_limit": tuple(int(x) for x in lim),
             "updated": int(out.updated) if out is not None else 0,
-            "status": codec_for("ControllerState").constants[STATUS.get(status, "STATUS_HOLD")]}))
+            "status": getattr(ControllerState, STATUS.get(status, "STATUS_HOLD"))}))
 
     def on_tick(self) -> None:
         t = now_s(self)

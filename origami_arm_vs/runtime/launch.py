@@ -498,16 +498,16 @@ def send_goal_main(goal: tuple[float, float, float], wait_s: float = GOAL_WAIT_S
         from geometry_msgs.msg import PoseStamped
         from rclpy.duration import Duration
         from rclpy.executors import ExternalShutdownException
-        from std_msgs.msg import Float64MultiArray
+        from origami_arm_vs_msgs.msg import GoalStatus
 
-        from origami_arm_vs.codec import codec_for
         from origami_arm_vs.errors import ProtocolError
+        from origami_arm_vs.messages import constants
         from origami_arm_vs.nodes.common import RELIABLE_QOS, decode
     except ImportError as exc:
         print(f"{PROG} --send-goal: ROS or the node helpers are not importable: {exc}",
               file=sys.stderr)
         return EXIT_NO_ROS
-    consts = codec_for("GoalStatus").constants
+    consts = constants(GoalStatus)
     reason_names = {v: k for k, v in consts.items() if k.startswith("REASON_")}
     not_ready = consts["REASON_NOT_CALIBRATED"]
     u, v, yaw = goal
@@ -532,7 +532,7 @@ def send_goal_main(goal: tuple[float, float, float], wait_s: float = GOAL_WAIT_S
     try:
         node = rclpy.create_node("origami_arm_vs_send_goal")
         pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
-        sub = node.create_subscription(Float64MultiArray, "goal_status", on_status, RELIABLE_QOS)
+        sub = node.create_subscription(GoalStatus, "goal_status", on_status, RELIABLE_QOS)
         deadline = time.monotonic() + wait_s
         spin_for(wait_s, lambda: pub.get_subscription_count() > 0)
         if pub.get_subscription_count() == 0:
@@ -629,15 +629,14 @@ def watch_main(timeout_s: Optional[float] = None, hold_s: float = HOLD_S,
     try:
         import rclpy
         from rclpy.executors import ExternalShutdownException
-        from std_msgs.msg import Float64MultiArray
+        from origami_arm_vs_msgs.msg import ControllerState, Features, Reference
 
-        from origami_arm_vs.codec import codec_for
         from origami_arm_vs.errors import ProtocolError
         from origami_arm_vs.nodes.common import RELIABLE_QOS, SENSOR_QOS, decode
     except ImportError as exc:
         print(f"{PROG} --watch: ROS or the node helpers are not importable: {exc}", file=sys.stderr)
         return EXIT_NO_ROS
-    holding = codec_for("Reference").constants["PHASE_HOLDING"]
+    holding = Reference.PHASE_HOLDING
     detector = HoldDetector(hold_s)
     last = {"ref": None, "state": None, "bad": 0}
     streams = {"features": [], "reference": []}
@@ -671,9 +670,9 @@ def watch_main(timeout_s: Optional[float] = None, hold_s: float = HOLD_S,
     node = None
     try:
         node = rclpy.create_node("origami_arm_vs_converge_watch")
-        node.create_subscription(Float64MultiArray, "reference", on_reference, RELIABLE_QOS)
-        node.create_subscription(Float64MultiArray, "controller_state", on_state, RELIABLE_QOS)
-        node.create_subscription(Float64MultiArray, "features", on_features, SENSOR_QOS)
+        node.create_subscription(Reference, "reference", on_reference, RELIABLE_QOS)
+        node.create_subscription(ControllerState, "controller_state", on_state, RELIABLE_QOS)
+        node.create_subscription(Features, "features", on_features, SENSOR_QOS)
         while rclpy.ok():
             rclpy.spin_once(node, timeout_sec=0.1)
             now = time.monotonic()

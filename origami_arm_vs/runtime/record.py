@@ -8,9 +8,15 @@ Foxglove open as they are. Each connection carries its message definition (from 
 type store) and the QoS the publishers offered, so a replay uses the same reliability and
 durability.
 
-The package's own messages are ``std_msgs/msg/Float64MultiArray`` on the wire and are recorded
-as such; the first layout label (``origami_arm_vs/<Name>``) says which ``msg_defs`` type one is,
-and :func:`package_message` decodes it with :mod:`origami_arm_vs.codec`.
+The package's own messages (``origami_arm_vs_msgs/msg/*``) are not in rosbags' Jazzy type store:
+the writer adds them from the interface package's installed ``.msg`` files
+(``share/origami_arm_vs_msgs/msg/`` of an ament prefix or of the venv), so their connections carry
+full definitions like any standard type's. The reader takes every type it does not know from the
+definition stored in the record itself, so a record decodes field by field without the package
+installed. :func:`package_message` gives one as ``(name, fields)`` after the same checks a node
+applies (:mod:`origami_arm_vs.messages`). Records from before the typed messages (the package's
+messages as ``std_msgs/msg/Float64MultiArray``) still open, but their package messages are not
+decoded (``package_message`` returns ``None`` for them).
 
 Raw camera images are left out unless asked for (``sensor_msgs/msg/Image`` on any topic; then
 every ``image_every``-th of each topic is kept), which keeps a 60 s run at a few MB.
@@ -18,14 +24,16 @@ every ``image_every``-th of each topic is kept), which keeps a 60 s run at a few
 
 from __future__ import annotations
 
+import os
 import pathlib
+import sys
 from dataclasses import dataclass
 from typing import Iterator, Mapping, Sequence
 
-from origami_arm_vs.codec import codec_for
-from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.errors import OrigamiArmError, ProtocolError
+from origami_arm_vs.messages import as_dict, check
 
-PACKAGE_LABEL = "origami_arm_vs/"
+MSGS_PACKAGE = "origami_arm_vs_msgs"
 IMAGE_TYPES = frozenset({"sensor_msgs/msg/Image"})
 METADATA_VERSION = 8      #: rosbag2 metadata version: read by Iron, Jazzy and later
 
@@ -38,6 +46,45 @@ def _typestore():
     from rosbags.typesys import Stores, get_typestore
 
     return get_typestore(Stores.ROS2_JAZZY)
+
+
+def package_msg_dir() -> pathlib.Path | None:
+    """``share/origami_arm_vs_msgs/msg`` of the first ament prefix (or the venv) that has it."""
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p] + [sys.prefix]
+    for prefix in prefixes:
+        d = pathlib.Path(prefix) / "share" / MSGS_PACKAGE / "msg"
+        if d.is_dir():
+            return d
+    return None
+
+
+def _register_package_types(store) -> None:
+    """Add the interface package's messages to ``store`` (nothing when it is not installed:
+    its topics are then skipped like any type the store does not know)."""
+    from rosbags.typesys import get_types_from_msg
+
+    d = package_msg_dir()
+    if d is None:
+        return
+    types: dict = {}
+    for path in sorted(d.glob("*.msg")):
+        types.update(get_types_from_msg(path.read_text(encoding="utf-8"), f"{MSGS_PACKAGE}/msg/{path.stem}"))
+    store.register(types)
+
+
+def _register_from_record(store, connections) -> None:
+    """Add the types a record defines but ``store`` does not know (from each connection's stored
+    message definition; rosbag2 MCAP keeps the full text with its dependencies)."""
+    from rosbags.typesys import get_types_from_msg
+
+    for c in connections:
+        if c.msgtype in store.types or not getattr(c.msgdef, "data", ""):
+            continue
+        try:
+            types = get_types_from_msg(c.msgdef.data, c.msgtype)
+            store.register({k: v for k, v in types.items() if k not in store.types})
+        except Exception as exc:  # rosbags raises its own several error types for a bad definition
+            raise RecordError(f"cannot read the definition of {c.msgtype} on {c.topic}: {exc}") from exc
 
 
 def _qos(profile: Mapping):
@@ -66,6 +113,7 @@ class RecordWriter:
         self.include_images = bool(include_images)
         self.image_every = int(image_every)
         self._store = _typestore()
+        _register_package_types(self._store)
         self._writer = Writer(self.path, version=METADATA_VERSION, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         self._connections: dict = {}
@@ -129,6 +177,7 @@ def read_record(path, topics: Sequence[str] | None = None) -> Iterator[RecordedM
     store = _typestore()
     with Reader(path) as reader:
         conns = [c for c in reader.connections if topics is None or c.topic in topics]
+        _register_from_record(store, conns)
         for conn, stamp, raw in reader.messages(connections=conns):
             yield RecordedMessage(conn.topic, conn.msgtype, int(stamp), bytes(raw),
                                   store.deserialize_cdr(raw, conn.msgtype))
@@ -148,16 +197,15 @@ def topic_counts(path) -> dict[str, int]:
         return counts
 
 
-def package_message(msg) -> tuple[str, dict] | None:
-    """``(name, fields)`` of a recorded Float64MultiArray that carries a package message (its
-    first layout label is ``origami_arm_vs/<Name>``), else ``None`` (e.g. tendons/command)."""
-    dims = getattr(getattr(msg, "layout", None), "dim", None)
-    if not dims or not str(dims[0].label).startswith(PACKAGE_LABEL):
+def package_message(msgtype: str, msg) -> tuple[str, dict] | None:
+    """``(name, fields)`` of a recorded ``origami_arm_vs_msgs/msg/<name>`` message (fields as
+    :func:`origami_arm_vs.messages.as_dict` gives them), ``None`` for another type or a message
+    that fails :func:`origami_arm_vs.messages.check`."""
+    pkg, _, name = msgtype.partition("/msg/")
+    if pkg != MSGS_PACKAGE:
         return None
-    name = str(dims[0].label)[len(PACKAGE_LABEL):]
     try:
-        fields = codec_for(name).decode([(d.label, int(d.size), int(d.stride)) for d in dims],
-                                        [float(x) for x in msg.data], data_offset=int(msg.layout.data_offset))
-    except (OrigamiArmError, KeyError):
+        check(msg)
+    except ProtocolError:
         return None
-    return name, fields
+    return name, as_dict(msg)

@@ -1,7 +1,7 @@
 """Drawing the loop's state on the camera image (the ``camera/image_annotated`` overlay for people).
 
-:func:`draw` takes a BGR image and an :class:`Overlay` of decoded messages (plain dicts as
-:func:`origami_arm_vs.codec.Codec.decode` returns them) and returns a new image with:
+:func:`draw` takes a BGR image and an :class:`Overlay` of received messages (plain dicts as
+:func:`origami_arm_vs.messages.as_dict` returns them) and returns a new image with:
 
 * the fitted arc of each module (``arcs``, ModuleArcs), one colour per module (:data:`MODULE_COLOURS`,
   module 1 orange, module 2 cyan), the active module thicker, frozen modules thinner;

@@ -116,7 +116,7 @@ def goal_from_drag(view: ImageView, x0, y0, x1, y1) -> tuple[float, float, float
 
 
 def yaw_quaternion(psi: float) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of the rotation about z by ``psi`` rad (msg_defs/GoalPose.msg)."""
+    """(x, y, z, w) of the rotation about z by ``psi`` rad (msg_defs/README.md, goal_pose)."""
     psi = finite("heading", psi)
     return (0.0, 0.0, math.sin(0.5 * psi), math.cos(0.5 * psi))
 

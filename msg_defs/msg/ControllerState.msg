@@ -1,6 +1,5 @@
 # ControllerState: what the adaptive servo decided in one control step (doc/design.md §3).
 # Topic: controller_state (reliable QoS), one message per control step, from servo_controller.
-# Carrier: std_msgs/Float64MultiArray, laid out by origami_arm_vs.codec (see README.md here).
 # Units: features in image px and 1/px, tendon lengths in mm. Time: ROS time, s.
 # Channel order of the 2-element arrays: [tendon 1, tendons 2+3] of the active module.
 
@@ -13,13 +12,13 @@ uint8 STATUS_HOLD=5             # holding on request (paused, or the final shape
 uint8 STATUS_SWITCHING=6        # the active module is being switched; command is zero
 uint8 STATUS_STOPPED=7          # stopped by the user or an error; command is zero
 
-float64 stamp              # s, time of the command this state belongs to
-float64 measurement_stamp  # s, capture stamp of the features used (0 if none yet)
+std_msgs/Header header        # stamp: time of the command this state belongs to; frame_id: camera optical frame
+builtin_interfaces/Time measurement_stamp  # capture stamp of the features used (zero if none yet)
 uint8 active               # index of the active module, 0-based
 float64 error_s            # px, e_s = s - s_ref (predicted to the command time)
 float64 error_kappa        # 1/px, e_kappa = kappa - kappa_ref (predicted to the command time)
 float64[4] jacobian        # row-major [ds/dl1, ds/dl23, dk/dl1, dk/dl23], px/mm and 1/px/mm
-uint8[2] saturated         # per channel, 1 = speed-saturated or clipped at a tendon limit
-uint8[2] at_limit          # per channel, 1 = clipped at a tendon limit
-uint8 updated              # 1 = the Jacobian was updated (Broyden step) in this control step
+bool[2] saturated          # per channel, true = speed-saturated or clipped at a tendon limit
+bool[2] at_limit           # per channel, true = clipped at a tendon limit
+bool updated               # true = the Jacobian was updated (Broyden step) in this control step
 uint8 status               # one of the STATUS_* constants above

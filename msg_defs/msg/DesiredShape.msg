@@ -2,11 +2,10 @@
 # (one constant-curvature arc per module, doc/design.md §2).
 # Topic: desired_shape (reliable, transient-local QoS: a late subscriber gets the last one),
 # published by reference_generator once per accepted goal.
-# Carrier: std_msgs/Float64MultiArray, laid out by origami_arm_vs.codec (see README.md here).
 # Frame: image pixels (u right, v down); headings psi = atan2(dv, du), rad. Time: ROS time, s.
 # Every variable-length array has exactly n_modules elements, module 0 (at the base) first.
 
-float64 stamp          # s, time the shape was computed
+std_msgs/Header header   # stamp: time the shape was computed; frame_id: camera optical frame
 uint8 n_modules        # number of modules = length of each array below
 float64 goal_u         # px, goal end-effector position u
 float64 goal_v         # px, goal end-effector position v

@@ -1,9 +1,8 @@
 # Features: the servo's feature vector f = [s, kappa] of the active module (doc/design.md §3).
 # Topic: features (sensor-data QoS), one message per control period, from arc_fitter.
-# Carrier: std_msgs/Float64MultiArray, laid out by origami_arm_vs.codec (see README.md here).
 # Frame: image pixels. Time: ROS time, s. Only valid measurements are published: s > 0, all finite.
 
-float64 stamp    # s, mean capture stamp of the frames averaged into this message
+std_msgs/Header header   # stamp: mean capture time of the frames averaged; frame_id: camera optical frame
 uint8 active     # index of the module these features belong to, 0-based
 float64 s        # px, arc length of the active module
 float64 kappa    # 1/px, signed curvature of the active module

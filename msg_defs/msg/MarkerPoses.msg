@@ -1,14 +1,13 @@
 # MarkerPoses: the base and end-effector (EE) ArUco markers as seen in one camera image.
 # Topic: markers (sensor-data QoS), one message per processed frame, from marker_tracker.
-# Carrier: std_msgs/Float64MultiArray, laid out by origami_arm_vs.codec (see README.md here).
 # Frame: image pixels of camera/image_raw as OpenCV reports them (u to the right, v down,
 # origin at the top-left pixel). Headings psi = atan2(dv, du) of the marker's x-axis
 # (corner 0 -> corner 1), rad in (-pi, pi]. Time: ROS time of the node's clock, s.
-# A marker that was not detected has its flag 0 and all its numbers 0; values are never NaN.
+# A marker that was not detected has its flag false and all its numbers 0; values are never NaN.
 
-float64 stamp            # s, capture time of the image (its header stamp)
-uint8 base_detected      # 1 = base marker found in this image, 0 = not found
-uint8 ee_detected        # 1 = end-effector marker found in this image, 0 = not found
+std_msgs/Header header   # stamp and frame_id of the camera image the markers were found in
+bool base_detected       # true = base marker found in this image, false = not found
+bool ee_detected         # true = end-effector marker found in this image, false = not found
 float64[8] base_corners  # px, ArUco order c0..c3 as u0, v0, u1, v1, u2, v2, u3, v3
 float64[8] ee_corners    # px, ArUco order c0..c3 as u0, v0, u1, v1, u2, v2, u3, v3
 float64 base_u           # px, base marker centre u

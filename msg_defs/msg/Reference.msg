@@ -1,7 +1,6 @@
 # Reference: the growing reference f* = [s_ref, kappa_ref] and its rate for the active module
 # (doc/design.md §4).
 # Topic: reference (reliable QoS), one message per reference period, from reference_generator.
-# Carrier: std_msgs/Float64MultiArray, laid out by origami_arm_vs.codec (see README.md here).
 # Frame: image pixels. Time: ROS time, s.
 
 uint8 PHASE_IDLE=0        # no goal, or growing not started; the servo holds
@@ -11,7 +10,7 @@ uint8 PHASE_SWITCHING=3   # the active module is done; the next one is being act
 uint8 PHASE_HOLDING=4     # every module reached its target; holding the final shape
 uint8 PHASE_PAUSED=5      # growing paused by the user; the reference stands still
 
-float64 stamp            # s, time the reference is for
+std_msgs/Header header   # stamp: time the reference is for; frame_id: camera optical frame
 uint8 active             # index of the active module, 0-based
 float64 s_ref            # px, reference arc length of the active module
 float64 kappa_ref        # 1/px, reference signed curvature of the active module

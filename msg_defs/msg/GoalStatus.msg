@@ -1,6 +1,5 @@
 # GoalStatus: whether the last goal pose was accepted, and if not, why.
 # Topic: goal_status (reliable QoS), one message per received goal_pose, from reference_generator.
-# Carrier: std_msgs/Float64MultiArray, laid out by origami_arm_vs.codec (see README.md here).
 # Frame: image pixels (u right, v down); heading psi = atan2(dv, du), rad. Time: ROS time, s.
 # The human-readable reason goes to the log; here it is numeric. REASON_TOO_FAR..REASON_INVALID_GOAL
 # match origami_arm_vs.errors.UnreachableGoalError.REASONS.
@@ -13,8 +12,8 @@ uint8 REASON_BLOCKED_BY_OBSTACLE=4  # every shape reaching the goal hits an obst
 uint8 REASON_INVALID_GOAL=5         # the goal message itself is unusable (non-finite, wrong frame)
 uint8 REASON_NOT_CALIBRATED=6       # a needed calibration (tip offset) is missing
 
-float64 stamp     # s, time the goal was judged
-uint8 accepted    # 1 = accepted (growing towards it), 0 = rejected
+std_msgs/Header header   # stamp: time the goal was judged; frame_id: camera optical frame
+bool accepted     # true = accepted (growing towards it), false = rejected
 uint8 reason      # one of the REASON_* constants above (REASON_NONE when accepted)
 float64 goal_u    # px, goal end-effector position u as received
 float64 goal_v    # px, goal end-effector position v as received
