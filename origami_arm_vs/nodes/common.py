@@ -100,7 +100,7 @@ def encode(name: str, values: dict):
                 _set_time(float(values[f]), getattr(msg, f), where)
             else:
                 setattr(msg, f, _convert(ros_type, values[f], where))
-X
+    except (AssertionError, TypeError, ValueError) as exc:   # int(nan); rclpy asserts only if ROS_PYTHON_CHECK_FIELDS=1
         raise ProtocolError(f"{name}: {exc}") from None
     check(msg)
     return msg
