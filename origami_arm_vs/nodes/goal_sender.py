@@ -26,10 +26,10 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
+from origami_arm_vs_msgs.msg import GoalStatus
 
-from origami_arm_vs.codec import codec_for
 from origami_arm_vs.errors import ProtocolError
+from origami_arm_vs.messages import constants
 from origami_arm_vs.nodes.common import RELIABLE_QOS, decode
 from origami_arm_vs.runtime.lifeline import watch_parent
 from origami_arm_vs.runtime.profiles import GOAL_ACK_S, GOAL_WAIT_S
@@ -43,7 +43,7 @@ class GoalSenderNode(Node):
         super().__init__("origami_arm_vs_send_goal")
         self.statuses: list[dict] = []
         self.pub = self.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
-        self.sub = self.create_subscription(Float64MultiArray, "goal_status", self.on_status, RELIABLE_QOS)
+        self.sub = self.create_subscription(GoalStatus, "goal_status", self.on_status, RELIABLE_QOS)
 
     def on_status(self, msg) -> None:
         try:
@@ -60,7 +60,7 @@ class GoalSenderNode(Node):
 
     def send(self, goal: tuple[float, float, float], wait_s: float) -> int:
         """The exit code of sending ``goal`` (u px, v px, yaw deg): see :func:`send_goal_main`."""
-        consts = codec_for("GoalStatus").constants
+        consts = constants(GoalStatus)
         reason_names = {v: k for k, v in consts.items() if k.startswith("REASON_")}
         not_ready = consts["REASON_NOT_CALIBRATED"]
         u, v, yaw = goal

@@ -24,9 +24,8 @@ from typing import Mapping, Optional
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
+from origami_arm_vs_msgs.msg import ControllerState, Features, Reference
 
-from origami_arm_vs.codec import codec_for
 from origami_arm_vs.errors import ProtocolError
 from origami_arm_vs.nodes.common import RELIABLE_QOS, SENSOR_QOS, decode
 from origami_arm_vs.runtime.converge import HOLD_S, HoldDetector, convergence_summary
@@ -38,13 +37,13 @@ class ConvergeWatcherNode(Node):
 
     def __init__(self, hold_s: float = HOLD_S):
         super().__init__("origami_arm_vs_converge_watch")
-        self.holding = codec_for("Reference").constants["PHASE_HOLDING"]
+        self.holding = Reference.PHASE_HOLDING
         self.detector = HoldDetector(hold_s)
         self.last = {"ref": None, "state": None, "bad": 0}
         self.streams: dict[str, list] = {"features": [], "reference": []}
-        self.create_subscription(Float64MultiArray, "reference", self.on_reference, RELIABLE_QOS)
-        self.create_subscription(Float64MultiArray, "controller_state", self.on_state, RELIABLE_QOS)
-        self.create_subscription(Float64MultiArray, "features", self.on_features, SENSOR_QOS)
+        self.create_subscription(Reference, "reference", self.on_reference, RELIABLE_QOS)
+        self.create_subscription(ControllerState, "controller_state", self.on_state, RELIABLE_QOS)
+        self.create_subscription(Features, "features", self.on_features, SENSOR_QOS)
 
     def on_reference(self, msg) -> None:
         try:
