@@ -1,11 +1,9 @@
 """arc_fitter keeps its tip-offset calibration across a restart and refuses to servo without one
 (real processes, private domain, LOCALHOST). The simulator publishes marker poses directly
 (render_images false): this is about the calibration file, not the image path."""
-import os
 
 import pytest
 
-import rclpy
 
 from rosgraph import Observer, claim_domain, start_node, stop_group  # noqa: E402
 

@@ -1,12 +1,9 @@
 """camera_capture as users run it (separate processes, real rclpy + Fast DDS, real OpenCV VideoCapture):
 a video file written from the simulator's rendered camera, its end, a missing device, a missing file."""
-import os
 import time
 
 import pytest
 
-import cv2
-import rclpy
 
 from rosgraph import Observer, claim_domain, start_node, stop_group  # noqa: E402
 from test_capture import write_rendered_video  # noqa: E402

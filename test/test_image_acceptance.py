@@ -5,7 +5,6 @@ different goals. A separate rclpy node checks the final shape against the simula
 with the core issue's closed-loop bounds: |e_s| < 1 % of s* and |e_kappa|·s* < 0.02 rad, both modules."""
 import json
 import math
-import os
 import pathlib
 import time
 
@@ -13,7 +12,6 @@ import numpy as np
 import pytest
 
 import cv2  # noqa: F401  (CI must never skip the vision tests silently)
-import rclpy
 
 from rosgraph import Observer, claim_domain, start_launcher, stop_group  # noqa: E402
 

@@ -1,13 +1,11 @@
 """marker_tracker as users run it (separate processes, real rclpy + Fast DDS, real OpenCV): the debug
 image on request, and the external profile fed by another image source (camera_capture on a file)."""
-import os
 import pathlib
 
 import numpy as np
 import pytest
 
 import cv2  # noqa: F401
-import rclpy
 
 from rosgraph import Observer, claim_domain, start_launcher, start_node, stop_group  # noqa: E402
 from test_capture import write_rendered_video  # noqa: E402

@@ -1,10 +1,8 @@
 """The shared obstacle_circles_px parameter as users set it (real processes): arm_simulator draws the
 obstacles into its camera images; a malformed list ends the node with one clear line."""
-import os
 
 import pytest
 
-import rclpy
 
 from rosgraph import Observer, claim_domain, start_node, stop_group  # noqa: E402
 

@@ -13,7 +13,6 @@ definitions embedded in the file as Foxglove does), and the counts match what wa
   be a gap-free, duplicate-free run of the observed one (their payloads carry stamps, so equal
   bytes mean the same message).
 Bounded in time; leaves no process behind."""
-import os
 import pathlib
 import shutil
 import subprocess
@@ -21,7 +20,6 @@ import sys
 
 import pytest
 
-import rclpy  # CI must never skip the ROS tests silently
 
 from rosgraph import Observer, claim_domain, ros_env, start_launcher, stop_group  # noqa: E402
 

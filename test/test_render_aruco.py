@@ -1,6 +1,5 @@
 """Rendered camera frames (render.py) and the ArUco detector core (aruco.py) against the simulator's truth."""
 import math
-import os
 import types
 
 import numpy as np
