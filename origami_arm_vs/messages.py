@@ -123,7 +123,8 @@ def problem(msg) -> str | None:
             return f"{where} has {len(v)} elements, the definition {fixed[1]}"
         allowed = {c: x for c, x in consts.items() if c.startswith(f.upper() + "_")}
         if allowed and not _is_sequence(v) and v not in allowed.values():
-            return f"{where} = {v} is none of {', '.join(f'{c}={x}' for c, x in sorted(allowed.items(), key=lambda i: i[1]))}"
+            return (f"{where} = {v} is none of "
+                    f"{', '.join(f'{c}={x}' for c, x in sorted(allowed.items(), key=lambda i: i[1]))}")
     counts = [f for f, _ in fields if f.startswith("n_") and not _is_sequence(values[f])]
     if len(counts) == 1:
         n = int(values[counts[0]])

@@ -151,7 +151,8 @@ class Workspace:
         # The message package's libraries (colcon's setup adds them to LD_LIBRARY_PATH as well).
         ld = [str(self.msgs_prefix / "lib")] + [p for p in os.environ.get("LD_LIBRARY_PATH", "").split(os.pathsep) if p]
         env.update(PYTHONPATH=os.pathsep.join(str(p) for p in self.python_path()),
-                   AMENT_PREFIX_PATH=os.pathsep.join(str(p) for p in self.prefixes()), LD_LIBRARY_PATH=os.pathsep.join(ld),
+                   AMENT_PREFIX_PATH=os.pathsep.join(str(p) for p in self.prefixes()),
+                   LD_LIBRARY_PATH=os.pathsep.join(ld),
                    ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                    ROS_LOG_DIR=str(self.root / "ros_log"), PYTHONUNBUFFERED="1",
                    RCUTILS_LOGGING_BUFFERED_STREAM="0", PYTHONDONTWRITEBYTECODE="1")

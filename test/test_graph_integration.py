@@ -46,7 +46,8 @@ def _typed_features_listener(tmp_path) -> subprocess.Popen:
     """LISTENER in the venv's Python, outside the checkout, without PYTHONPATH or LD_LIBRARY_PATH."""
     env = {k: v for k, v in os.environ.items()
            if k not in ("PYTHONPATH", "LD_LIBRARY_PATH", "AMENT_PREFIX_PATH", "_ROS_WHEELS_BOOTSTRAP_COMPLETE")}
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN), ROS_LOG_DIR=str(tmp_path / "ros_log"))
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN),
+               ROS_LOG_DIR=str(tmp_path / "ros_log"))
     return subprocess.Popen([sys.executable, "-c", LISTENER], cwd=str(tmp_path), env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
 
@@ -81,10 +82,16 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
     obs = Observer(DOMAIN, "integration_observer")
     node = obs.node
     seen = {"features": [], "reference": [], "command": [], "status": []}
-    node.create_subscription(Features, "features", lambda m: seen["features"].append((time.monotonic(), decode("Features", m))), SENSOR_QOS)
-    node.create_subscription(Reference, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))), RELIABLE_QOS)
-    node.create_subscription(Float64MultiArray, "tendons/command", lambda m: seen["command"].append((time.monotonic(), list(m.data))), RELIABLE_QOS)
-    node.create_subscription(GoalStatus, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)), RELIABLE_QOS)
+    node.create_subscription(Features, "features",
+                             lambda m: seen["features"].append((time.monotonic(), decode("Features", m))),
+                             SENSOR_QOS)
+    node.create_subscription(Reference, "reference",
+                             lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))),
+                             RELIABLE_QOS)
+    node.create_subscription(Float64MultiArray, "tendons/command",
+                             lambda m: seen["command"].append((time.monotonic(), list(m.data))), RELIABLE_QOS)
+    node.create_subscription(GoalStatus, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)),
+                             RELIABLE_QOS)
     goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
 
     def spin_for(seconds, stop=lambda: False):
@@ -171,11 +178,16 @@ def test_services_pause_resume_stop_and_reset(launched):
     node = obs.node
     seen = {"features": [], "reference": [], "command": [], "status": []}
     node.create_subscription(Features, "features", lambda m: seen["features"].append(m), SENSOR_QOS)
-    node.create_subscription(Reference, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))), RELIABLE_QOS)
-    node.create_subscription(Float64MultiArray, "tendons/command", lambda m: seen["command"].append((time.monotonic(), list(m.data))), RELIABLE_QOS)
-    node.create_subscription(GoalStatus, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)), RELIABLE_QOS)
+    node.create_subscription(Reference, "reference",
+                             lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))),
+                             RELIABLE_QOS)
+    node.create_subscription(Float64MultiArray, "tendons/command",
+                             lambda m: seen["command"].append((time.monotonic(), list(m.data))), RELIABLE_QOS)
+    node.create_subscription(GoalStatus, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)),
+                             RELIABLE_QOS)
     goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
-    clients = {name: node.create_client(Trigger, name) for name in ("grow/start", "grow/pause", "grow/reset", "stop", "resume")}
+    clients = {name: node.create_client(Trigger, name)
+               for name in ("grow/start", "grow/pause", "grow/reset", "stop", "resume")}
 
     def spin_for(seconds, stop=lambda: False):
         obs.spin_for(seconds, stop, alive=proc, log=logfile)

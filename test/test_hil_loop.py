@@ -35,8 +35,11 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
     node = obs.node
     seen = {"features": [], "reference": [], "status": [], "state": [], "diag": []}
     node.create_subscription(Features, "features", lambda m: seen["features"].append(decode("Features", m)), SENSOR_QOS)
-    node.create_subscription(Reference, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))), RELIABLE_QOS)
-    node.create_subscription(GoalStatus, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)), RELIABLE_QOS)
+    node.create_subscription(Reference, "reference",
+                             lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))),
+                             RELIABLE_QOS)
+    node.create_subscription(GoalStatus, "goal_status", lambda m: seen["status"].append(decode("GoalStatus", m)),
+                             RELIABLE_QOS)
     node.create_subscription(JointState, "tendons/state", lambda m: seen["state"].append(m), RELIABLE_QOS)
     node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: seen["diag"].append(m.status[0]), 10)
     goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)

@@ -59,7 +59,8 @@ def test_arc_length_overshoot_below_paper_baseline(acceptance):
 
 def test_curvature_overshoot_below_paper_baseline(acceptance):
     runs, _ = acceptance
-    judged = [mm["overshoot_kappa_pct"] for _, m in runs for mm in m["modules"] if mm["overshoot_kappa_pct"] is not None]
+    judged = [mm["overshoot_kappa_pct"] for _, m in runs for mm in m["modules"]
+              if mm["overshoot_kappa_pct"] is not None]
     # Most modules bend far more than the noise: a test that judged none would prove nothing.
     assert len(judged) >= 30, len(judged)
     assert max(judged) < 7.0, max(judged)

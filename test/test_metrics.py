@@ -72,8 +72,10 @@ def test_deviation_window_starts_when_curvature_first_matches():
 
 
 def test_summary_median_worst_and_undefined_counts():
-    a = {"converged": True, "modules": [{"reached": True, "steady_state_error_s_pct": -0.4, "overshoot_kappa_pct": None}]}
-    b = {"converged": False, "modules": [{"reached": True, "steady_state_error_s_pct": 0.2, "overshoot_kappa_pct": 3.0}]}
+    a = {"converged": True,
+         "modules": [{"reached": True, "steady_state_error_s_pct": -0.4, "overshoot_kappa_pct": None}]}
+    b = {"converged": False,
+         "modules": [{"reached": True, "steady_state_error_s_pct": 0.2, "overshoot_kappa_pct": 3.0}]}
     s = summarize([a, b])
     assert s["goals"] == 2 and s["converged"] == 1
     assert s["steady_state_error_s_pct"]["worst"] == pytest.approx(0.4)

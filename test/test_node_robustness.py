@@ -280,7 +280,8 @@ def reference(t: float, active: int = 0, phase: int = 1, s_ref: float = 100.0, k
 
 def controller_state(t: float) -> dict:
     return {"stamp": t, "measurement_stamp": t, "active": 0, "error_s": 0.0, "error_kappa": 0.0,
-            "jacobian": (1.0, 2.0, -0.001, 0.001), "saturated": (False, False), "at_limit": (False, False), "updated": False,
+            "jacobian": (1.0, 2.0, -0.001, 0.001), "saturated": (False, False), "at_limit": (False, False),
+            "updated": False,
             "status": 0}
 
 

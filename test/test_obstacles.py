@@ -30,7 +30,8 @@ def test_circles_from_flat_parameter_list():
     from origami_arm_vs.model.obstacles import CircleObstacle, circles_from_flat
 
     assert circles_from_flat([]) == () and circles_from_flat(None) == ()
-    assert circles_from_flat([1.0, 2.0, 3.0, 4, 5, 6]) == (CircleObstacle((1.0, 2.0), 3.0), CircleObstacle((4.0, 5.0), 6.0))
+    assert circles_from_flat([1.0, 2.0, 3.0, 4, 5, 6]) == (CircleObstacle((1.0, 2.0), 3.0),
+                                                           CircleObstacle((4.0, 5.0), 6.0))
     for bad in ([1.0, 2.0], [1.0, 2.0, 0.0], [float("nan"), 1.0, 2.0], ["a", 1.0, 2.0]):
         with pytest.raises(ConfigurationError):
             circles_from_flat(bad)

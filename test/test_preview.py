@@ -30,7 +30,8 @@ def frames(n=40):
 
 @pytest.fixture(scope="module")
 def preview():
-    gp = GoalPreview(2, MarkerMount((0.0, 0.0), 0.0), MarkerMount((-20.0, 0.0), 0.0), TendonGeometry(40.0, 80.0, 200.0), 0.08)
+    gp = GoalPreview(2, MarkerMount((0.0, 0.0), 0.0), MarkerMount((-20.0, 0.0), 0.0), TendonGeometry(40.0, 80.0, 200.0),
+                     0.08)
     with pytest.raises(CalibrationError):
         gp.plan(Pose(726.0, 450.0, 1.9))
     assert not gp.observe({**frames(1)[0], "ee_detected": 0})

@@ -168,7 +168,8 @@ def test_an_independent_mcap_reader_decodes_every_message(recorded):
 
 def test_plot_command_draws_the_figures_from_the_record(recorded):
     out = recorded["tmp"] / "plots"
-    p = subprocess.run([sys.executable, "-m", "origami_arm_vs.evaluation.record_plot", str(recorded["bag"]), "--out", str(out)],
+    p = subprocess.run([sys.executable, "-m", "origami_arm_vs.evaluation.record_plot", str(recorded["bag"]),
+                        "--out", str(out)],
                        cwd=ROOT, env=ros_env(DOMAIN), capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     for name in ("features_module1.png", "final_shape.png", "commands.png"):

@@ -93,13 +93,19 @@ class Graph:
             return cb
 
         node.create_subscription(PoseStamped, "goal_pose", keep("goal", lambda m: (
-            m.pose.position.x, m.pose.position.y, 2 * math.atan2(m.pose.orientation.z, m.pose.orientation.w))), RELIABLE_QOS)
+            m.pose.position.x, m.pose.position.y, 2 * math.atan2(m.pose.orientation.z, m.pose.orientation.w))),
+                                 RELIABLE_QOS)
         node.create_subscription(PointStamped, "tip_click", keep("tip", lambda m: (m.point.x, m.point.y)), RELIABLE_QOS)
-        node.create_subscription(Float64MultiArray, "tendons/command", keep("command", lambda m: list(m.data)), RELIABLE_QOS)
-        node.create_subscription(GoalStatus, "goal_status", keep("status", lambda m: decode("GoalStatus", m)), RELIABLE_QOS)
-        node.create_subscription(ModuleArcs, "sim/ground_truth", keep("truth", lambda m: decode("ModuleArcs", m)), RELIABLE_QOS)
-        node.create_subscription(ControllerState, "controller_state", keep("state", lambda m: decode("ControllerState", m)), RELIABLE_QOS)
-        node.create_subscription(Obstacles, "obstacles", keep("obstacles", lambda m: decode("Obstacles", m)), LATCHED_QOS)
+        node.create_subscription(Float64MultiArray, "tendons/command", keep("command", lambda m: list(m.data)),
+                                 RELIABLE_QOS)
+        node.create_subscription(GoalStatus, "goal_status", keep("status", lambda m: decode("GoalStatus", m)),
+                                 RELIABLE_QOS)
+        node.create_subscription(ModuleArcs, "sim/ground_truth", keep("truth", lambda m: decode("ModuleArcs", m)),
+                                 RELIABLE_QOS)
+        node.create_subscription(ControllerState, "controller_state",
+                                 keep("state", lambda m: decode("ControllerState", m)), RELIABLE_QOS)
+        node.create_subscription(Obstacles, "obstacles", keep("obstacles", lambda m: decode("Obstacles", m)),
+                                 LATCHED_QOS)
         self.subs = list(node.subscriptions)
         self.goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
         self.rqt_pub = node.create_publisher(Point, "camera/image_annotated_mouse_left", RELIABLE_QOS)
@@ -294,7 +300,8 @@ def test_annotated_image_topic(graph, browser):
 
     got = []
     sub = graph.obs.node.create_subscription(Image, "camera/image_annotated", lambda m: got.append(
-        (time.monotonic(), m.width, m.height, m.encoding, np.frombuffer(m.data, np.uint8).reshape(m.height, m.width, 3).copy())),
+        (time.monotonic(), m.width, m.height, m.encoding,
+         np.frombuffer(m.data, np.uint8).reshape(m.height, m.width, 3).copy())),
         SENSOR_QOS)
     try:
         graph.wait("annotated images", lambda: len(got) >= 3, 20)
@@ -342,7 +349,8 @@ def test_obstacles_drawn_on_the_page_reach_the_reference_generators_ik(graph, br
     assert np.allclose(rect, (u - 30, v - 30, u + 30, v + 30), atol=1.0), rect
     page.check("input[value=goal]")
     _drag(page, GOAL_1)
-    graph.wait("the preview's reason", lambda: page.is_visible("#reason") and "blocked by obstacle" in page.inner_text("#reason"), 10)
+    graph.wait("the preview's reason",
+               lambda: page.is_visible("#reason") and "blocked by obstacle" in page.inner_text("#reason"), 10)
     # The reference generator plans with the same obstacles: the goal sent straight to it is refused.
     t1 = time.monotonic()
     goal = goal_pose(u, v, math.degrees(psi))
@@ -387,7 +395,8 @@ def test_cross_origin_posts_are_refused(graph, browser):
             const simple = await fetch(url, {method: 'POST', mode: 'no-cors', body: '{"name": "stop"}',
                                              headers: {'Content-Type': 'text/plain'}}).then(() => 'sent', e => 'error');
             const json = await fetch(url, {method: 'POST', body: '{"name": "stop"}',
-                                           headers: {'Content-Type': 'application/json'}}).then(r => r.status, e => 'blocked');
+                                           headers: {'Content-Type': 'application/json'}})
+                .then(r => r.status, e => 'blocked');
             return [simple, json]; }""", f"http://{host}/api/service")
     finally:
         evil.close()
@@ -401,7 +410,8 @@ def test_stop_button_zeroes_the_command_within_one_control_period(graph, browser
     """Judged by the servo's own stamp of its STOPPED state (ROS time = this machine's wall clock):
     the observer's receive times also carry this test process's own scheduling delays."""
     _, page = browser
-    graph.wait("a moving command", lambda: any(max(map(abs, c)) > 0.0 for _, c in graph.items("command", time.monotonic() - 1.0)), 20)
+    graph.wait("a moving command",
+               lambda: any(max(map(abs, c)) > 0.0 for _, c in graph.items("command", time.monotonic() - 1.0)), 20)
     t_click, wall_click = time.monotonic(), time.time()
     page.click("#stop")
     graph.wait("the stop service's answer on the page", lambda: page.inner_text("#message").startswith("stop:"), 5)

@@ -66,7 +66,8 @@ def test_every_draw_lies_within_its_ranges(seed, index):
     g = c.geometry
     L = np.asarray(rig.goal_lengths_mm)
     assert L.shape == (2, 2)
-    assert np.all(L >= g.length_min_mm + r.goal_inner_margin_mm) and np.all(L <= g.length_max_mm - r.goal_inner_margin_mm)
+    assert (np.all(L >= g.length_min_mm + r.goal_inner_margin_mm)
+            and np.all(L <= g.length_max_mm - r.goal_inner_margin_mm))
 
 
 @settings(max_examples=15)

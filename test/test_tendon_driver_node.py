@@ -141,8 +141,10 @@ def test_driver_lifecycle_over_a_pty(tmp_path):
         spin(1.0)
         assert level(diags[-1]) == 0
         values = {kv.key: kv.value for kv in diags[-1][1].values}
-        print(f"\nERROR on /diagnostics {1000 * t_err:.0f} ms after the kill; fresh state {1000 * (fresh[0] - t_restart):.0f} ms "
-              f"after the restart (emulator start-up included); motors stopped {1000 * t_zero:.0f} ms after the last command; "
+        print(f"\nERROR on /diagnostics {1000 * t_err:.0f} ms after the kill; "
+              f"fresh state {1000 * (fresh[0] - t_restart):.0f} ms "
+              "after the restart (emulator start-up included); "
+              f"motors stopped {1000 * t_zero:.0f} ms after the last command; "
               f"diagnostics: {values}")
         assert values["reconnects"] == "1" and values["crc_errors"] == "0"
         for key in ("connection", "last_telemetry_age_s", "faults", "crc_errors"):

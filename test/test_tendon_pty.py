@@ -28,7 +28,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 class Emulator:
     def __init__(self, link: Path, *extra: str):
-        self.proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.driver.emulator", "--link", str(link), *extra],
+        self.proc = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.driver.emulator", "--link", str(link),
+                                      *extra],
                                      cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      env=dict(os.environ, PYTHONPATH=str(REPO)), start_new_session=True)
         ready, _, _ = select.select([self.proc.stdout], [], [], 15.0)

@@ -43,7 +43,8 @@ def test_a_straight_body_is_off_a_curve_it_could_follow_but_not_off_one_it_canno
     desired = (Arc(Pose(0.0, 0.0, 0.0), 100.0, 0.01),)
     straight = np.column_stack([np.linspace(0.0, 100.0, 201), np.zeros(201)])
     # Radius 100 about (0, 100): the end (100, 0) is hypot(100, 100) - 100 from the circle.
-    assert body_deviation_px(straight, desired, 0, 100.0, (-2.0, 2.0)) == pytest.approx(math.sqrt(2) * 100 - 100, abs=1e-6)
+    assert body_deviation_px(straight, desired, 0, 100.0, (-2.0, 2.0)) == pytest.approx(math.sqrt(2) * 100 - 100,
+                                                                                        abs=1e-6)
     assert body_deviation_px(straight, desired, 0, 100.0, (0.0, 0.0)) == pytest.approx(0.0, abs=1e-9)
     on_curve = desired[0].points(50)
     assert body_deviation_px(on_curve, desired, 0, 100.0, (-2.0, 2.0)) == pytest.approx(0.0, abs=1e-6)
@@ -98,7 +99,8 @@ def test_tip_error_of_a_run_is_the_true_tip_imaged_against_the_goal():
     assert m["converged"] is False                          # 5 px > 3 px: features do not matter
     assert user_metrics(rec, SimConfig(), UserMetricConfig(tip_tol_px=6.0, heading_tol_deg=3.0))["converged"] is True
     not_done = _record(L, [0, 1, 1], [(150.0 * K, 0.0), (80.0 * K, 0.0)], desired, BASE_PX, done=False)
-    assert user_metrics(not_done, SimConfig(), UserMetricConfig(tip_tol_px=1e9, heading_tol_deg=1e9))["converged"] is False
+    assert user_metrics(not_done, SimConfig(),
+                        UserMetricConfig(tip_tol_px=1e9, heading_tol_deg=1e9))["converged"] is False
 
 
 def test_body_deviation_and_bending_overshoot_of_a_run():
@@ -150,7 +152,8 @@ def test_the_reconstructed_truth_is_the_simulators_under_a_tilted_rolled_camera_
     tip = gt.module_tips_px[-1]
     L = [np.asarray(cfg.initial_lengths_mm)] * 2
     desired = chain(BASE_PX, [(100.0, 0.0), (100.0, 0.0)])
-    m = user_metrics(_record(L, [1, 1], [(100.0, 0.0), (100.0, 0.0)], desired, Pose(tip[0] + 3.0, tip[1] - 4.0, 0.0)), cfg)
+    m = user_metrics(_record(L, [1, 1], [(100.0, 0.0), (100.0, 0.0)], desired,
+                             Pose(tip[0] + 3.0, tip[1] - 4.0, 0.0)), cfg)
     assert m["ee_err_px"] == pytest.approx(5.0, abs=1e-9)
 
 

@@ -92,7 +92,8 @@ MESSAGES = st.one_of(
     st.builds(wire.SetVelocity, st.lists(i32, min_size=1, max_size=wire.MAX_CHANNELS).map(tuple)),
     st.just(wire.Stop()), st.just(wire.Heartbeat()),
     st.builds(wire.ClearFaults, u16), st.builds(wire.SetTelemetry, u16),
-    st.builds(wire.Info, u8, u8, u8, u8, st.integers(1, wire.MAX_CHANNELS), u16, st.integers(1, 2**32 - 1), u32, i32, i32),
+    st.builds(wire.Info, u8, u8, u8, u8, st.integers(1, wire.MAX_CHANNELS), u16, st.integers(1, 2**32 - 1), u32,
+              i32, i32),
     st.integers(1, wire.MAX_CHANNELS).flatmap(lambda n: st.builds(
         wire.Telemetry, u32, u8, u8, u16, u16, st.lists(i32, min_size=n, max_size=n).map(tuple),
         st.lists(i32, min_size=n, max_size=n).map(tuple))),

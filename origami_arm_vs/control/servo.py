@@ -53,7 +53,8 @@ class ServoConfig:
 
     gain: float = param(1.0, "1/s", "lambda of eq. 4", low=0.0)
     integral_gain: float = param(0.4, "1/s^2", "integral gain k_i on the scaled error", low=0.0)
-    integral_limit: float = param(0.02, "s (scaled units)", "clamp of each component of the integral of the scaled error",
+    integral_limit: float = param(0.02, "s (scaled units)",
+                                  "clamp of each component of the integral of the scaled error",
                                   low=0.0)
     eta: float = param(0.3, DIMENSIONLESS, "Broyden step of eq. 5", low=0.0, high=1.0)
     #: Typical |v|^2 here is 4–100 (mm/s)^2.
@@ -95,7 +96,8 @@ class ServoConfig:
             raise ConfigurationError("servo parameters mu, v_max_mm_s and damping must be > 0")
         lo_hi = tuple(float(x) for x in self.jacobian_bounds)
         if len(lo_hi) != 2 or not 0.0 < lo_hi[0] <= 1.0 <= lo_hi[1] < math.inf:
-            raise ConfigurationError(f"jacobian_bounds must be (low, high) with 0 < low <= 1 <= high, got {self.jacobian_bounds!r}")
+            raise ConfigurationError(f"jacobian_bounds must be (low, high) with 0 < low <= 1 <= high, "
+                                     f"got {self.jacobian_bounds!r}")
         object.__setattr__(self, "jacobian_bounds", lo_hi)
         if not self.tendon_min_mm + 2 * self.limit_margin_mm < self.tendon_max_mm:
             raise ConfigurationError("tendon limits leave no room inside the margin")

@@ -56,7 +56,8 @@ class ChannelMap:
             raise ConfigurationError(f"channel signs must be +1 or -1, got {list(self.sign)}")
         for lo, hi in zip(self.min_mm, self.max_mm):
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise ConfigurationError(f"need finite min_mm < max_mm per channel, got {list(self.min_mm)}, {list(self.max_mm)}")
+                raise ConfigurationError(f"need finite min_mm < max_mm per channel, "
+                                         f"got {list(self.min_mm)}, {list(self.max_mm)}")
         if not all(math.isfinite(z) for z in self.zero_length_mm):
             raise ConfigurationError(f"zero_length_mm must be finite, got {list(self.zero_length_mm)}")
         if not (math.isfinite(self.lookahead_s) and self.lookahead_s >= 0):

@@ -335,7 +335,8 @@ class TendonLink:
             self._retry_delay = self.cfg.retry_min_s
             self.telemetry_time = now   # the telemetry timeout runs from here
             ev.append((OK, f"connected to tendon board on {self.cfg.port}: firmware {msg.firmware}, "
-                           f"{msg.n_channels} channels, {msg.counts_per_mm:g} counts/mm, watchdog {msg.watchdog_ms} ms"))
+                           f"{msg.n_channels} channels, {msg.counts_per_mm:g} counts/mm, "
+                           f"watchdog {msg.watchdog_ms} ms"))
             self._send(wire.ClearFaults(0xFFFF), now, ev)
             self._send(wire.SetTelemetry(self.cfg.telemetry_period_ms), now, ev)
             self._send_stop(now, ev)

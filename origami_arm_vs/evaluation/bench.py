@@ -378,7 +378,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=d.seed)
     ap.add_argument("--obstacle-goals", type=int, default=d.obstacle_goals,
                     help=f"how many of the goals also get the obstacle runs (default {d.obstacle_goals})")
-    ap.add_argument("--workers", type=int, default=d.workers, help=f"processes for the closed-loop runs (default {d.workers})")
+    ap.add_argument("--workers", type=int, default=d.workers,
+                    help=f"processes for the closed-loop runs (default {d.workers})")
     ap.add_argument("--timing-goals", type=int, default=d.timing_goals)
     ap.add_argument("--vision-frames", type=int, default=d.vision_frames)
     ap.add_argument("--graph-seconds", type=float, default=d.graph_seconds,

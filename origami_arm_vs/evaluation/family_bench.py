@@ -8,7 +8,8 @@ the default controller settings at ``--speed`` × the growth speed, and the grou
 table; ``--json FILE`` writes every number (the family's ranges, each rig's draw and metrics, the
 summary). With ``--corridors K`` the first K rigs are run a second time in an obstacle corridor
 (:func:`origami_arm_vs.evaluation.bench.obstacles_beside_curve` around the curve the first run
-planned, the IK keeping ``OBSTACLE_CLEARANCE_PX``): whole-body contacts. A rig that breaks the loop (an exception, a NaN) is reported with its index and error,
+planned, the IK keeping ``OBSTACLE_CLEARANCE_PX``): whole-body contacts.
+A rig that breaks the loop (an exception, a NaN) is reported with its index and error,
 not dropped: it counts as not converged.
 """
 

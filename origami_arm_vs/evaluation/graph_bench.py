@@ -105,7 +105,8 @@ def run(rate_hz: float, seconds: float, domain: int, source: str = "images") -> 
         q.x, q.y, q.z, q.w = yaw_quaternion(math.radians(112.0))
         pub.publish(goal)
         status = []
-        node.create_subscription(GoalStatus, "goal_status", lambda m: status.append(decode("GoalStatus", m)), RELIABLE_QOS)
+        node.create_subscription(GoalStatus, "goal_status", lambda m: status.append(decode("GoalStatus", m)),
+                                 RELIABLE_QOS)
         pids = _node_pids(tmp.name)
         cpu0 = {k: _cpu_s(p) for k, p in pids.items()}
         t0 = time.monotonic()
@@ -135,7 +136,8 @@ def run(rate_hz: float, seconds: float, domain: int, source: str = "images") -> 
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m origami_arm_vs.evaluation.graph_bench", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m origami_arm_vs.evaluation.graph_bench",
+                                 description=__doc__.split("\n\n")[0])
     ap.add_argument("--rates", default="10,30", help="control rates to measure (Hz), comma separated")
     ap.add_argument("--seconds", type=float, default=30.0, help="measurement time per rate (s)")
     ap.add_argument("--domain-id", type=int, default=77)

@@ -149,8 +149,10 @@ def plot_streams(features: list, references: list, out_dir) -> list[pathlib.Path
         fs = [f for f in features if f["active"] == i]
         rs = [r for r in references if r["active"] == i and r["phase"] in (1, 2, 4)]
         fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
-        for ax, key, rkey, label, unit in ((axes[0], "s", "s_ref", "s", "px"), (axes[1], "kappa", "kappa_ref", "κ", "1/px")):
-            ax.plot([f["stamp"] - t0 for f in fs], [f[key] for f in fs], color="tab:orange", lw=0.8, label=f"{label} (measured)")
+        for ax, key, rkey, label, unit in ((axes[0], "s", "s_ref", "s", "px"),
+                                           (axes[1], "kappa", "kappa_ref", "κ", "1/px")):
+            ax.plot([f["stamp"] - t0 for f in fs], [f[key] for f in fs], color="tab:orange", lw=0.8,
+                    label=f"{label} (measured)")
             ax.plot([r["stamp"] - t0 for r in rs], [r[rkey] for r in rs], "k--", lw=1.2, label=f"{label}* (reference)")
             ax.set_ylabel(f"{label} ({unit})")
             ax.grid(alpha=0.3)

@@ -81,7 +81,8 @@ def plot_final_shape(streams: dict, out_dir: pathlib.Path, image_size=(1280, 720
     ax.set_aspect("equal")
     ax.set_xlabel("u (px)")
     ax.set_ylabel("v (px)")
-    ax.set_title("Final shape" + (" over the last recorded camera frame" if img is not None else " (no images recorded)"))
+    ax.set_title("Final shape" + (" over the last recorded camera frame" if img is not None
+                                  else " (no images recorded)"))
     ax.legend(fontsize=7, loc="lower left")
     fig.tight_layout()
     p = out_dir / "final_shape.png"

@@ -1,4 +1,5 @@
-"""The bench's report: figures, ``report.md`` and the README's headline table (:mod:`origami_arm_vs.evaluation.bench` runs).
+"""The bench's report: figures, ``report.md`` and the README's headline table
+(:mod:`origami_arm_vs.evaluation.bench` runs).
 
 Everything here only presents numbers of a bench document (the ``results.json`` the runs write),
 so ``--render-only`` can rewrite the report from an earlier run.
@@ -137,7 +138,8 @@ def plot_obstacle_example(goal_results, out: pathlib.Path, image_size=(1280, 720
         c = m["collision"]
         ax.set_title(f"{LABELS[variant]}\ncontact: {'yes' if c['collided'] else 'no'}, least clearance "
                      f"{c['min_clearance_px']:.1f} px (body radius {BODY_RADIUS_PX:g} px)", fontsize=9)
-        pts = np.vstack([np.asarray(p) for _, mods in snaps for p in mods] + [np.asarray(pick["obstacles"]["discs"])[:, :2]])
+        pts = np.vstack([np.asarray(p) for _, mods in snaps for p in mods]
+                        + [np.asarray(pick["obstacles"]["discs"])[:, :2]])
         lo, hi = pts.min(axis=0) - 60, pts.max(axis=0) + 60
         ax.set_xlim(max(lo[0], 0), min(hi[0], image_size[0]))
         ax.set_ylim(min(hi[1], image_size[1]), max(lo[1], 0))
@@ -146,7 +148,8 @@ def plot_obstacle_example(goal_results, out: pathlib.Path, image_size=(1280, 720
         ax.set_xlabel("u (px)")
     axes[0].set_ylabel("v (px)")
     axes[0].legend(fontsize=7, loc="lower left")
-    fig.suptitle(f"Goal {pick['goal_index'] + 1}: true body every 4 s and at the end, obstacles beside the desired curve")
+    fig.suptitle(f"Goal {pick['goal_index'] + 1}: true body every 4 s and at the end, "
+                 "obstacles beside the desired curve")
     fig.tight_layout()
     p = out / "obstacles.png"
     fig.savefig(p, dpi=110)
@@ -172,7 +175,8 @@ def headline_table(control: dict, speeds, n_goals: int) -> str:
             same = " (same runs at every speed)" if v in SPEED_INDEPENDENT else ""
             lines.append(
                 f"| ×{f:g} | {LABELS[v]}{same} | {s['converged']}/{n_goals} | "
-                f"{_f(s['steady_state_error_s_pct']['worst'])} | {_f(s['steady_state_error_theta_rad']['worst'], '.3f')} | "
+                f"{_f(s['steady_state_error_s_pct']['worst'])} | "
+                f"{_f(s['steady_state_error_theta_rad']['worst'], '.3f')} | "
                 f"{_f(s['overshoot_s_pct']['worst'], '.1f')} | {_f(ok['median'], '.1f')} / {_f(ok['worst'], '.1f')} | "
                 f"{ok['above_7pct']}/{ok['judged']} | {_f(s['deviation_max_pct']['worst'], '.1f')} / "
                 f"{_f(s['deviation_phase_max_pct']['worst'], '.1f')} |")
@@ -194,7 +198,8 @@ def _failure_kinds(goal_results: list[dict], key: str) -> str:
 def _control_detail(control: dict, speeds, n_goals: int, goal_results: list[dict]) -> str:
     lines = ["| speed | controller | converged | e_s % median / worst | e_θ rad median / worst | "
              "overshoot s % median / worst (>7 %) | overshoot κ % median / worst (>7 %, >10 %, judged) | "
-             "settling s median / worst | deviation after κ match % median / worst | deviation whole phase % median / worst | failures |",
+             "settling s median / worst | deviation after κ match % median / worst | "
+             "deviation whole phase % median / worst | failures |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for f in speeds:
         for v in VARIANTS:
@@ -205,7 +210,8 @@ def _control_detail(control: dict, speeds, n_goals: int, goal_results: list[dict
             os_s, os_k = s["overshoot_s_pct"], s["overshoot_kappa_pct"]
             lines.append(
                 f"| ×{f:g} | {LABELS[v]} | {s['converged']}/{n_goals} | {mw('steady_state_error_s_pct')} | "
-                f"{mw('steady_state_error_theta_rad', '.4f')} | {mw('overshoot_s_pct', '.1f')} ({os_s['above_7pct']}) | "
+                f"{mw('steady_state_error_theta_rad', '.4f')} | "
+                f"{mw('overshoot_s_pct', '.1f')} ({os_s['above_7pct']}) | "
                 f"{mw('overshoot_kappa_pct', '.1f')} ({os_k['above_7pct']}, {os_k['above_10pct']}, {os_k['judged']}) | "
                 f"{mw('settling_time_s', '.1f')} ({s['settling_time_s']['undefined']} never) | "
                 f"{mw('deviation_max_pct')} | {mw('deviation_phase_max_pct')} | "
@@ -222,8 +228,10 @@ def _obstacle_table(obst: dict) -> str:
         o = obst[v]
         lines.append(f"| {LABELS[v]} | {o['judged']} ({o['discs']}) | {o['with_contact']} | {o['episodes']} | "
                      f"{o['contact_time_s']:.1f} | {_f(o['min_clearance_px']['median'], '.1f')} / "
-                     f"{_f(o['min_clearance_px']['worst'], '.1f')} | {o['with_contact_grown']} | {o['episodes_grown']} | "
-                     f"{_f(o['min_clearance_grown_px']['median'], '.1f')} / {_f(o['min_clearance_grown_px']['worst'], '.1f')} | "
+                     f"{_f(o['min_clearance_px']['worst'], '.1f')} | {o['with_contact_grown']} | "
+                     f"{o['episodes_grown']} | "
+                     f"{_f(o['min_clearance_grown_px']['median'], '.1f')} / "
+                     f"{_f(o['min_clearance_grown_px']['worst'], '.1f')} | "
                      f"{o['converged']}/{o['judged']} | {o['not_run']} |")
     return "\n".join(lines)
 
@@ -238,7 +246,8 @@ def _pipeline_table(stages: dict) -> str:
 def graph_table(graph: dict) -> str:
     if "rates" not in graph:
         return f"not measured: {graph.get('error') or graph.get('skipped')}"
-    lines = ["| control rate | commands | render stamp → tendon command median / p99 (ms) | CPU % of one core per node |",
+    lines = ["| control rate | commands | render stamp → tendon command median / p99 (ms) | "
+             "CPU % of one core per node |",
              "|---|---|---|---|"]
     for r in graph["rates"]:
         cpu = ", ".join(f"{k} {v:g}" for k, v in r["cpu_percent"].items())
@@ -256,7 +265,8 @@ def write_report(doc: dict, out: pathlib.Path, figures: list, layout: ObstacleLa
     head = headline_table(ctl, speeds, n)
     text = f"""# Benchmark report
 
-Generated by `make bench` (`python -m origami_arm_vs.evaluation.bench`) on {doc['host']['date']}, {doc['host']['cpus']} CPU(s);
+Generated by `make bench` (`python -m origami_arm_vs.evaluation.bench`) on {doc['host']['date']}, \
+{doc['host']['cpus']} CPU(s);
 the whole run took **{doc['wall_time_s'] / 60:.1f} min** of wall time. Every number below was computed in
 this run except the rows marked *paper*, which are the published figures of Gandhi et al. (§V-B, §V-C).
 `results.json` holds every number, per goal and variant.

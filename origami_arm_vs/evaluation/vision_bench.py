@@ -62,7 +62,8 @@ def measure(frames: int = 200, tilt_deg: float = 15.0, seed: int = 3) -> dict[st
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m origami_arm_vs.evaluation.vision_bench", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m origami_arm_vs.evaluation.vision_bench",
+                                 description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=200, help="frames to time (default 200)")
     ap.add_argument("--tilt-deg", type=float, default=15.0, help="camera tilt (deg)")
     args = ap.parse_args(argv)

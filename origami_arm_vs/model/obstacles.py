@@ -72,8 +72,10 @@ def _segments_cross(a, b, c, d, eps):
         return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
 
     def on_segment(p, q, r):  # r collinear with p-q lies within its bounding box
-        return ((np.minimum(p[..., 0], q[..., 0]) - eps <= r[..., 0]) & (r[..., 0] <= np.maximum(p[..., 0], q[..., 0]) + eps)
-                & (np.minimum(p[..., 1], q[..., 1]) - eps <= r[..., 1]) & (r[..., 1] <= np.maximum(p[..., 1], q[..., 1]) + eps))
+        return ((np.minimum(p[..., 0], q[..., 0]) - eps <= r[..., 0])
+                & (r[..., 0] <= np.maximum(p[..., 0], q[..., 0]) + eps)
+                & (np.minimum(p[..., 1], q[..., 1]) - eps <= r[..., 1])
+                & (r[..., 1] <= np.maximum(p[..., 1], q[..., 1]) + eps))
 
     o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
     proper = (((o1 > eps) & (o2 < -eps)) | ((o1 < -eps) & (o2 > eps))) & \

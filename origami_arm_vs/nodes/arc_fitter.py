@@ -107,7 +107,8 @@ class ArcFitterNode(Node):
         arcs = est.arcs(arc)
         active = len(est.frozen)
         self.features_pub.publish(encode("Features", {
-            "stamp": m["stamp"], "frame_id": m["frame_id"], "active": active, "s": arc.s, "kappa": arc.kappa, "frames": 1}))
+            "stamp": m["stamp"], "frame_id": m["frame_id"], "active": active, "s": arc.s, "kappa": arc.kappa,
+            "frames": 1}))
         self.arcs_pub.publish(encode("ModuleArcs", {
             "stamp": m["stamp"], "frame_id": m["frame_id"], "n_modules": len(arcs), "active": active,
             "base_u": tuple(a.base.u for a in arcs), "base_v": tuple(a.base.v for a in arcs),

@@ -46,7 +46,8 @@ from origami_arm_vs.runtime.parameters import from_parameters
 from origami_arm_vs.vision.image import from_array
 from origami_arm_vs.sim.render import RenderConfig, render_frame
 from origami_arm_vs.sim.simulator import SIMULATOR_PARAMETERS, ArmSimulator, SimConfig
-from origami_arm_vs.nodes.common import (RELIABLE_QOS, SENSOR_QOS, camera_info_msg, declare_parameters, obstacles, encode, image_msg,
+from origami_arm_vs.nodes.common import (RELIABLE_QOS, SENSOR_QOS, camera_info_msg, declare_parameters, obstacles,
+                     encode, image_msg,
                      marker_poses_values,
                      now_s, s_to_stamp, spin)
 
@@ -123,9 +124,11 @@ class ArmSimulatorNode(Node):
     def on_tendon_state(self, msg: JointState) -> None:
         names = [f"m{i + 1}_{c}" for i in range(self.n) for c in ("tendon1", "tendons23")]
         try:
-            idx = [list(msg.name).index(n) for n in names] if list(msg.name) != names and msg.name else list(range(2 * self.n))
+            idx = ([list(msg.name).index(n) for n in names] if list(msg.name) != names and msg.name
+                   else list(range(2 * self.n)))
             L = np.array([msg.position[i] for i in idx], dtype=float)
-            V = np.array([msg.velocity[i] for i in idx], dtype=float) if len(msg.velocity) == len(msg.position) else np.zeros(2 * self.n)
+            V = (np.array([msg.velocity[i] for i in idx], dtype=float) if len(msg.velocity) == len(msg.position)
+                 else np.zeros(2 * self.n))
         except (ValueError, IndexError):
             L = np.array([])
         if L.shape != (2 * self.n,) or not np.all(np.isfinite(L)) or not np.all(np.isfinite(V)):

@@ -269,7 +269,8 @@ def declare_parameters(node, table) -> dict:
         except ParameterUninitializedException:
             value = None
         except InvalidParameterTypeException as exc:
-            hint = {"double[]": " (a list of floats: write 650.0, not 650)", "double": " (write 1.0, not 1)"}.get(p.type_name, "")
+            hint = {"double[]": " (a list of floats: write 650.0, not 650)",
+                    "double": " (write 1.0, not 1)"}.get(p.type_name, "")
             node.get_logger().fatal(f"bad parameter {p.name}: it must be a {p.type_name}{hint}: {exc}")
             raise SystemExit(2)
         except InvalidParameterValueException as exc:
@@ -357,5 +358,6 @@ def spin(node_factory, args=None) -> int:
         rclpy.try_shutdown()
 
 
-__all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "message_class", "encode", "decode", "decode_or_warn", "mounts", "obstacles", "marker_poses_values", "image_msg", "camera_info_msg", "now_s", "stamp_to_s",
+__all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "message_class", "encode", "decode", "decode_or_warn", "mounts",
+           "obstacles", "marker_poses_values", "image_msg", "camera_info_msg", "now_s", "stamp_to_s",
            "s_to_stamp", "declare_parameters", "descriptor", "spin", "Parameter", "marker_frame_problem"]

@@ -27,7 +27,8 @@ from origami_arm_vs.vision.aruco import TRACKER_PARAMETERS, make_detector
 from origami_arm_vs.errors import OrigamiArmError
 from origami_arm_vs.vision.image import ImageFields, from_array, to_array, to_bgr
 from origami_arm_vs.vision.marker import pose_from_corners
-from origami_arm_vs.nodes.common import SENSOR_QOS, declare_parameters, encode, image_msg, marker_poses_values, spin, stamp_to_s
+from origami_arm_vs.nodes.common import (SENSOR_QOS, declare_parameters, encode, image_msg, marker_poses_values, spin,
+                                         stamp_to_s)
 
 
 def marker_values(found: dict, base_id: int, ee_id: int, side_mm: float, stamp: float) -> dict:

@@ -28,7 +28,8 @@ import math
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from origami_arm_vs_msgs.msg import ControllerState, DesiredShape, Features, GoalStatus, MarkerPoses, Obstacles, Reference
+from origami_arm_vs_msgs.msg import (ControllerState, DesiredShape, Features, GoalStatus, MarkerPoses, Obstacles,
+                                     Reference)
 from std_srvs.srv import Trigger
 
 from origami_arm_vs.model.arc import Pose
@@ -170,7 +171,8 @@ class ReferenceGeneratorNode(Node):
 
     def _status(self, accepted: bool, reason: str, goal) -> None:
         self.status_pub.publish(encode("GoalStatus", {
-            "stamp": now_s(self), "frame_id": self.frame_id, "accepted": accepted, "reason": getattr(GoalStatus, reason),
+            "stamp": now_s(self), "frame_id": self.frame_id, "accepted": accepted,
+            "reason": getattr(GoalStatus, reason),
             "goal_u": goal[0], "goal_v": goal[1], "goal_psi": goal[2]}))
 
     def _plan(self, goal: Pose, first: int = 0):
@@ -211,7 +213,8 @@ class ReferenceGeneratorNode(Node):
     def _publish_shape(self, ik) -> None:
         arcs = ik.best.arcs
         self.shape_pub.publish(encode("DesiredShape", {
-            "stamp": now_s(self), "frame_id": self.frame_id, "n_modules": len(arcs), "goal_u": self.goal.u, "goal_v": self.goal.v,
+            "stamp": now_s(self), "frame_id": self.frame_id, "n_modules": len(arcs), "goal_u": self.goal.u,
+            "goal_v": self.goal.v,
             "goal_psi": self.goal.psi, "base_u": tuple(a.base.u for a in arcs), "base_v": tuple(a.base.v for a in arcs),
             "base_psi": tuple(a.base.psi for a in arcs), "s_star": tuple(a.s for a in arcs),
             "kappa_star": tuple(a.kappa for a in arcs), "px_per_mm": tuple(self.px_per_mm), "cost": ik.best.cost}))

@@ -46,7 +46,8 @@ from geometry_msgs.msg import Point, PointStamped, PoseStamped
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
-from origami_arm_vs_msgs.msg import (ControllerState, DesiredShape, Features, GoalStatus, MarkerPoses, ModuleArcs, Obstacles,
+from origami_arm_vs_msgs.msg import (ControllerState, DesiredShape, Features, GoalStatus, MarkerPoses, ModuleArcs,
+                                     Obstacles,
                                      Reference)
 from std_srvs.srv import Trigger
 
@@ -60,7 +61,8 @@ from origami_arm_vs.tool.preview import GoalPreview, rectangle
 from origami_arm_vs.model.tendon import TendonGeometry
 from origami_arm_vs.tool.server import TOOL_PARAMETERS, App, FrameSlot, ToolServer, allowed_host_set
 from origami_arm_vs.runtime.parameters import from_parameters
-from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, mounts, obstacles, decode_or_warn,
+from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, mounts, obstacles,
+                     decode_or_warn,
                      encode, image_msg, now_s,
                      s_to_stamp, spin, stamp_to_s)
 
@@ -106,7 +108,8 @@ class ReferenceToolNode(Node):
         self.features = deque()
         self.references = deque()
         self.goal_consts = constants(GoalStatus)
-        self.reason_names = {v: k[len("REASON_"):].lower() for k, v in self.goal_consts.items() if k.startswith("REASON_")}
+        self.reason_names = {v: k[len("REASON_"):].lower() for k, v in self.goal_consts.items()
+                             if k.startswith("REASON_")}
 
         self.annot_pub = self.create_publisher(Image, annotated, SENSOR_QOS)
         self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
@@ -117,7 +120,8 @@ class ReferenceToolNode(Node):
         self.create_subscription(MarkerPoses, "markers", self.on_markers, SENSOR_QOS)
         self.create_subscription(ModuleArcs, "arcs", self._keep("arcs", "ModuleArcs"), SENSOR_QOS)
         self.create_subscription(DesiredShape, "desired_shape", self._keep("desired", "DesiredShape"), LATCHED_QOS)
-        self.create_subscription(ControllerState, "controller_state", self._keep("state", "ControllerState"), RELIABLE_QOS)
+        self.create_subscription(ControllerState, "controller_state", self._keep("state", "ControllerState"),
+                                 RELIABLE_QOS)
         self.create_subscription(GoalStatus, "goal_status", self.on_goal_status, RELIABLE_QOS)
         self.create_subscription(Reference, "reference", self.on_reference, RELIABLE_QOS)
         self.create_subscription(Features, "features", self.on_features, SENSOR_QOS)
@@ -201,7 +205,8 @@ class ReferenceToolNode(Node):
 
     def on_image(self, msg: Image) -> None:
         try:
-            bgr = to_bgr(to_array(ImageFields(msg.height, msg.width, msg.encoding, msg.is_bigendian, msg.step, msg.data)),
+            bgr = to_bgr(to_array(ImageFields(msg.height, msg.width, msg.encoding, msg.is_bigendian, msg.step,
+                                              msg.data)),
                          msg.encoding)
         except OrigamiArmError as exc:
             self.get_logger().warn(f"ignored an image: {exc}", throttle_duration_sec=2.0)
@@ -329,8 +334,9 @@ class ReferenceToolNode(Node):
                 raise InvalidInputError(f"obstacles op must be 'add' or 'clear', got {op!r}")
             rects = [(min(a, c), min(b, d), max(a, c), max(b, d)) for a, b, c, d in self.obstacles]
         self.obstacles_pub.publish(encode("Obstacles", {
-            "stamp": now_s(self), "frame_id": self.frame_id, "n_obstacles": len(rects), "u_min": tuple(r[0] for r in rects),
-            "v_min": tuple(r[1] for r in rects), "u_max": tuple(r[2] for r in rects), "v_max": tuple(r[3] for r in rects)}))
+            "stamp": now_s(self), "frame_id": self.frame_id, "n_obstacles": len(rects),
+            "u_min": tuple(r[0] for r in rects), "v_min": tuple(r[1] for r in rects),
+            "u_max": tuple(r[2] for r in rects), "v_max": tuple(r[3] for r in rects)}))
         return {"obstacles": rects}
 
     def state_json(self, since: float) -> dict:
@@ -341,12 +347,14 @@ class ReferenceToolNode(Node):
         until = max([since] + [x[0] for x in feats[-1:] + refs[-1:]])
         verdict = None
         if status is not None:
-            verdict = {"accepted": bool(status["accepted"]), "reason": self.reason_names.get(status["reason"], "unknown"),
+            verdict = {"accepted": bool(status["accepted"]),
+                       "reason": self.reason_names.get(status["reason"], "unknown"),
                        "goal": [status["goal_u"], status["goal_v"], status["goal_psi"]]}
         phases = ("idle", "growing", "settling", "switching", "holding", "paused")
         parts = []
         if ref is not None:
-            parts.append(f"module {int(ref['active']) + 1}: {phases[ref['phase']] if ref['phase'] < 6 else ref['phase']}")
+            parts.append(f"module {int(ref['active']) + 1}: "
+                         f"{phases[ref['phase']] if ref['phase'] < 6 else ref['phase']}")
         if st is not None:
             parts.append(f"e_s {st['error_s']:+.1f} px, e_k {st['error_kappa']:+.2e} /px")
         if verdict is not None:

@@ -74,7 +74,8 @@ class TendonDriverNode(Node):
         self.create_timer(1.0 / poll_rate, self.on_poll)
         self.create_timer(1.0 / diag_rate, self.publish_diagnostics)
         self.get_logger().info(f"tendon board on {cfg.port} at {cfg.baud} baud; telemetry every "
-                               f"{cfg.telemetry_period_ms} ms; limits {list(channels.min_mm)}..{list(channels.max_mm)} mm")
+                               f"{cfg.telemetry_period_ms} ms; "
+                               f"limits {list(channels.min_mm)}..{list(channels.max_mm)} mm")
 
     def _log(self, events) -> None:
         log = self.get_logger()

@@ -39,7 +39,8 @@ class LoopConfig:
     settle_time_s: float = 2.0           #: zero command at start, frames averaged for calibration
     switch_settle_s: float = 2.0         #: at a switch, stop this long and measure the module at rest
     coast_s: float = 0.4                 #: frames captured this soon after the stop are not "at rest"
-    ik_margin: float = 0.08              #: shrink the tendon range by this fraction at both ends (perspective, model error)
+    ik_margin: float = 0.08              #: shrink the tendon range by this fraction at both ends
+                                         #: (perspective, model error)
     jacobian_gain_error: float = 0.0     #: J0 = (1 + this) x the nominal guess (experiments)
     tip_click_noise_px: float = 0.0      #: σ of the simulated user's tip click (px)
     freeze_jacobian: bool = False        #: baseline: no adaptation (eta forced to 0)
@@ -101,7 +102,8 @@ class RunRecord:
     deviation_px: np.ndarray = None      #: (n,) max distance of the grown body to the desired shape
     noise: np.ndarray = None             #: (n, 2) servo's feature-noise estimate [σ_s / L, σ_kappa L]
     tendon_mm: np.ndarray = None         #: (n, M, 2) true tendon lengths
-    clearance_px: np.ndarray = None      #: (n,) least signed distance of the whole true backbone to the obstacles (px; NaN without obstacles)
+    clearance_px: np.ndarray = None      #: (n,) least signed distance of the whole true backbone to the obstacles
+                                         #: (px; NaN without obstacles)
     clearance_grown_px: np.ndarray = None  #: (n,) the same for modules 1..active only (the still-shrunk ones left out)
     switch_times: list = field(default_factory=list)  #: activation time of each module (s)
     done_time: float | None = None       #: when the last module's switch rule fired (s)

@@ -72,7 +72,8 @@ class FamilyRanges:
     marker_side_mm: tuple[float, float] = (20.0, 40.0)
     mount_across_mm: tuple[float, float] = (-15.0, 15.0)      #: marker centre off the backbone (mm)
     pixel_noise_px: tuple[float, float] = (0.0, 0.5)          #: corner noise σ
-    target_along_mm: tuple[float, float] = (150.0, 260.0)     #: optical axis hits the plane this far from the base, along its tangent ...
+    target_along_mm: tuple[float, float] = (150.0, 260.0)     #: optical axis hits the plane this far from the base,
+                                                              #: along its tangent ...
     target_across_mm: tuple[float, float] = (-60.0, 60.0)     #: ... and this far across it
     mount_centred_fraction: float = 0.25    #: share of the mounts drawn exactly centred on the backbone
     goal_inner_margin_mm: float = 12.0      #: goal tendon lengths stay this far inside the limits
@@ -84,7 +85,8 @@ class FamilyRanges:
         for name in RANGE_FIELDS:
             r = tuple(float(x) for x in getattr(self, name))
             if len(r) != 2 or not all(math.isfinite(x) for x in r) or r[0] > r[1]:
-                raise ConfigurationError(f"range {name} must be finite (lo, hi) with lo <= hi, got {getattr(self, name)!r}")
+                raise ConfigurationError(f"range {name} must be finite (lo, hi) with lo <= hi, "
+                                         f"got {getattr(self, name)!r}")
             object.__setattr__(self, name, r)
         checks = {
             "offset_error": self.offset_error[0] > -1.0, "actuator_gain_error": self.actuator_gain_error[0] > -1.0,

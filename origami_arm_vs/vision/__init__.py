@@ -1,1 +1,2 @@
-"""What the camera tells: frame capture, ArUco markers, perspective from the markers, the shape estimate, the tip offset."""
+"""What the camera tells: frame capture, ArUco markers, perspective from the markers, the shape estimate,
+the tip offset."""

@@ -58,7 +58,8 @@ class Source:
 def parse_source(video_device) -> Source:
     """usb_cam's ``video_device`` (see module docstring) → :class:`Source`; a missing file raises."""
     if isinstance(video_device, bool):
-        raise ConfigurationError(f"video_device must be a device index, /dev/video* path, file or URL, got {video_device!r}")
+        raise ConfigurationError(f"video_device must be a device index, /dev/video* path, file or URL, "
+                                 f"got {video_device!r}")
     if isinstance(video_device, int):
         if video_device < 0:
             raise ConfigurationError(f"video_device index must be >= 0, got {video_device}")

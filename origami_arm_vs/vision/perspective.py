@@ -134,7 +134,8 @@ class PlaneScale:
                 try:
                     b = np.linalg.solve(S, self._spy - self._n * mp * my)
                 except np.linalg.LinAlgError:
-                    raise DegenerateGeometryError("the plane scale fit is singular (marker samples out of range)") from None
+                    raise DegenerateGeometryError("the plane scale fit is singular "
+                                                  "(marker samples out of range)") from None
                 self._coef = (float(my - b @ mp), b)
         return self._coef
 

@@ -69,7 +69,8 @@ def load_tip_offsets(path, marker_side_mm: float | None = None) -> list[TipOffse
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise CalibrationError(f"{path} is not a format-{FORMAT} tip-offset calibration: {redo}")
     side = doc.get("marker_side_mm")
-    if marker_side_mm is not None and not (isinstance(side, (int, float)) and math.isclose(side, marker_side_mm, rel_tol=1e-6)):
+    if marker_side_mm is not None and not (isinstance(side, (int, float))
+                                           and math.isclose(side, marker_side_mm, rel_tol=1e-6)):
         raise CalibrationError(f"{path} was measured with a {side} mm marker, this one is {marker_side_mm} mm: {redo}")
     out = []
     try:
