@@ -1,4 +1,4 @@
-"""The parameters' one home (origami_arm_vs/runtime/parameters.py): the nodes declare exactly its
+"""The parameters' one home (origami_arm_vs/parameters.py): the nodes declare exactly its
 tables, doc/parameters.md is generated from it, and every config file names only what a node
 declares, with the type it declares."""
 import ast
@@ -8,9 +8,9 @@ import pathlib
 import pytest
 import yaml
 
-from origami_arm_vs.runtime import parameters
-from origami_arm_vs.runtime.parameters import (DIMENSIONLESS, Param, from_parameters, markdown, node_parameters,
-                                               param, params_of)
+from origami_arm_vs.runtime import node_parameters as registry
+from origami_arm_vs.parameters import DIMENSIONLESS, Param, from_parameters, param, params_of
+from origami_arm_vs.runtime.node_parameters import markdown, node_parameters
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 NODES = ROOT / "origami_arm_vs" / "nodes"
@@ -20,7 +20,7 @@ TABLES = node_parameters()
 def test_doc_parameters_md_is_generated_from_the_home():
     doc = (ROOT / "doc" / "parameters.md").read_text()
     assert doc == markdown(), ("doc/parameters.md is out of date: "
-                               "python -m origami_arm_vs.runtime.parameters --markdown > doc/parameters.md")
+                               "python -m origami_arm_vs.runtime.node_parameters --markdown > doc/parameters.md")
 
 
 def test_the_doc_lists_every_parameter_of_every_node():
@@ -204,6 +204,6 @@ def test_the_generator_and_the_tool_preview_share_the_ik_settings():
 
 
 def test_markdown_entry_point(capsys):
-    assert parameters.main(["--markdown"]) == 0
+    assert registry.main(["--markdown"]) == 0
     assert capsys.readouterr().out == markdown()
-    assert parameters.main([]) == 2
+    assert registry.main([]) == 2

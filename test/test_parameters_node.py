@@ -12,7 +12,7 @@ else:
 
 from rosgraph import Observer, start_node, stop_group  # noqa: E402
 
-from origami_arm_vs.runtime.parameters import node_parameters  # noqa: E402
+from origami_arm_vs.runtime.node_parameters import node_parameters  # noqa: E402
 
 DOMAIN = 100 + (os.getpid() + 11) % 20
 

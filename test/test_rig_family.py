@@ -16,7 +16,7 @@ from origami_arm_vs.errors import ConfigurationError
 from origami_arm_vs.model.arc import wrap_angle
 from origami_arm_vs.sim.pinhole import CameraPose
 from origami_arm_vs.sim.rig_family import RANGE_FIELDS, FamilyRanges, Rig, draw_rig, nominal_rig
-from origami_arm_vs.runtime.parameters import from_parameters
+from origami_arm_vs.parameters import from_parameters
 from origami_arm_vs.sim.simulator import SIMULATOR_PARAMETERS, ArmSimulator, SimConfig
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

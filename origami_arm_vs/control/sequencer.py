@@ -32,8 +32,7 @@ import numpy as np
 from origami_arm_vs.errors import InvalidInputError
 from origami_arm_vs.control.reference import GrowingReference, ReferenceConfig
 from origami_arm_vs.model.tendon import TendonGeometry
-from origami_arm_vs.runtime.parameters import (DIMENSIONLESS, MOUNTS, N_MODULES, NOT_A_NUMBER, OBSTACLES, Param, param,
-                                               params_of)
+from origami_arm_vs.parameters import DIMENSIONLESS, MOUNTS, N_MODULES, NOT_A_NUMBER, OBSTACLES, Param, param, params_of
 
 
 class Phase(enum.IntEnum):

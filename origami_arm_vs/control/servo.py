@@ -44,7 +44,7 @@ import numpy as np
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
 from origami_arm_vs.control.jacobian import broyden_update, damped_pinv, project_to_bounds
 from origami_arm_vs.model.tendon import TendonGeometry
-from origami_arm_vs.runtime.parameters import DIMENSIONLESS, N_MODULES, Param, param, params_of, parameter
+from origami_arm_vs.parameters import DIMENSIONLESS, N_MODULES, Param, param, params_of, parameter
 
 
 @dataclass(frozen=True)

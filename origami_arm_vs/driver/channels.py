@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
-from origami_arm_vs.runtime.parameters import DIMENSIONLESS, param
+from origami_arm_vs.parameters import DIMENSIONLESS, param
 
 
 @dataclass(frozen=True)

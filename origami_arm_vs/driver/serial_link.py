@@ -34,7 +34,7 @@ import numpy as np
 from origami_arm_vs.driver import wire
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
 from origami_arm_vs.driver.channels import ChannelMap
-from origami_arm_vs.runtime.parameters import NOT_A_NUMBER, Param, param, params_of
+from origami_arm_vs.parameters import NOT_A_NUMBER, Param, param, params_of
 
 OK, WARN, ERROR, STALE = 0, 1, 2, 3   # diagnostic levels (as diagnostic_msgs/DiagnosticStatus)
 

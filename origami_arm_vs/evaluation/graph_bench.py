@@ -59,7 +59,7 @@ def run(rate_hz: float, seconds: float, domain: int, source: str = "images") -> 
 
     from origami_arm_vs.tool.gesture import yaw_quaternion
     from origami_arm_vs.nodes.common import RELIABLE_QOS, decode
-    from origami_arm_vs.runtime.parameters import parameter
+    from origami_arm_vs.parameters import parameter
     from origami_arm_vs.sim.simulator import SIMULATOR_PARAMETERS
 
     params = yaml.safe_load((ROOT / "config" / "params.yaml").read_text())

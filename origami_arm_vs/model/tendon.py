@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
-from origami_arm_vs.runtime.parameters import param
+from origami_arm_vs.parameters import param
 
 
 @dataclass(frozen=True)

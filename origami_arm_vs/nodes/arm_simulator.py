@@ -42,7 +42,7 @@ from std_msgs.msg import Float64MultiArray
 from origami_arm_vs.sim.pinhole import CameraPose
 from origami_arm_vs.vision.camera_info import from_intrinsics
 from origami_arm_vs.errors import OrigamiArmError
-from origami_arm_vs.runtime.parameters import from_parameters
+from origami_arm_vs.parameters import from_parameters
 from origami_arm_vs.vision.image import from_array
 from origami_arm_vs.sim.render import RenderConfig, render_frame
 from origami_arm_vs.sim.simulator import SIMULATOR_PARAMETERS, ArmSimulator, SimConfig

@@ -34,7 +34,7 @@ from origami_arm_vs.vision.capture import CAPTURE_PARAMETERS, Backoff, CaptureLo
 from origami_arm_vs.errors import CaptureError, OrigamiArmError
 from origami_arm_vs.vision.image import from_array
 from origami_arm_vs.nodes.common import camera_info_msg, declare_parameters, image_msg, now_s, spin
-from origami_arm_vs.runtime.parameters import from_parameters
+from origami_arm_vs.parameters import from_parameters
 
 DRIVER_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1)
 

@@ -26,7 +26,7 @@ import origami_arm_vs_msgs.msg
 from origami_arm_vs.errors import OrigamiArmError, ProtocolError
 from origami_arm_vs.messages import as_dict, check
 from origami_arm_vs.runtime.lifeline import watch_parent
-from origami_arm_vs.runtime.parameters import NOT_A_NUMBER, OBSTACLES, Param
+from origami_arm_vs.parameters import NOT_A_NUMBER, OBSTACLES, Param
 from origami_arm_vs.vision.marker import MarkerMount
 
 SENSOR_QOS = qos_profile_sensor_data
@@ -153,7 +153,7 @@ def decode_or_warn(node, name: str, msg, what: str | None = None):
 
 def mounts(prm: dict) -> tuple[MarkerMount, MarkerMount]:
     """The base and end-effector marker mounts (marker → backbone point) from the shared
-    parameters :data:`~origami_arm_vs.runtime.parameters.MOUNTS` declared into ``prm``."""
+    parameters :data:`~origami_arm_vs.parameters.MOUNTS` declared into ``prm``."""
     return (MarkerMount(prm["base_mount_offset_mm"], prm["base_mount_angle_rad"]),
             MarkerMount(prm["ee_mount_offset_mm"], prm["ee_mount_angle_rad"]))
 
@@ -250,7 +250,7 @@ def descriptor(p: Param) -> ParameterDescriptor:
 
 
 def declare_parameters(node, table) -> dict:
-    """Declare every :class:`~origami_arm_vs.runtime.parameters.Param` of ``table`` on ``node`` with
+    """Declare every :class:`~origami_arm_vs.parameters.Param` of ``table`` on ``node`` with
     its default and :func:`descriptor`; return name → value (arrays as tuples). A value of the
     wrong type, outside its range or not among its choices ends the node: one fatal line naming
     the parameter, the value and what is allowed, and exit status 2."""

@@ -40,7 +40,7 @@ from origami_arm_vs.control.reference import ReferenceConfig
 from origami_arm_vs.control.sequencer import GENERATOR_PARAMETERS, GrowSequencer, Phase, SequencerConfig
 from origami_arm_vs.vision.shape import ShapeEstimator
 from origami_arm_vs.model.tendon import TendonGeometry
-from origami_arm_vs.runtime.parameters import from_parameters
+from origami_arm_vs.parameters import from_parameters
 from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, mounts, obstacles,
                      decode_or_warn, encode,
                      marker_frame_problem, now_s, spin)

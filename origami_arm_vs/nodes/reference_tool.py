@@ -59,7 +59,7 @@ from origami_arm_vs.vision.image import ImageFields, from_array, to_array, to_bg
 from origami_arm_vs.tool.preview import GoalPreview, rectangle
 from origami_arm_vs.model.tendon import TendonGeometry
 from origami_arm_vs.tool.server import TOOL_PARAMETERS, App, FrameSlot, ToolServer, allowed_host_set
-from origami_arm_vs.runtime.parameters import from_parameters
+from origami_arm_vs.parameters import from_parameters
 from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, mounts, obstacles, decode_or_warn,
                      encode, image_msg, now_s,
                      s_to_stamp, spin, stamp_to_s)

@@ -34,7 +34,7 @@ from origami_arm_vs.errors import OrigamiArmError
 from origami_arm_vs.control.grow import SERVOING, JacobianRestart
 from origami_arm_vs.control.sequencer import Phase
 from origami_arm_vs.control.servo import SERVO_NODE_PARAMETERS, AdaptiveServo, Measurement, ServoConfig
-from origami_arm_vs.runtime.parameters import from_parameters
+from origami_arm_vs.parameters import from_parameters
 from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, decode_or_warn, encode, now_s, spin
 
 STATUS = {"ok": "STATUS_OK", "stale": "STATUS_STALE", "invalid": "STATUS_INVALID",

@@ -41,7 +41,7 @@ from origami_arm_vs.errors import OrigamiArmError
 from origami_arm_vs.driver.serial_link import DRIVER_PARAMETERS, ERROR, WARN, LinkConfig, TendonLink
 from origami_arm_vs.driver.channels import ChannelMap
 from origami_arm_vs.nodes.common import RELIABLE_QOS, declare_parameters, now_s, s_to_stamp, spin
-from origami_arm_vs.runtime.parameters import from_parameters
+from origami_arm_vs.parameters import from_parameters
 
 
 class TendonDriverNode(Node):

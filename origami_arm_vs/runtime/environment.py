@@ -22,7 +22,7 @@ def tool_url(params) -> str:
     logs the address it got)."""
     import yaml
 
-    from origami_arm_vs.runtime.parameters import parameter
+    from origami_arm_vs.parameters import parameter
     from origami_arm_vs.tool.server import TOOL_PARAMETERS
 
     p = {name: parameter(TOOL_PARAMETERS, name).default for name in ("address", "http_port")}

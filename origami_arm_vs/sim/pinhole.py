@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
-from origami_arm_vs.runtime.parameters import param
+from origami_arm_vs.parameters import param
 
 #: Points closer than this (mm) to the camera's image plane, or behind it, cannot be projected.
 MIN_DEPTH_MM = 1e-6

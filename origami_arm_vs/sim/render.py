@@ -30,7 +30,7 @@ import numpy as np
 from origami_arm_vs.model.arc import Pose
 from origami_arm_vs.vision.aruco import _dictionary, _marker_bits, marker_image
 from origami_arm_vs.errors import ConfigurationError
-from origami_arm_vs.runtime.parameters import param
+from origami_arm_vs.parameters import param
 from origami_arm_vs.vision.marker import marker_corners
 
 #: Base plate size (mm): along the base tangent (behind the base point) and across it.

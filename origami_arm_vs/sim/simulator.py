@@ -44,7 +44,7 @@ from origami_arm_vs.sim.pinhole import CameraPose, Intrinsics, PinholeCamera
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
 from origami_arm_vs.vision.marker import MarkerMount, MarkerPose, marker_corners, pose_from_corners
 from origami_arm_vs.model.tendon import TendonGeometry, shape_from_lengths
-from origami_arm_vs.runtime.parameters import DIMENSIONLESS, N_MODULES, NOT_A_NUMBER, OBSTACLES, Param, param, params_of
+from origami_arm_vs.parameters import DIMENSIONLESS, N_MODULES, NOT_A_NUMBER, OBSTACLES, Param, param, params_of
 from origami_arm_vs.sim.render import RenderConfig
 
 #: Spacing (mm) of the ground-truth backbone points.

@@ -39,7 +39,7 @@ from urllib.parse import parse_qs, urlsplit
 
 from origami_arm_vs.control.sequencer import IK_PARAMETERS
 from origami_arm_vs.errors import InvalidInputError, OrigamiArmError
-from origami_arm_vs.runtime.parameters import DIMENSIONLESS, MOUNTS, N_MODULES, NOT_A_NUMBER, OBSTACLES, Param
+from origami_arm_vs.parameters import DIMENSIONLESS, MOUNTS, N_MODULES, NOT_A_NUMBER, OBSTACLES, Param
 
 ASSET_DIR = Path(__file__).resolve().parent / "web"
 #: URL path → (file in ASSET_DIR, content type).

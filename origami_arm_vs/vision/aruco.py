@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
-from origami_arm_vs.runtime.parameters import DIMENSIONLESS, NOT_A_NUMBER, Param
+from origami_arm_vs.parameters import DIMENSIONLESS, NOT_A_NUMBER, Param
 
 #: Corner refinement names accepted by :func:`make_detector` (``cv2.aruco.CORNER_REFINE_<name>``).
 CORNER_REFINEMENTS = ("NONE", "SUBPIX", "CONTOUR", "APRILTAG")

@@ -30,7 +30,7 @@ from typing import Callable, Optional, Union
 import numpy as np
 
 from origami_arm_vs.errors import CaptureError, ConfigurationError
-from origami_arm_vs.runtime.parameters import DIMENSIONLESS, NOT_A_NUMBER, Param, param, params_of
+from origami_arm_vs.parameters import DIMENSIONLESS, NOT_A_NUMBER, Param, param, params_of
 
 #: usb_cam ``pixel_format`` names → the V4L2 FourCC OpenCV is asked for (it converts to BGR).
 PIXEL_FORMATS = {"yuyv": "YUYV", "yuyv2rgb": "YUYV", "uyvy": "UYVY", "uyvy2rgb": "UYVY",

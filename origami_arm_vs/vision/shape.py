@@ -30,7 +30,7 @@ import numpy as np
 
 from origami_arm_vs.model.arc import Arc, Pose, fit_arc
 from origami_arm_vs.errors import CalibrationError, InvalidInputError
-from origami_arm_vs.runtime.parameters import DIMENSIONLESS, MOUNTS, N_MODULES, NOT_A_NUMBER, Param
+from origami_arm_vs.parameters import DIMENSIONLESS, MOUNTS, N_MODULES, NOT_A_NUMBER, Param
 from origami_arm_vs.vision.marker import MarkerMount
 from origami_arm_vs.vision.perspective import MarkerView, MetricField, PlaneScale, checked_corners
 
