@@ -11,7 +11,6 @@ import array
 import math
 import signal
 import sys
-import threading
 import time
 
 import numpy as np
@@ -294,43 +293,41 @@ class _Shutdown:
     """One shutdown request, however it comes: Ctrl-C, SIGTERM, SIGHUP or the launcher's death.
 
     rclpy's own signal handling is off (``SignalHandlerOptions.NO``): it shut the context down
-    from its signal thread at once, so a node had no chance to zero its outputs first, and a
-    KeyboardInterrupt raised wherever the main thread was could land inside rclpy's executor
-    (once half-way through a Task's ``__init__``, whose ``__del__`` then printed a traceback).
-    Here a signal only starts a thread that first lets the node stop its outputs
-    (``stop_outputs``: the servo sends one zero command, camera_capture joins its capture
-    thread so nothing publishes on a dead context) and then shuts the context down, which wakes
-    the executor; :func:`spin` then returns. Repeated requests are ignored.
+    from its signal thread at once, so a node had no chance to zero its outputs first, a callback
+    still running then published on a dead context (RCLError), and a KeyboardInterrupt raised
+    wherever the main thread was could land inside rclpy's executor (once half-way through a
+    Task's ``__init__``, whose ``__del__`` then printed a traceback). Here a request only raises a
+    flag (a signal handler runs in the main thread between bytecodes; the lifeline calls it from
+    its thread) and wakes the executor. :func:`spin` then stops taking callbacks, lets the node stop
+    its outputs on the still-valid context, and tears down in the main thread.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
     def __init__(self):
-        self.node = None
-        self._once = threading.Lock()
+        self.requested = False
+        self.executor = None
 
     def install(self) -> None:
         for sig in self.SIGNALS:
             signal.signal(sig, self.request)
 
     def request(self, *_signal) -> None:
-        threading.Thread(target=self._shutdown, name="shutdown", daemon=True).start()
-
-    def _shutdown(self) -> None:
-        if not self._once.acquire(blocking=False):
-            return
-        stop = getattr(self.node, "stop_outputs", None)
-        if stop is not None and rclpy.ok():
+        self.requested = True
+        executor = self.executor
+        if executor is not None:
             try:
-                stop()
-            except Exception as exc:  # noqa: BLE001 - the shutdown must go on whatever the node did
-                print(f"stop_outputs failed during shutdown: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
+                executor.wake()          # a guard condition: safe from any thread
+            except Exception:  # noqa: BLE001 - the executor may be shutting down; the loop wakes anyway
+                pass
 
 
 def spin(node_factory, args=None) -> int:
     """Run one node until Ctrl-C, SIGTERM, SIGHUP, the launcher's death or shutdown; clean
-    teardown on every path (Jazzy idiom)."""
+    teardown on every path (Jazzy idiom).
+
+    On a request the node's ``stop_outputs()`` (if it has one) runs before anything is destroyed:
+    the servo sends one zero command, camera_capture joins its capture thread."""
     from rclpy.executors import SingleThreadedExecutor  # noqa: PLC0415
     from rclpy.signals import SignalHandlerOptions  # noqa: PLC0415
 
@@ -340,17 +337,28 @@ def spin(node_factory, args=None) -> int:
     node = executor = None
     try:
         node = node_factory()
-        shutdown.node = node
-        if watch_parent(shutdown.request):
-            node.get_logger().debug("started by the launcher: stops when the launcher dies")
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok():
+        shutdown.executor = executor
+        if watch_parent(shutdown.request):
+            node.get_logger().debug("started by the launcher: stops when the launcher dies")
+        while rclpy.ok() and not shutdown.requested:
             executor.spin_once(timeout_sec=WAKE_S)
+        stop = getattr(node, "stop_outputs", None)
+        if stop is not None and rclpy.ok():
+            stop()
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
+    except RuntimeError:
+        # The context went down underneath a callback (e.g. camera_capture's thread ending the
+        # node at the end of a file while a timer published): a clean end, not a crash. A
+        # RuntimeError while the context stays up is a real one.
+        if not rclpy.ok():
+            return 0
+        raise
     finally:
+        shutdown.executor = None
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
