@@ -1,0 +1,221 @@
+"""Final tip alignment: servo the measured end-effector pose onto the goal with every channel
+(issue 12 item 2; doc/design.md §3).
+
+Why: module by module, each module converges in its own features ``(s, kappa)`` — the arc fitted
+from its base pose to its tip point. Under a tilted camera a projected arc is not a circle, so a
+module matching its target features still ends with its *tip heading* off the planned one (on 16
+rigs of the family: up to 3.3° after module 1). Module 2 then grows from that heading, matches its
+own features, and the end effector lands up to 11 px and 3.5° off the goal, although every feature
+error is zero. Two modules have four tendon channels and the goal pose has three numbers, so the
+whole arm can still put the tip on the goal; one module alone cannot.
+
+How, with the paper's constraints (no camera calibration, no robot model in the controller): once
+the last module's switch rule fires, the features become the measured end-effector pose
+``x = [u / L, v / L, psi]`` (image px over the last module's length scale ``L``, rad) — what the
+user sees — and the command is all ``2 N`` channels::
+
+    v = J^+ (-lambda e - k_i ∫e dt),   e = x - x*
+
+with the same machinery as the module servo (:mod:`origami_arm_vs.control.jacobian`): a damped
+pseudo-inverse of a forward Jacobian adapted by the Broyden step from the measured pose changes
+and the commands applied between the frames, each entry kept on its initial guess's side of zero.
+The initial guess needs no model beyond the image: the chain of image arcs the controller already
+estimated, differentiated with respect to each module's features, times each module's own
+learned feature Jacobian. The stage is done when the mean error over a window of fresh frames is
+within tolerance; then it keeps servoing (holding the tip) at the same law.
+
+Units: px, rad, mm, mm/s, s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from origami_arm_vs.control.jacobian import broyden_update, damped_pinv, project_to_bounds
+from origami_arm_vs.errors import ConfigurationError, InvalidInputError
+from origami_arm_vs.model.arc import Pose, chain, wrap_angle
+
+
+@dataclass(frozen=True)
+class TipAlignConfig:
+    enabled: bool = True
+    gain: float = 0.6               #: lambda, 1/s, on the scaled pose error
+    integral_gain: float = 0.5      #: k_i, 1/s^2: a few px of error ask for less than the dead band
+    integral_limit: float = 0.05    #: clamp of each component of the scaled ∫e dt
+    eta: float = 0.2                #: Broyden step in [0, 1]
+    mu: float = 1.0                 #: Broyden weight, (mm/s)^2
+    damping: float = 0.05           #: rho as a fraction of the largest singular value of J0
+    v_max_mm_s: float = 3.0         #: speed saturation of each channel (mm/s): small corrections
+    min_update_speed_mm_s: float = 0.3  #: no Broyden update below this mean |v| (mm/s)
+    noise_px: float = 0.3           #: σ of the filtered tip position (px): changes below 3σ teach nothing
+    noise_rad: float = 0.004        #: σ of the filtered tip heading (rad)
+    observer_gain: float = 0.3      #: weight of a new control period's mean pose in the estimate
+    tol_px: float = 0.8             #: done when the window-mean position error is below this (px)
+    tol_rad: float = math.radians(0.35)  #: ... and the window-mean heading error below this (rad)
+    window: int = 15                #: fresh control periods averaged for the done test
+    max_time_s: float = 40.0        #: give up improving after this long (s); the stage still holds
+    tendon_min_mm: float = 80.0
+    tendon_max_mm: float = 200.0
+    limit_margin_mm: float = 0.5
+
+    def __post_init__(self):
+        if not (0.0 <= self.eta <= 1.0 and self.mu > 0 and self.gain > 0 and self.v_max_mm_s > 0
+                and self.damping > 0 and 0.0 < self.observer_gain <= 1.0 and int(self.window) >= 1):
+            raise ConfigurationError(f"tip alignment parameters out of range: {self}")
+
+
+def chain_tip_jacobian(base: Pose, shapes: Sequence[Sequence[float]], step: float = 1e-4) -> np.ndarray:
+    """d[u, v, psi] of the chain's tip / d[s_1, kappa_1, …, s_N, kappa_N] (3 x 2N), image geometry
+    only, by central differences (relative steps: s in px, kappa scaled by the module length)."""
+    f = np.asarray(shapes, dtype=float).reshape(-1)
+
+    def tip(x):
+        t = chain(base, x.reshape(-1, 2))[-1].tip()
+        return np.array([t.u, t.v, t.psi])
+
+    J = np.zeros((3, f.size))
+    for k in range(f.size):
+        s = f[k - k % 2]
+        h = step * s if k % 2 == 0 else step / max(s, 1.0)
+        a, b = f.copy(), f.copy()
+        a[k] += h
+        b[k] -= h
+        d = tip(a) - tip(b)
+        d[2] = wrap_angle(d[2])
+        J[:, k] = d / (2 * h)
+    return J
+
+
+def pose_mean(poses: Sequence[Pose]) -> np.ndarray:
+    """[u, v, psi] mean of image poses (circular mean of the headings)."""
+    u = float(np.mean([p.u for p in poses]))
+    v = float(np.mean([p.v for p in poses]))
+    psi = math.atan2(np.mean([math.sin(p.psi) for p in poses]), np.mean([math.cos(p.psi) for p in poses]))
+    return np.array([u, v, psi])
+
+
+class TipAligner:
+    """Adaptive servo of the end-effector pose on all channels (see module doc)."""
+
+    def __init__(self, config: TipAlignConfig | None = None):
+        self.config = config or TipAlignConfig()
+        self.active = False
+        self.done = False
+
+    def activate(self, goal: Pose, length_scale_px: float, J0_px: np.ndarray, t: float) -> None:
+        """Start at ``t`` (s) towards ``goal``. ``J0_px``: (3, 2N) initial d[u, v, psi]/d(tendon
+        velocities) in px, px, rad per mm."""
+        J0_px = np.asarray(J0_px, dtype=float)
+        if J0_px.ndim != 2 or J0_px.shape[0] != 3 or not np.all(np.isfinite(J0_px)):
+            raise InvalidInputError(f"tip Jacobian must be a finite (3, 2N) array, got {J0_px!r}")
+        if not (math.isfinite(length_scale_px) and length_scale_px > 0):
+            raise InvalidInputError(f"length scale must be > 0 px, got {length_scale_px}")
+        self._scale = np.array([1.0 / length_scale_px, 1.0 / length_scale_px, 1.0])
+        self._goal = np.array([goal.u, goal.v, goal.psi]) * self._scale
+        self._J0 = self._scale[:, None] * J0_px
+        self._J = self._J0.copy()
+        self._rho = self.config.damping * float(np.linalg.svd(self._J0, compute_uv=False)[0])
+        self._x: np.ndarray | None = None
+        self._stamp = -math.inf
+        self._pair: tuple[float, np.ndarray] | None = None
+        self._history: list[tuple[float, np.ndarray]] = [(t, np.zeros(J0_px.shape[1]))]
+        self._errors: deque = deque(maxlen=int(self.config.window))
+        self._integral_e = np.zeros(3)
+        self._t0 = t
+        self.active, self.done = True, False
+
+    def _integral(self, t0: float, t1: float) -> np.ndarray:
+        total = np.zeros(self._J.shape[1])
+        for k, (ts, v) in enumerate(self._history):
+            te = self._history[k + 1][0] if k + 1 < len(self._history) else math.inf
+            a, b = max(ts, t0), min(te, t1)
+            if b > a:
+                total += v * (b - a)
+        return total
+
+    def _error(self, x: np.ndarray) -> np.ndarray:
+        e = x - self._goal
+        e[2] = wrap_angle(e[2])
+        return e
+
+    def step(self, t: float, stamp: float | None, pose, lengths_mm: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """One control cycle: ``pose`` = [u, v, psi] mean of this period's frames (captured at mean
+        ``stamp``; None: no fresh frame), ``lengths_mm`` (N, 2) the tendon lengths. Returns the
+        (2N,) command (mm/s) and the error [px, px, rad] predicted to now."""
+        cfg = self.config
+        if not self.active:
+            raise InvalidInputError("tip alignment is not active")
+        if stamp is not None and stamp > self._stamp:
+            x = np.asarray(pose, dtype=float) * self._scale
+            if self._x is None:
+                self._x = x
+            else:
+                pred = self._x + self._J @ self._integral(self._stamp, stamp)
+                d = x - pred
+                d[2] = wrap_angle(d[2])
+                self._x = pred + cfg.observer_gain * d
+            self._stamp = stamp
+            self._learn(stamp, x)
+            e_meas = self._error(self._x)
+            self._errors.append(e_meas / self._scale)
+            if len(self._errors) == self._errors.maxlen and not self.done:
+                m = np.mean(np.asarray(self._errors), axis=0)
+                if math.hypot(m[0], m[1]) < cfg.tol_px and abs(m[2]) < cfg.tol_rad:
+                    self.done = True
+        if not self.done and t - self._t0 >= cfg.max_time_s:
+            self.done = True
+        if self._x is None or t - self._stamp > 0.5:
+            self._history.append((t, np.zeros(self._J.shape[1])))
+            return np.zeros(self._J.shape[1]), np.zeros(3)
+        e = self._error(self._x + self._J @ self._integral(self._stamp, t))
+        u = -cfg.gain * e - cfg.integral_gain * self._integral_e
+        L = np.asarray(lengths_mm, dtype=float).reshape(-1)
+        lo = (cfg.tendon_min_mm + cfg.limit_margin_mm - L) / dt_s
+        hi = (cfg.tendon_max_mm - cfg.limit_margin_mm - L) / dt_s
+        v = damped_pinv(self._J, self._rho) @ u
+        # A channel held at a tendon limit that the law pushes further is dropped, and the pose is
+        # solved with the others: with 2N >= 4 channels for 3 numbers there is one to spare.
+        blocked = ((v > 0) & (hi < cfg.v_max_mm_s * 0.05)) | ((v < 0) & (lo > -cfg.v_max_mm_s * 0.05))
+        if blocked.any() and not blocked.all():
+            free = ~blocked
+            v = np.zeros_like(v)
+            v[free] = damped_pinv(self._J[:, free], self._rho) @ u
+        peak = float(np.max(np.abs(v)))
+        saturated = peak > cfg.v_max_mm_s
+        if saturated:
+            v = v * (cfg.v_max_mm_s / peak)
+        clipped = np.clip(v, np.minimum(lo, 0.0), np.maximum(hi, 0.0))
+        saturated = saturated or bool(np.any(clipped != v))
+        v = clipped
+        if stamp is not None and not saturated:
+            # Against the actuators' dead band; never wound up while saturated or blind.
+            self._integral_e = np.clip(self._integral_e + e * dt_s, -cfg.integral_limit, cfg.integral_limit)
+        self._history.append((t, v))
+        if len(self._history) > 512:
+            self._history = self._history[-256:]
+        return v, e / self._scale
+
+    def _learn(self, stamp: float, x: np.ndarray) -> None:
+        """Broyden update from the previous paired frame (eqs. 5–6), when the commanded motion
+        over the interval should stand out of the noise."""
+        cfg = self.config
+        if self._pair is None or not (0.0 < stamp - self._pair[0] <= 2.0):
+            self._pair = (stamp, x)
+            return
+        t0, x0 = self._pair
+        dt = stamp - t0
+        v_mean = self._integral(t0, stamp) / dt
+        noise = 3.0 * math.sqrt(2.0) * np.array([cfg.noise_px * self._scale[0]] * 2 + [cfg.noise_rad])
+        if np.all(np.abs(self._J @ v_mean * dt) < noise):
+            return
+        self._pair = (stamp, x)
+        if float(np.linalg.norm(v_mean)) < cfg.min_update_speed_mm_s:
+            return
+        dx = x - x0
+        dx[2] = wrap_angle(dx[2])
+        self._J = project_to_bounds(broyden_update(self._J, dx / dt, v_mean, cfg.eta, cfg.mu), self._J0, 0.1, 10.0)
