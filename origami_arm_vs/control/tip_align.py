@@ -143,7 +143,8 @@ class TipAligner:
         e[2] = wrap_angle(e[2])
         return e
 
-    def step(self, t: float, stamp: float | None, pose, lengths_mm: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    def step(self, t: float, stamp: float | None, pose, lengths_mm: np.ndarray,
+             dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """One control cycle: ``pose`` = [u, v, psi] mean of this period's frames (captured at mean
         ``stamp``; None: no fresh frame), ``lengths_mm`` (N, 2) the tendon lengths. Returns the
         (2N,) command (mm/s) and the error [px, px, rad] predicted to now."""
