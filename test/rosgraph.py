@@ -73,6 +73,19 @@ def start_node(node: str, overrides: dict, tmp: Path, log, domain_id: int) -> su
                             stderr=subprocess.STDOUT, start_new_session=True)
 
 
+def run_to_exit(node: str, overrides: dict, tmp: Path, domain_id: int, timeout_s: float = 30.0) -> tuple[int, str]:
+    """Start ``node`` as :func:`start_node` does and wait (bounded) for it to end by itself: its
+    exit code and its log, for tests of a refused start-up."""
+    log_path = tmp / f"{node}_run_to_exit.log"
+    with open(log_path, "w") as log:
+        proc = start_node(node, overrides, tmp, log, domain_id)
+        try:
+            rc = proc.wait(timeout=timeout_s)
+        finally:
+            stop_group(proc)
+    return rc, log_path.read_text()
+
+
 def start_launcher(profile: str, domain_id: int, log, *args: str) -> subprocess.Popen:
     """``origami_arm_vs.runtime.launch --profile <profile> --domain-id <domain_id> <args>`` from this
     checkout, as users run it, in its own process group (stop it with :func:`stop_group`)."""

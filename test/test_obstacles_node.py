@@ -4,7 +4,7 @@ obstacles into its camera images; a malformed list ends the node with one clear 
 import pytest
 
 
-from rosgraph import Observer, claim_domain, start_node, stop_group  # noqa: E402
+from rosgraph import Observer, claim_domain, run_to_exit, start_node, stop_group  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -51,12 +51,5 @@ def test_obstacles_are_rendered(tmp_path):
                                             ([300, 200, 5], "list of floats")])
 def test_bad_obstacles_end_the_node_with_one_line(tmp_path, value, message):
 
-    log_path = tmp_path / "node.log"
-    with open(log_path, "w") as log:
-        proc = start("reference_generator", {"obstacle_circles_px": value}, tmp_path, log)
-        try:
-            rc = proc.wait(timeout=30)
-        finally:
-            stop_group(proc)
-    text = log_path.read_text()
+    rc, text = run_to_exit("reference_generator", {"obstacle_circles_px": value}, tmp_path, DOMAIN)
     assert rc == 2 and message in text and "Traceback" not in text, text

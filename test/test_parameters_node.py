@@ -10,25 +10,18 @@ if os.environ.get("CI"):
 else:
     rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import Observer, start_node, stop_group  # noqa: E402
+from rosgraph import Observer, claim_domain, run_to_exit, start_node, stop_group  # noqa: E402
 
 from origami_arm_vs.runtime.node_parameters import node_parameters  # noqa: E402
 
-DOMAIN = 100 + (os.getpid() + 11) % 20
+DOMAIN = claim_domain()
 
 
 @pytest.mark.parametrize("overrides, message", [({"eta": 2.0}, "bad parameter eta: it must be in [0, 1]"),
                                                 ({"mu": 0.0}, "bad parameter: mu must be > 0"),
                                                 ({"gain": 1}, "bad parameter gain: it must be a double")])
 def test_a_value_out_of_range_ends_the_node_with_one_line(tmp_path, overrides, message):
-    log_path = tmp_path / "node.log"
-    with open(log_path, "w") as log:
-        proc = start_node("servo_controller", overrides, tmp_path, log, DOMAIN)
-        try:
-            rc = proc.wait(timeout=30)
-        finally:
-            stop_group(proc)
-    text = log_path.read_text()
+    rc, text = run_to_exit("servo_controller", overrides, tmp_path, DOMAIN)
     assert rc == 2 and message in text and "Traceback" not in text, text
 
 
