@@ -10,14 +10,10 @@ fields a node sees.
 from __future__ import annotations
 
 import math
-import os
 
 import pytest
 
-if os.environ.get("CI"):
-    import origami_arm_vs_msgs.msg as M  # CI must never skip these tests silently
-else:
-    M = pytest.importorskip("origami_arm_vs_msgs.msg")
+import origami_arm_vs_msgs.msg as M  # built by make venv: a missing build is a failure, not a skip
 
 from origami_arm_vs.errors import ProtocolError  # noqa: E402
 from origami_arm_vs.messages import as_dict, check, constants, problem  # noqa: E402

@@ -1,18 +1,12 @@
 """Parameters as a real node process sees them (rclpy + Fast DDS on loopback): a value out of its
 range ends the node with one clear line and exit status 2; a running node describes each
 parameter with its unit and range, and declares exactly its table."""
-import os
-
 import pytest
-
-if os.environ.get("CI"):
-    import rclpy
-else:
-    rclpy = pytest.importorskip("rclpy")
-
 from rosgraph import Observer, claim_domain, run_to_exit, start_node, stop_group  # noqa: E402
 
 from origami_arm_vs.runtime.node_parameters import node_parameters  # noqa: E402
+
+pytestmark = pytest.mark.ros
 
 DOMAIN = claim_domain()
 
