@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import rclpy
+from rclpy.signals import SignalHandlerOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -120,15 +121,66 @@ def stop_group(proc: subprocess.Popen, timeout_s: float = 20.0) -> None:
             proc.wait(timeout=5)
 
 
+class NodeProcess:
+    """One node as a separate process (own session) with config/params.yaml alone, its stdout+stderr
+    captured to a file (start_node: the same with overrides in a params file of their own)."""
+
+    def __init__(self, name: str, domain: int, tmp_path: Path):
+        self.name = name
+        self.log_path = tmp_path / f"{name}.log"
+        env = dict(os.environ)
+        env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                   ROS_LOG_DIR=str(tmp_path / "ros_log"), PYTHONUNBUFFERED="1",
+                   RCUTILS_LOGGING_BUFFERED_STREAM="0", RCUTILS_COLORIZED_OUTPUT="0",
+                   PYTHONPATH=os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
+        env.pop("ROS_STATIC_PEERS", None)
+        self._fh = open(self.log_path, "wb")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", f"origami_arm_vs.nodes.{name}", "--ros-args",
+             "--params-file", str(ROOT / "config" / "params.yaml")],
+            cwd=str(ROOT), env=env, stdin=subprocess.DEVNULL, stdout=self._fh, stderr=subprocess.STDOUT,
+            start_new_session=True)
+        self.returncode: int | None = None
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def log(self) -> str:
+        self._fh.flush()
+        return self.log_path.read_text(encoding="utf-8", errors="replace")
+
+    def stop(self) -> int:
+        """SIGINT, wait, then SIGKILL: the node's whole process group is gone afterwards."""
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+            try:
+                self.proc.wait(timeout=8.0)
+            except subprocess.TimeoutExpired:
+                pass
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)  # stragglers of the group, if any
+        except (ProcessLookupError, PermissionError):
+            pass
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.returncode = self.proc.wait(timeout=5.0)
+        self._fh.close()
+        return self.returncode
+
+
 class Observer:
     """An rclpy node in its own context (never the default one) that tests spin in bounded steps."""
 
     def __init__(self, domain_id: int, name: str):
         self.ctx = rclpy.context.Context()
-        rclpy.init(context=self.ctx, domain_id=domain_id)
+        rclpy.init(context=self.ctx, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(name, context=self.ctx)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
+        self.received: dict[str, list] = {}   # topic → messages, for record()
 
     def spin_for(self, seconds: float, stop=lambda: False, alive=None, log=None) -> None:
         """Spin until ``stop()`` or ``seconds`` pass; with ``alive`` (a Popen) fail if it exited."""
@@ -149,6 +201,38 @@ class Observer:
             self.spin_for(2, lambda: any(st["accepted"] for st in statuses), alive, log)
             if any(st["accepted"] for st in statuses):
                 return
+
+    def record(self, msg_type, topic: str, qos) -> list:
+        box = self.received.setdefault(topic, [])
+        self.node.create_subscription(msg_type, topic, box.append, qos)
+        return box
+
+    def publisher(self, msg_type, topic: str, qos):
+        return self.node.create_publisher(msg_type, topic, qos)
+
+    def spin_until(self, predicate, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        for _ in range(100_000):
+            if predicate():
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.02)
+        return predicate()
+
+    def wait_matched(self, publishers, proc: NodeProcess, timeout_s: float = 15.0) -> None:
+        ok = self.spin_until(lambda: not proc.alive() or all(p.get_subscription_count() > 0 for p in publishers),
+                             timeout_s)
+        assert proc.alive(), f"{proc.name} exited during start-up:\n{proc.log()}"
+        assert ok, f"{proc.name} did not subscribe to {[p.topic_name for p in publishers]} within {timeout_s} s"
+
+    def send(self, pub, msgs, pause_s: float = 0.03) -> None:
+        for m in msgs:
+            pub.publish(m)
+            self.spin_for(pause_s)
+
+    def now(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9
 
     def close(self) -> None:
         self.executor.shutdown()

@@ -37,10 +37,7 @@ from pathlib import Path
 
 import pytest
 
-import rclpy  # CI must never skip these tests silently
 
-from rclpy.context import Context  # noqa: E402
-from rclpy.signals import SignalHandlerOptions  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "origami_arm_vs"
@@ -54,7 +51,7 @@ NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller
          "reference_tool")
 EXECUTABLES = NODES + ("camera_capture", "tendon_driver")
 TOOLS = ("origami_arm_vs_launch", "origami_arm_vs_scenario", "origami_arm_vs_emulator")
-from rosgraph import claim_domain  # noqa: E402
+from rosgraph import Observer, claim_domain  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -298,16 +295,15 @@ def test_node_executables_run_and_stop_cleanly(workspace):
     env = workspace.env()
     params = workspace.share / "config" / "params.yaml"
     procs, logs = {}, {}
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN, signal_handler_options=SignalHandlerOptions.NO)
-    probe = None
+    obs = probe = None
     try:
         for name in NODES:
             logs[name] = open(workspace.root / f"{name}.log", "w+b")
             procs[name] = subprocess.Popen([str(workspace.lib / name), "--ros-args", "--params-file", str(params)],
                                            cwd=str(workspace.root), env=env, stdin=subprocess.DEVNULL,
                                            stdout=logs[name], stderr=subprocess.STDOUT, start_new_session=True)
-        probe = rclpy.create_node("colcon_probe", context=ctx)
+        obs = Observer(DOMAIN, "colcon_probe")
+        probe = obs.node
 
         def read(name):
             logs[name].flush()
@@ -343,6 +339,5 @@ def test_node_executables_run_and_stop_cleanly(workspace):
             _stop(proc)
         for fh in logs.values():
             fh.close()
-        if probe is not None:
-            probe.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+        if obs is not None:
+            obs.close()

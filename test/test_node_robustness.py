@@ -22,22 +22,14 @@ No traceback may appear in any node's log.
 from __future__ import annotations
 
 import math
-import os
-import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-import rclpy  # CI must never skip these tests silently
 
 from geometry_msgs.msg import PointStamped, PoseStamped  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from origami_arm_vs_msgs.msg import ControllerState, DesiredShape, Features, GoalStatus, MarkerPoses, ModuleArcs, Reference  # noqa: E402,E501
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension  # noqa: E402
@@ -49,7 +41,7 @@ from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "config" / "params.yaml"
-from rosgraph import claim_domain  # noqa: E402
+from rosgraph import NodeProcess, Observer, claim_domain  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -64,123 +56,16 @@ THROTTLE_GAP_S = 2.3
 # Harness: the node under test as a process, the test's own rclpy participant
 # ---------------------------------------------------------------------------------------------
 
-class NodeProcess:
-    """One node as a separate process (own session), its stdout+stderr captured to a file."""
-
-    def __init__(self, name: str, domain: int, tmp_path: Path):
-        self.name = name
-        self.log_path = tmp_path / f"{name}.log"
-        env = dict(os.environ)
-        env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                   ROS_LOG_DIR=str(tmp_path / "ros_log"), PYTHONUNBUFFERED="1",
-                   RCUTILS_LOGGING_BUFFERED_STREAM="0", RCUTILS_COLORIZED_OUTPUT="0",
-                   PYTHONPATH=os.pathsep.join(p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p))
-        env.pop("ROS_STATIC_PEERS", None)
-        self._fh = open(self.log_path, "wb")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", f"origami_arm_vs.nodes.{name}", "--ros-args", "--params-file", str(PARAMS)],
-            cwd=str(REPO), env=env, stdin=subprocess.DEVNULL, stdout=self._fh, stderr=subprocess.STDOUT,
-            start_new_session=True)
-        self.returncode: int | None = None
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def log(self) -> str:
-        self._fh.flush()
-        return self.log_path.read_text(encoding="utf-8", errors="replace")
-
-    def stop(self) -> int:
-        """SIGINT, wait, then SIGKILL: the node's whole process group is gone afterwards."""
-        if self.proc.poll() is None:
-            try:
-                os.killpg(self.proc.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
-            try:
-                self.proc.wait(timeout=8.0)
-            except subprocess.TimeoutExpired:
-                pass
-        try:
-            os.killpg(self.proc.pid, signal.SIGKILL)  # stragglers of the group, if any
-        except (ProcessLookupError, PermissionError):
-            pass
-        if self.proc.poll() is None:
-            self.proc.kill()
-        self.returncode = self.proc.wait(timeout=5.0)
-        self._fh.close()
-        return self.returncode
-
-
-class Probe:
-    """The test's rclpy participant: publishers into the node, recorders of what it publishes."""
-
-    def __init__(self, domain: int):
-        self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("robustness_probe", context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
-        self.received: dict[str, list] = {}
-
-    def record(self, msg_type, topic: str, qos) -> list:
-        box = self.received.setdefault(topic, [])
-        self.node.create_subscription(msg_type, topic, box.append, qos)
-        return box
-
-    def publisher(self, msg_type, topic: str, qos):
-        return self.node.create_publisher(msg_type, topic, qos)
-
-    def spin_for(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        for _ in range(100_000):
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return
-            self.executor.spin_once(timeout_sec=min(0.02, left))
-
-    def spin_until(self, predicate, timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        for _ in range(100_000):
-            if predicate():
-                return True
-            if time.monotonic() >= deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.02)
-        return predicate()
-
-    def wait_matched(self, publishers, proc: NodeProcess, timeout_s: float = 15.0) -> None:
-        ok = self.spin_until(lambda: not proc.alive() or all(p.get_subscription_count() > 0 for p in publishers),
-                             timeout_s)
-        assert proc.alive(), f"{proc.name} exited during start-up:\n{proc.log()}"
-        assert ok, f"{proc.name} did not subscribe to {[p.topic_name for p in publishers]} within {timeout_s} s"
-
-    def send(self, pub, msgs, pause_s: float = 0.03) -> None:
-        for m in msgs:
-            pub.publish(m)
-            self.spin_for(pause_s)
-
-    def now(self) -> float:
-        return self.node.get_clock().now().nanoseconds * 1e-9
-
-    def close(self) -> None:
-        try:
-            self.executor.shutdown(timeout_sec=1.0)
-            self.node.destroy_node()
-        finally:
-            rclpy.try_shutdown(context=self.ctx)
-
-
 @pytest.fixture
 def run_node(tmp_path):
     """``run_node(name)`` starts node ``name`` and a probe in this module's domain; everything is
     stopped and shut down at the end, whatever happened."""
-    started: list[tuple[NodeProcess, Probe]] = []
+    started: list[tuple[NodeProcess, Observer]] = []
 
     def start(name: str):
         proc = NodeProcess(name, DOMAIN, tmp_path)
         try:
-            probe = Probe(DOMAIN)
+            probe = Observer(DOMAIN, "robustness_probe")
         except BaseException:
             proc.stop()
             raise
