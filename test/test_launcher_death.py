@@ -1,6 +1,6 @@
 """The launcher dies — killed outright or its terminal closed — and takes the node graph with it:
-every node is gone within 3 s, and the servo's last word is one zero command (runtime/lifeline.py,
-nodes/common.spin). Real launcher, real node processes, real Fast DDS on loopback."""
+every node is gone within 3 s, the servo stops commanding motion within 0.5 s and its last word is
+zero (runtime/lifeline.py, nodes/common.spin). Real launcher, real node processes, real Fast DDS on loopback."""
 import os
 import pathlib
 import shutil
@@ -15,7 +15,10 @@ pytestmark = pytest.mark.ros
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = claim_domain()
-GRACE_S = 0.1    # commands published before the death may still be on their way this long
+# A SIGHUP is a graceful stop: the launcher forwards SIGINT and a servo tick already running may
+# still publish. Issue 13 asks for a stop within 1 s of the launcher's death; the servo's last
+# moving command must come well inside that.
+STOP_BUDGET_S = 0.5
 
 
 
@@ -48,12 +51,17 @@ def test_nodes_stop_when_the_launcher_dies(tmp_path, sig):
         gone_after = time.monotonic() - died
         assert not left, f"{len(left)} node(s) still running 3 s after the launcher got {sig!r}"
         obs.spin_for(0.5)                    # anything still in flight
-        late = [c for t, c in commands if t > died + GRACE_S]
-        assert not any(np.any(c != 0) for c in late), f"a moving command after the launcher died: {late}"
-        assert len(late) <= 1, f"{len(late)} commands after the launcher died (at most one zero)"
-        assert np.all(commands[-1][1] == 0), "the servo's last command was not zero"
+        moving = [t for t, c in commands if np.any(c != 0)]
+        last_moving_s = moving[-1] - died
+        assert last_moving_s <= STOP_BUDGET_S, \
+            f"the servo still commanded motion {last_moving_s:.3f} s after the launcher got {sig!r}"
+        after = [c for t, c in commands if t > moving[-1]]
+        # zeros only: the stop's zero command, and possibly the stale-data watchdog's if the
+        # simulator went first
+        assert after and all(np.all(c == 0) for c in after), \
+            f"after the last moving command the servo sent {after} (expected zero commands only)"
         print(f"\n{sig!r}: {len(nodes)} nodes gone {gone_after:.2f} s after the launcher died; "
-              f"{len(late)} command(s) after the death, all zero")
+              f"last moving command {last_moving_s:+.3f} s after it, then {len(after)} zero command(s)")
     finally:
         obs.close()
         stop_group(proc)
