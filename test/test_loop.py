@@ -12,6 +12,7 @@ import pytest
 from origami_arm_vs.model.arc import Pose
 from origami_arm_vs.sim.loop import LoopConfig, run_closed_loop
 from origami_arm_vs.evaluation.metrics import compute_metrics, summarize
+from origami_arm_vs.evaluation.user_metrics import judge, summarize_user
 from origami_arm_vs.evaluation.scenario import goal_from_shape, load_scenario
 from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
 
@@ -28,10 +29,12 @@ def acceptance():
     assert len(sc.goals) == 20
     runs = []
     for k, goal in enumerate(sc.goals):
-        rec = run_closed_loop(ArmSimulator(replace(sc.sim, seed=sc.sim.seed + 1000 * k)), goal, sc.loop)
-        runs.append((rec, compute_metrics(rec)))
+        sim = ArmSimulator(replace(sc.sim, seed=sc.sim.seed + 1000 * k))
+        rec = run_closed_loop(sim, goal, sc.loop)
+        runs.append((rec, judge(rec, sim.config)))
     summary = summarize([m for _, m in runs])
     print("\nacceptance summary:", summary)
+    print("user summary:", summarize_user([m["user"] for _, m in runs]))
     return runs, summary
 
 
@@ -84,8 +87,41 @@ def test_jacobian_resets_exactly_at_the_switch():
     # (J is kept in scaled units; the round trip may cost the last bit, hence rtol 1e-12.)
     assert np.allclose(rec.jacobian[k], rec.initial_jacobians[1], rtol=1e-12, atol=0) and not rec.updated[k]
     assert not np.allclose(rec.jacobian[k - 1], rec.initial_jacobians[0])
-    # Module 1's channels are held while module 2 grows.
-    assert np.all(rec.v[rec.active == 1][:, :2] == 0.0)
+    # Module 1's channels are held while module 2 grows; after growth the tip alignment moves them all.
+    growing_2 = (rec.active == 1) & (rec.t < rec.growth_time)
+    assert growing_2.sum() > 20 and np.all(rec.v[growing_2][:, :2] == 0.0)
+    assert rec.tip_align_start == pytest.approx(rec.growth_time) and np.any(rec.v[rec.t > rec.growth_time][:, :2] != 0)
+
+
+def test_every_tip_lands_on_its_goal(acceptance):
+    # What the user judges: the true end effector against the clicked goal (issue 12's floor:
+    # 2 px median, 3 px worst, 1 deg worst), not the features.
+    runs, _ = acceptance
+    ee = np.array([m["user"]["ee_err_px"] for _, m in runs])
+    head = np.array([m["user"]["heading_err_deg"] for _, m in runs])
+    print(f"\ntip error median {np.median(ee):.2f} worst {ee.max():.2f} px; heading median "
+          f"{np.median(head):.2f} worst {head.max():.2f} deg")
+    assert np.median(ee) <= 2.0 and ee.max() <= 3.0 and head.max() <= 1.0
+
+
+def test_the_tip_lands_under_a_two_axis_tilt_with_a_long_second_module():
+    # Perspective bends the image of module 1's tip tangent away from the body's, and a long module
+    # 2 carries that heading error to its tip (issue 12): the tip alignment must close it.
+    from origami_arm_vs.sim.pinhole import CameraPose
+    from origami_arm_vs.evaluation.user_metrics import user_metrics
+
+    cfg = SimConfig(camera_pose=CameraPose(tilt_deg=18.0, pan_deg=-16.0, distance_mm=560.0), pixel_noise_px=0.5,
+                    latency_s=(0.1, 0.1), dead_band_mm_s=0.2, offset_error=(0.2, -0.2), seed=21)
+    sim = ArmSimulator(cfg)
+    goal = goal_from_shape(sim, [(95.0, 0.5), (200.0, 0.5)])
+    rec = run_closed_loop(sim, goal, LoopConfig())
+    s_star = rec.targets[:, 0]
+    assert s_star[1] >= 250.0 and s_star[1] >= 1.6 * s_star[0], s_star   # the rig the issue asks for
+    u = user_metrics(rec, cfg)
+    print(f"\ntwo-axis tilt: tip {u['ee_err_px']:.2f} px, {u['heading_err_deg']:.2f} deg; "
+          f"module 2 s* = {s_star[1]:.0f} px")
+    assert rec.failure is None and u["converged"]
+    assert u["ee_err_px"] <= 2.0 and u["heading_err_deg"] <= 1.0
 
 
 def test_deterministic_for_a_seed():
@@ -100,7 +136,7 @@ def test_unreachable_goal_is_reported_not_raised():
     sim = ArmSimulator(SimConfig())
     rec = run_closed_loop(sim, Pose(640.0, 715.0, 1.57), LoopConfig())
     assert rec.failure and "too_far" in rec.failure
-    assert compute_metrics(rec)["converged"] is False
+    assert compute_metrics(rec)["features_converged"] is False
 
 
 def test_measurement_stamps_trail_the_control_time_by_the_camera_latency(acceptance):

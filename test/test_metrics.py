@@ -35,7 +35,7 @@ def test_step_with_known_overshoot_settling_and_steady_state():
     assert mm["steady_state_error_s_pct"] == pytest.approx(0.5)
     # Inside the 1 % band from t = 8 s; the reference stopped at 5 s.
     assert mm["settling_time_s"] == pytest.approx(3.0, abs=1e-9)
-    assert m["converged"] is True
+    assert m["features_converged"] is True
 
 
 def test_small_step_is_skipped_not_divided_by_noise():
@@ -51,7 +51,7 @@ def test_steady_state_outside_band_is_not_converged():
     s = np.full_like(t, 204.0)  # 2 % long
     k = np.full_like(t, 0.004)
     m = compute_metrics(record_one_module(s, k, t))
-    assert m["modules"][0]["in_band"] is False and m["converged"] is False
+    assert m["modules"][0]["in_band"] is False and m["features_converged"] is False
 
 
 def test_bending_error_metric_is_kappa_times_s_star():
@@ -87,4 +87,4 @@ def test_empty_record_is_not_converged():
     rec = RunRecord(goal=Pose(0, 0, 0), base=Pose(0, 0, 0), targets=np.zeros((2, 2)), desired=(), px_per_mm=1.0)
     rec.failure = "unreachable goal"
     m = compute_metrics(rec, MetricConfig())
-    assert m["converged"] is False and m["failure"] == "unreachable goal"
+    assert m["features_converged"] is False and m["failure"] == "unreachable goal"

@@ -84,3 +84,17 @@ def test_rejects_bad_input():
         TipAligner().activate(Pose(0, 0, 0), 100.0, np.zeros((2, 4)), 0.0)
     with pytest.raises(InvalidInputError):
         TipAligner().step(0.0, None, None, np.zeros((2, 2)), 0.1)
+
+
+def test_a_tip_sweeping_across_the_goal_is_not_aligned():
+    # The window's mean *error vector* of a tip that swings to either side of the goal is ~0; the
+    # aligned test must look at the error's size (seen in the loop: "aligned" mid-overshoot).
+    goal = Pose(600.0, 300.0, 0.5)
+    tip = TipAligner(TipAlignConfig(window=10))
+    tip.activate(goal, 200.0, A, 0.0)
+    L = np.full((2, 2), 140.0)
+    for k in range(60):
+        t = 0.1 * k
+        side = 1.0 if k % 2 else -1.0
+        tip.step(t, t - 1e-3, [goal.u + 8.0 * side, goal.v, goal.psi], L, 0.1)
+    assert not tip.done

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
@@ -39,29 +39,50 @@ import numpy as np
 from origami_arm_vs.control.jacobian import broyden_update, damped_pinv, project_to_bounds
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
 from origami_arm_vs.model.arc import Pose, chain, wrap_angle
+from origami_arm_vs.parameters import DIMENSIONLESS, NOT_A_NUMBER, param
 
 
 @dataclass(frozen=True)
 class TipAlignConfig:
-    enabled: bool = True
-    gain: float = 0.6               #: lambda, 1/s, on the scaled pose error
+    """Tip-alignment parameters; scaled pose units ``[u / L, v / L, psi]`` (see module doc)."""
+
+    enabled: bool = param(True, NOT_A_NUMBER, "after the last module's switch rule, servo the measured "
+                          "end-effector pose onto the goal with every channel (false: hold the features)",
+                          name="tip_align_enabled")
+    gain: float = param(0.6, "1/s", "lambda of the tip alignment on the scaled pose error", gt=0.0,
+                        name="tip_align_gain")
     integral_gain: float = 0.5      #: k_i, 1/s^2: a few px of error ask for less than the dead band
     integral_limit: float = 0.05    #: clamp of each component of the scaled ∫e dt
+    integral_zone_px: float = 6.0   #: integrate only this close to the goal (px): the integral is for
+                                    #: the dead band, and wound up on the approach it overshoots
+    integral_zone_rad: float = 0.05  #: ... and with the heading this close (rad)
     eta: float = 0.2                #: Broyden step in [0, 1]
     mu: float = 1.0                 #: Broyden weight, (mm/s)^2
     damping: float = 0.05           #: rho as a fraction of the largest singular value of J0
-    v_max_mm_s: float = 3.0         #: speed saturation of each channel (mm/s): small corrections
+    v_max_mm_s: float = param(3.0, "mm/s", "speed limit per tendon channel while aligning the tip (small "
+                              "corrections)", gt=0.0, name="tip_align_v_max_mm_s")
     min_update_speed_mm_s: float = 0.3  #: no Broyden update below this mean |v| (mm/s)
     noise_px: float = 0.3           #: σ of the filtered tip position (px): changes below 3σ teach nothing
     noise_rad: float = 0.004        #: σ of the filtered tip heading (rad)
     observer_gain: float = 0.3      #: weight of a new control period's mean pose in the estimate
-    tol_px: float = 0.8             #: done when the window-mean position error is below this (px)
-    tol_rad: float = math.radians(0.35)  #: ... and the window-mean heading error below this (rad)
-    window: int = 15                #: fresh control periods averaged for the done test
-    max_time_s: float = 40.0        #: give up improving after this long (s); the stage still holds
-    tendon_min_mm: float = 80.0
+    tol_px: float = param(0.8, "px", "tip aligned when the mean position error over the window is below this",
+                          gt=0.0, name="tip_align_tol_px")
+    tol_rad: float = param(math.radians(0.35), "rad", "... and the mean heading error below this", gt=0.0,
+                           name="tip_align_tol_rad")
+    window: int = param(15, DIMENSIONLESS, "fresh control periods averaged for the aligned test", low=1,
+                        name="tip_align_window")
+    max_time_s: float = param(40.0, "s", "stop trying to improve after this long (the tip is still held)",
+                              gt=0.0, name="tip_align_max_time_s")
+    max_measurement_age_s: float = 0.5  #: newest pose older than this: zero command (s; the servo's)
+    tendon_min_mm: float = 80.0     #: software tendon limits (mm): the servo's, set by the caller
     tendon_max_mm: float = 200.0
     limit_margin_mm: float = 0.5
+
+    def limited_as(self, servo) -> "TipAlignConfig":
+        """This config with the feature servo's safety limits (``ServoConfig``: tendon limits, their
+        margin, the measurement age): one set of limits for the whole run."""
+        return replace(self, tendon_min_mm=servo.tendon_min_mm, tendon_max_mm=servo.tendon_max_mm,
+                       limit_margin_mm=servo.limit_margin_mm, max_measurement_age_s=servo.max_measurement_age_s)
 
     def __post_init__(self):
         if not (0.0 <= self.eta <= 1.0 and self.mu > 0 and self.gain > 0 and self.v_max_mm_s > 0
@@ -89,6 +110,31 @@ def chain_tip_jacobian(base: Pose, shapes: Sequence[Sequence[float]], step: floa
         d[2] = wrap_angle(d[2])
         J[:, k] = d / (2 * h)
     return J
+
+
+def tip_error(goal: Pose, tip: Pose) -> tuple[float, float]:
+    """(position error px, absolute heading error deg) of an image tip pose against the goal: what
+    the user sees, reported by the nodes (measured) and the metrics (ground truth)."""
+    return (float(math.hypot(tip.u - goal.u, tip.v - goal.v)),
+            float(abs(math.degrees(wrap_angle(tip.psi - goal.psi)))))
+
+
+def tip_jacobian_guess(base: Pose, shapes: Sequence[Sequence[float]],
+                       module_jacobians: Sequence[np.ndarray]) -> np.ndarray:
+    """The initial (3, 2N) d[u, v, psi]/d(tendon velocities) (px, px, rad per mm): the image
+    chain's derivative (:func:`chain_tip_jacobian`, at ``shapes`` = (s, kappa) per module from
+    ``base``) times each module's own learned 2x2 feature Jacobian (px/mm, 1/px/mm), as a block
+    diagonal. No camera or robot model: only what the module servos learned and the image arcs."""
+    n = len(shapes)
+    if len(module_jacobians) != n:
+        raise InvalidInputError(f"need one learned Jacobian per module ({n}), got {len(module_jacobians)}")
+    B = np.zeros((2 * n, 2 * n))
+    for i, J in enumerate(module_jacobians):
+        J = np.asarray(J, dtype=float)
+        if J.shape != (2, 2) or not np.all(np.isfinite(J)):
+            raise InvalidInputError(f"module {i + 1}'s Jacobian must be a finite 2x2 array, got {J!r}")
+        B[2 * i:2 * i + 2, 2 * i:2 * i + 2] = J
+    return chain_tip_jacobian(base, shapes) @ B
 
 
 def pose_mean(poses: Sequence[Pose]) -> np.ndarray:
@@ -129,6 +175,17 @@ class TipAligner:
         self._t0 = t
         self.active, self.done = True, False
 
+    def hold(self, t: float) -> None:
+        """A control period with a zero command (missing tendon state): recorded as applied, so
+        the next Jacobian update pairs the pose change with what really happened."""
+        if self.active:
+            self._history.append((t, np.zeros(self._J.shape[1])))
+
+    def fresh(self, t: float) -> bool:
+        """Whether a measured pose newer than ``max_measurement_age_s`` is in hand at ``t`` (s):
+        otherwise :meth:`step` commands zero (stop, don't guess)."""
+        return self._x is not None and t - self._stamp <= self.config.max_measurement_age_s
+
     def _integral(self, t0: float, t1: float) -> np.ndarray:
         total = np.zeros(self._J.shape[1])
         for k, (ts, v) in enumerate(self._history):
@@ -162,15 +219,16 @@ class TipAligner:
                 self._x = pred + cfg.observer_gain * d
             self._stamp = stamp
             self._learn(stamp, x)
-            e_meas = self._error(self._x)
-            self._errors.append(e_meas / self._scale)
+            e_meas = self._error(self._x) / self._scale
+            # Magnitudes, not the error vectors: a tip sweeping across the goal has a small mean error.
+            self._errors.append((math.hypot(e_meas[0], e_meas[1]), abs(e_meas[2])))
             if len(self._errors) == self._errors.maxlen and not self.done:
                 m = np.mean(np.asarray(self._errors), axis=0)
-                if math.hypot(m[0], m[1]) < cfg.tol_px and abs(m[2]) < cfg.tol_rad:
+                if m[0] < cfg.tol_px and m[1] < cfg.tol_rad:
                     self.done = True
         if not self.done and t - self._t0 >= cfg.max_time_s:
             self.done = True
-        if self._x is None or t - self._stamp > 0.5:
+        if not self.fresh(t):
             self._history.append((t, np.zeros(self._J.shape[1])))
             return np.zeros(self._J.shape[1]), np.zeros(3)
         e = self._error(self._x + self._J @ self._integral(self._stamp, t))
@@ -193,8 +251,10 @@ class TipAligner:
         clipped = np.clip(v, np.minimum(lo, 0.0), np.maximum(hi, 0.0))
         saturated = saturated or bool(np.any(clipped != v))
         v = clipped
-        if stamp is not None and not saturated:
-            # Against the actuators' dead band; never wound up while saturated or blind.
+        e_px = e / self._scale
+        near = math.hypot(e_px[0], e_px[1]) < cfg.integral_zone_px and abs(e_px[2]) < cfg.integral_zone_rad
+        if stamp is not None and not saturated and near:
+            # Against the actuators' dead band; never wound up while saturated, blind or far away.
             self._integral_e = np.clip(self._integral_e + e * dt_s, -cfg.integral_limit, cfg.integral_limit)
         self._history.append((t, v))
         if len(self._history) > 512:
@@ -220,3 +280,39 @@ class TipAligner:
         dx = x - x0
         dx[2] = wrap_angle(dx[2])
         self._J = project_to_bounds(broyden_update(self._J, dx / dt, v_mean, cfg.eta, cfg.mu), self._J0, 0.1, 10.0)
+
+
+class TipStage:
+    """The final stage as the one-process loop and ``servo_controller`` both run it: the feature
+    Jacobian each module's servo had learned when it finished, and the start of the aligner once
+    growth is done (the sequencer holds the final shape)."""
+
+    def __init__(self, config: TipAlignConfig, n_modules: int):
+        self.config = config
+        self.aligner = TipAligner(config)
+        self.module_jacobians: list[np.ndarray | None] = [None] * int(n_modules)
+
+    def remember(self, module: int, jacobian: np.ndarray) -> None:
+        """Keep ``module``'s learned 2x2 feature Jacobian (unscaled) as it finishes."""
+        if 0 <= module < len(self.module_jacobians):
+            self.module_jacobians[module] = np.array(jacobian, dtype=float)
+
+    def due(self, holding: bool) -> bool:
+        """Whether the aligner is to start now: enabled, growth done, not yet running."""
+        return self.config.enabled and holding and not self.aligner.active
+
+    def start(self, goal: Pose, base: Pose, targets: Sequence[Sequence[float]], t: float) -> None:
+        """Start aligning at ``t`` (s): ``base`` and ``targets`` (s*, kappa* per module) are the
+        desired shape, at which the image chain is differentiated. Raises InvalidInputError when a
+        module's Jacobian is unknown (it never finished) or the goal or shape is unusable."""
+        missing = [i + 1 for i, J in enumerate(self.module_jacobians) if J is None]
+        if missing:
+            raise InvalidInputError(f"no learned Jacobian of module(s) {missing}: they never finished growing")
+        J0 = tip_jacobian_guess(base, targets, self.module_jacobians)
+        self.aligner.activate(goal, float(targets[-1][0]), J0, t)
+
+    def stop(self) -> None:
+        """Growth left its final state (a new goal, a pause, a reset): the aligner stops. The
+        learned Jacobians stay; each module overwrites its own as it finishes again."""
+        self.aligner.active = self.aligner.done = False
+

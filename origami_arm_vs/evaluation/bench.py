@@ -49,7 +49,8 @@ from origami_arm_vs.model.arc import Arc
 from origami_arm_vs.evaluation.baselines import LABELS, SPEED_INDEPENDENT, VARIANTS, variant_config
 from origami_arm_vs.model.obstacles import CircleObstacle
 from origami_arm_vs.sim.loop import LoopConfig, run_closed_loop
-from origami_arm_vs.evaluation.metrics import BODY_RADIUS_PX, collision_metrics, compute_metrics, summarize
+from origami_arm_vs.evaluation.metrics import BODY_RADIUS_PX, collision_metrics, summarize
+from origami_arm_vs.evaluation.user_metrics import judge
 from origami_arm_vs.evaluation.report import (ObstacleLayout, graph_table, plot_fig8, plot_obstacle_example,
                                              plot_speed, update_readme, write_report)
 from origami_arm_vs.evaluation.scenario import load_scenario, random_reachable_goals
@@ -120,8 +121,8 @@ def _variant_runs(speeds):
     return runs
 
 
-def _metrics_of(record) -> dict:
-    m = compute_metrics(record)
+def _metrics_of(record, sim_cfg) -> dict:
+    m = judge(record, sim_cfg)
     m["replans"] = len(record.replans)
     return m
 
@@ -135,7 +136,7 @@ def run_goal(job: tuple) -> dict:
     ours_record = None
     for variant, f in _variant_runs(speeds):
         rec = run_closed_loop(ArmSimulator(sim_cfg), goal, variant_config(loop_cfg, variant, f))
-        out["runs"][f"{variant}@{f:g}"] = _metrics_of(rec)
+        out["runs"][f"{variant}@{f:g}"] = _metrics_of(rec, sim_cfg)
         if variant == "ours" and f == speeds[0]:
             ours_record = rec
     if with_obstacles and ours_record is not None and ours_record.desired:
@@ -145,7 +146,7 @@ def run_goal(job: tuple) -> dict:
         for variant in ("ours", "direct"):
             rec = run_closed_loop(ArmSimulator(sim_cfg), goal, variant_config(loop_cfg, variant, speeds[0]),
                                   obstacles=obstacles, clearance_px=OBSTACLE_CLEARANCE_PX)
-            m = _metrics_of(rec)
+            m = _metrics_of(rec, sim_cfg)
             m["collision"] = collision_metrics(rec)
             m["initial_clearance_px"] = (float(rec.clearance_px[0]) if rec.clearance_px is not None
                                          and len(rec.clearance_px) else None)

@@ -1,5 +1,5 @@
 """``python -m origami_arm_vs.evaluation.family_bench``: today's controller on rigs drawn from the
-family, judged as the user sees it (issue 12: the "before" numbers).
+family, judged as the user sees it (issue 12).
 
 One rig and one goal per run (:func:`origami_arm_vs.sim.rig_family.draw_rig`, rig ``k`` of
 ``--seed``), the one-process loop (:func:`origami_arm_vs.sim.loop.run_closed_loop`, no ROS) with
@@ -75,7 +75,7 @@ def _line(r: dict, total: int) -> str:
     c = r.get("corridor")
     corridor = "" if not c else f"; corridor: {'-' if c['contacts'] is None else c['contacts']} contact(s)"
     return (f"rig {r['index'] + 1}/{total}: {state}; tip {f('ee_err_px')} px, {f('heading_err_deg')}°, "
-            f"body dev {f('body_dev_px')} px, bend overshoot {f('bend_overshoot_pct', '{:.1f}')} %{corridor}"
+            f"body dev {f('body_dev_px')} px (final {f('final_body_dev_px')}), bend overshoot {f('bend_overshoot_pct', '{:.1f}')} %{corridor}"
             + (f" [{why}]" if why else ""))
 
 
@@ -85,9 +85,9 @@ def table(summary: dict, speed: float) -> str:
         s = summary[key]
         return " / ".join("-" if s[x] is None else fmt.format(s[x]) for x in ("median", "worst"))
     head = ("speed", "goals", "converged", "ee_err_px med/worst", "heading_err_deg med/worst",
-            "body_dev_px med/worst", "bend_overshoot_pct med/worst", "ik_refused", "broken")
+            "body_dev_px med/worst", "final_body_dev_px med/worst", "bend_overshoot_pct med/worst", "ik_refused", "broken")
     row = (f"x{speed:g}", str(summary["goals"]), str(summary["converged"]), mw("ee_err_px"),
-           mw("heading_err_deg"), mw("body_dev_px"), mw("bend_overshoot_pct", "{:.1f}"),
+           mw("heading_err_deg"), mw("body_dev_px"), mw("final_body_dev_px"), mw("bend_overshoot_pct", "{:.1f}"),
            str(summary["ik_refused"]), str(summary["broken"]))
     widths = [max(len(a), len(b)) for a, b in zip(head, row)]
     return "\n".join(" | ".join(c.ljust(w) for c, w in zip(cells, widths)) for cells in (head, row))

@@ -5,12 +5,18 @@ projected true base pose and true tip — against the module's final target ``(s
 biased estimator cannot hide behind its own measurement. The same numbers for the measured
 features the servo saw are reported beside them where they exist.
 
-* **Steady-state error** of module ``i``: mean over the last ``steady_window_s`` of the run of
-  ``e_s / s*`` (reported in %) and of ``|e_kappa| s*`` (rad: a bending-angle error, meaningful when
-  ``kappa* ~ 0``). Module 1 is judged at the end of the run too: it must have stayed put while
-  module 2 grew.
+The features are the controller's targets until growth is done (``RunRecord.growth_time``, the
+last switch rule); after it the tip alignment moves every module a little to put the end effector
+on the goal (doc/design.md §3), so every feature metric below ends there ("the end of growth";
+the end of the run when the record has no growth time). The user-facing verdict is
+:mod:`.user_metrics`.
+
+* **Steady-state error** of module ``i``: mean over the last ``steady_window_s`` before the end of
+  growth, while the reference stands still, of ``e_s / s*`` (reported in %) and of
+  ``|e_kappa| s*`` (rad: a bending-angle error, meaningful when ``kappa* ~ 0``). Module 1 is judged
+  at the end of growth too: it must have stayed put while module 2 grew.
 * **Overshoot** of a feature of module ``i``: ``max(0, max_t sign(step) (f(t) - f*)) / |step|`` in %,
-  over the time from the module's activation to the end of the run, with ``step = f* - f(start)``.
+  over the time from the module's activation to the end of growth, with ``step = f* - f(start)``.
   A feature whose step is below ``step_noise_factor`` (5) times its measurement noise is skipped
   and reported as ``null``: its "overshoot" would be noise divided by almost nothing. The noise is
   the servo's own running estimate for that module (median over the module's cycles; scaled
@@ -19,7 +25,7 @@ features the servo saw are reported beside them where they exist.
   bending, so kappa steps below ~0.15 rad are not judged.
 * **Settling time** of module ``i`` (s): from the moment its growing reference reached ``s*``
   until both true errors stay inside the acceptance band (``|e_s| <= band_s s*`` and
-  ``|e_kappa| s* <= band_theta_rad``) for the rest of the run; ``null`` if they never do.
+  ``|e_kappa| s* <= band_theta_rad``) until the end of growth; ``null`` if they never do.
 * **Whole-body deviation while growing** (px and % of the desired total length ``sum s*``): the
   largest distance from the grown part of the true body (modules ``1..i``; later modules are still
   shrunk and not meant to lie on the curve) to the desired shape, over the growth phase of module
@@ -70,13 +76,19 @@ def module_phase(record: RunRecord, i: int) -> tuple[float, float]:
 def compute_metrics(record: RunRecord, cfg: MetricConfig | None = None) -> dict:
     """All metrics of one run as a JSON-ready dict (numbers, ``None`` where undefined)."""
     cfg = cfg or MetricConfig()
-    out: dict = {"converged": False, "failure": record.failure, "modules": []}
+    out: dict = {"features_converged": False, "failure": record.failure, "modules": []}
     if record.t is None or len(record.t) == 0:
         return out
     t = record.t
     n_mod = record.targets.shape[0]
     total_len = float(np.sum(record.targets[:, 0]))
-    steady = t >= t[-1] - cfg.steady_window_s
+    # Features are the controller's targets until growth is done; after it the tip alignment
+    # trades them for the end-effector pose (doc/design.md §3), so they are judged at that moment.
+    # Steady = the reference no longer moves (the switch rule's own window), up to that moment.
+    t_end = record.growth_time if getattr(record, "growth_time", None) is not None else t[-1]
+    steady = (t >= t_end - cfg.steady_window_s) & (t <= t_end + 1e-9) & ~np.asarray(record.growing, dtype=bool)
+    if not np.any(steady):
+        steady = (t >= t_end - cfg.steady_window_s) & (t <= t_end + 1e-9)
     all_in_band = True
     for i in range(n_mod):
         s_star, k_star = record.targets[i]
@@ -104,7 +116,7 @@ def compute_metrics(record: RunRecord, cfg: MetricConfig | None = None) -> dict:
         m["in_band"] = bool(in_band)
 
         start, end = module_phase(record, i)
-        after = t >= start
+        after = (t >= start) & (t <= t_end + 1e-9)   # the growth transient, not the tip alignment
         f0 = true_f[np.argmax(after)]
         over = {}
         act = record.active == i
@@ -127,10 +139,11 @@ def compute_metrics(record: RunRecord, cfg: MetricConfig | None = None) -> dict:
         if len(grow_end_idx):
             t_ref_final = t[grow_end_idx[0]]
             inside = (np.abs(e_s) <= cfg.band_s) & (np.abs(e_th) <= cfg.band_theta_rad)
-            outside_after = np.where((t >= t_ref_final) & ~inside)[0]
+            judged = (t >= t_ref_final) & (t <= t_end + 1e-9)
+            outside_after = np.where(judged & ~inside)[0]
             if len(outside_after) == 0:
                 m["settling_time_s"] = 0.0
-            elif outside_after[-1] == len(t) - 1:
+            elif outside_after[-1] == np.flatnonzero(judged)[-1]:
                 m["settling_time_s"] = None
             else:
                 m["settling_time_s"] = float(t[outside_after[-1] + 1] - t_ref_final)
@@ -160,7 +173,8 @@ def compute_metrics(record: RunRecord, cfg: MetricConfig | None = None) -> dict:
     out["done_time_s"] = _finite_or_none(record.done_time)
     out["sim_time_s"] = float(t[-1])
     out["wall_time_s"] = float(record.wall_time_s)
-    out["converged"] = bool(record.done_time is not None and all_in_band and record.failure is None)
+    # In features only: not what a user calls converged (user_metrics.judge adds that verdict).
+    out["features_converged"] = bool(record.done_time is not None and all_in_band and record.failure is None)
     return out
 
 
@@ -176,7 +190,8 @@ def summarize(results: list[dict]) -> dict:
     Undefined values (``None``: skipped overshoots, never-settled modules) are left out of the
     statistics and counted under ``"undefined"``, so a reader can see what was not judged.
     """
-    out: dict = {"goals": len(results), "converged": sum(bool(r.get("converged")) for r in results)}
+    out: dict = {"goals": len(results), "converged": sum(bool(r.get("converged")) for r in results),
+                 "features_converged": sum(bool(r.get("features_converged")) for r in results)}
     for key in SUMMARY_KEYS:
         vals = [mm.get(key) for r in results for mm in r.get("modules", []) if mm.get("reached")]
         defined = np.abs(np.array([v for v in vals if v is not None], dtype=float))

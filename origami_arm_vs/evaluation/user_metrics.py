@@ -27,16 +27,20 @@ nothing the controller estimated enters them. Image px, angles in degrees unless
   as, and as far as, it physically can while following the desired curve scores 0; growing
   straight and bending late scores the distance that costs. The image arc's central angle is
   taken equal to the true one (exact for an untilted camera, first order under tilt).
+* **Final body deviation** — at the end of the run: the largest distance (px) from the whole true
+  body to the desired curve. After growth the tip alignment moves every module a little to put
+  the end effector on the goal; this is what that costs the shape.
 * **Contacts** — whole-body, from ``RunRecord.clearance_px`` (every module's true backbone,
   shrunk modules carried at the tip included): a cycle is in contact when the backbone comes
   closer than the body radius to an obstacle; reported as the number of contact episodes.
 * **Bending overshoot** of module ``i`` (% of ``θ* = κ* s*``): from its activation to the end of
-  the run, ``100 max(0, max_t sign(θ*) (θ(t) - θ*)) / |θ*|`` with ``θ(t)`` the true image
-  central angle (the arc fitted to the true base pose and tip, both imaged). Not judged
+  growth (as for the body deviation), ``100 max(0, max_t sign(θ*) (θ(t) - θ*)) / |θ*|`` with
+  ``θ(t)`` the true image central angle (the arc fitted to the true base pose and tip, both imaged). Not judged
   (``None``) when ``|θ*|`` is below ``theta_floor_rad``: a per cent of almost nothing says
   nothing; the absolute excess (rad) is reported beside it for every module.
 * **Converged** — the tip is within ``tip_tol_px`` and ``heading_tol_deg`` of the goal AND the
-  body is done growing (the last switch rule fired, no failure). Matching features alone is not
+  run reached its final state (``RunRecord.done_time``: growth done and the tip aligned, no
+  failure). Matching features alone is not
   convergence.
 * **IK refused** — the run's goal was refused by the controller's IK before anything moved
   (``RunRecord.failure`` starts with ``"unreachable goal"``); such a run is not converged.
@@ -44,14 +48,14 @@ nothing the controller estimated enters them. Image px, angles in degrees unless
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import numpy as np
 
-from origami_arm_vs.evaluation.metrics import BODY_RADIUS_PX, collision_metrics
-from origami_arm_vs.model.arc import Arc, Pose, distance_to_chain, fit_arc, wrap_angle
+from origami_arm_vs.control.tip_align import tip_error
+from origami_arm_vs.evaluation.metrics import BODY_RADIUS_PX, collision_metrics, compute_metrics
+from origami_arm_vs.model.arc import Arc, distance_to_chain, fit_arc
 from origami_arm_vs.model.tendon import TendonGeometry
 from origami_arm_vs.sim.loop import RunRecord
 from origami_arm_vs.sim.pinhole import PinholeCamera
@@ -69,12 +73,6 @@ class UserMetricConfig:
     theta_floor_rad: float = 0.1      #: |θ*| below this: bending overshoot % not judged
     body_radius_px: float = BODY_RADIUS_PX
     points_per_module: int = 64       #: true backbone samples per module for the body deviation
-
-
-def tip_error(goal: Pose, tip: Pose) -> tuple[float, float]:
-    """(position error px, absolute heading error deg) of an image tip pose against the goal."""
-    return (float(math.hypot(tip.u - goal.u, tip.v - goal.v)),
-            float(abs(math.degrees(wrap_angle(tip.psi - goal.psi)))))
 
 
 def followable_arc(desired: Arc, s_px: float, theta_range_rad: tuple[float, float]) -> Arc:
@@ -128,7 +126,8 @@ def user_metrics(record: RunRecord, sim: SimConfig, cfg: UserMetricConfig | None
     out: dict = {"converged": False, "failure": failure,
                  "ik_refused": bool(failure is not None and failure.startswith(IK_REFUSED_PREFIX)),
                  "done": record.done_time is not None, "ee_err_px": None, "heading_err_deg": None,
-                 "body_dev_px": None, "bend_overshoot_pct": None, "modules": [], "contacts": None}
+                 "body_dev_px": None, "final_body_dev_px": None, "bend_overshoot_pct": None, "modules": [],
+                 "contacts": None}
     if record.t is None or len(record.t) == 0 or not record.desired:
         return out
     truth = _Truth(sim)
@@ -140,7 +139,7 @@ def user_metrics(record: RunRecord, sim: SimConfig, cfg: UserMetricConfig | None
 
     # Body deviation while growing.
     start = record.switch_times[0] if record.switch_times else t[0]
-    end = record.done_time if record.done_time is not None else t[-1]
+    end = next((x for x in (record.growth_time, record.done_time) if x is not None), t[-1])
     window = (t >= start - 1e-9) & (t <= end + 1e-9)
     dev = np.full(len(t), np.nan)
     for k in np.flatnonzero(window):
@@ -150,6 +149,9 @@ def user_metrics(record: RunRecord, sim: SimConfig, cfg: UserMetricConfig | None
         s_px = truth.image_arc(arcs[i]).s
         dev[k] = body_deviation_px(body, record.desired, i, s_px, truth.geoms[i].theta_range(arcs[i].s))
     out["body_dev_px"] = float(np.nanmax(dev)) if np.any(np.isfinite(dev)) else None
+    # The final body against the desired curve: what the tip alignment cost the shape.
+    final = np.vstack([truth.camera.project(a.points(cfg.points_per_module)) for a in arcs_t[-1]])
+    out["final_body_dev_px"] = float(np.max(distance_to_chain(final, record.desired)))
 
     # Bending overshoot per module.
     worst_pct = None
@@ -158,7 +160,7 @@ def user_metrics(record: RunRecord, sim: SimConfig, cfg: UserMetricConfig | None
         theta_star = k_star * s_star
         m: dict = {"module": i + 1, "theta_star_rad": theta_star, "activated": i < len(record.switch_times)}
         if m["activated"]:
-            after = np.flatnonzero(t >= record.switch_times[i] - 1e-9)
+            after = np.flatnonzero((t >= record.switch_times[i] - 1e-9) & (t <= end + 1e-9))
             theta = np.array([truth.image_arc(arcs_t[k][i]).theta for k in after])
             pct, excess = bending_overshoot(theta, theta_star, cfg.theta_floor_rad)
             m["bend_overshoot_pct"], m["bend_excess_rad"] = pct, excess
@@ -177,8 +179,18 @@ def user_metrics(record: RunRecord, sim: SimConfig, cfg: UserMetricConfig | None
     return out
 
 
+def judge(record: RunRecord, sim: SimConfig, cfg: UserMetricConfig | None = None) -> dict:
+    """One run as scenarios and the bench report it: the feature metrics (:func:`compute_metrics`,
+    whose verdict stays under ``features_converged``), the user metrics under ``"user"``, and
+    ``"converged"`` = the user's verdict (tip on the goal, growth done)."""
+    m = compute_metrics(record)
+    m["user"] = user_metrics(record, sim, cfg)
+    m["converged"] = m["user"]["converged"]
+    return m
+
+
 #: Keys of :func:`user_metrics` summarised by :func:`summarize_user` (median and worst = largest).
-USER_SUMMARY_KEYS = ("ee_err_px", "heading_err_deg", "body_dev_px", "bend_overshoot_pct")
+USER_SUMMARY_KEYS = ("ee_err_px", "heading_err_deg", "body_dev_px", "final_body_dev_px", "bend_overshoot_pct")
 
 
 def summarize_user(results: list[dict]) -> dict:

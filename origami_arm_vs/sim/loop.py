@@ -1,6 +1,7 @@
 """The whole grow-to-shape loop in one process, no ROS: the core the nodes wrap, run end to end.
 
-goal → image-space IK → grow module 1 → switch → grow module 2 → hold (doc/design.md §4). The
+goal → image-space IK → grow module 1 → switch → grow module 2 → align the tip → hold (doc/design.md
+§3, §4). The
 controller side sees only what the nodes will see: marker poses in frames that arrive late and
 sometimes not at all, the tendon lengths the driver reports, and one click on module 1's tip. The
 plant (:mod:`origami_arm_vs.sim.simulator`) is stepped between control cycles; its ground truth is
@@ -25,6 +26,7 @@ from origami_arm_vs.control.grow import CoastRule, JacobianRestart, SERVOING, St
 from origami_arm_vs.control.reference import ReferenceConfig
 from origami_arm_vs.control.sequencer import GrowSequencer, Phase, SequencerConfig
 from origami_arm_vs.control.servo import AdaptiveServo, Measurement, ServoConfig
+from origami_arm_vs.control.tip_align import TipAlignConfig, TipStage, pose_mean, tip_error
 from origami_arm_vs.vision.shape import ShapeEstimator, calibrate_tip_offset
 from origami_arm_vs.sim.simulator import ArmSimulator
 
@@ -49,6 +51,7 @@ class LoopConfig:
     max_replans: int = 3                 #: per module; then the goal is reported out of reach
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     servo: ServoConfig = field(default_factory=ServoConfig)
+    tip_align: TipAlignConfig = field(default_factory=TipAlignConfig)  #: final stage (tendon limits: the servo's)
 
 
 class LoopRow(NamedTuple):
@@ -73,6 +76,7 @@ class LoopRow(NamedTuple):
     clearance_px: float        #: least signed distance of the true backbone to the obstacles (px; NaN: none)
     clearance_grown_px: float  #: the same for modules 1..active only (px; NaN: none)
     meas_stamp: float          #: capture stamp of the measurement (s; NaN: none)
+    tip_meas_err: tuple        #: measured EE pose vs goal: (px, deg); NaN: no frame this cycle
 
 
 @dataclass
@@ -105,12 +109,17 @@ class RunRecord:
     clearance_px: np.ndarray = None      #: (n,) least signed distance of the whole true backbone to the obstacles
                                          #: (px; NaN without obstacles)
     clearance_grown_px: np.ndarray = None  #: (n,) the same for modules 1..active only (the still-shrunk ones left out)
+    tip_meas_err: np.ndarray = None      #: (n, 2) measured end-effector pose vs goal (px, deg; NaN: no frame),
+                                         #: what the nodes report in controller_state
     switch_times: list = field(default_factory=list)  #: activation time of each module (s)
-    done_time: float | None = None       #: when the last module's switch rule fired (s)
+    growth_time: float | None = None     #: when the last module's switch rule fired: growth done (s)
+    done_time: float | None = None       #: when the final state was reached: the tip aligned (or given up on
+                                         #: after its max time), or growth done when alignment is off (s)
     snapshots: list = field(default_factory=list)     #: [(t, body_px (k, 2), module index per point)]
     failure: str | None = None           #: why the run could not start or finish, if it did not
     replans: list = field(default_factory=list)       #: [(t, module, new targets)] after stalls
     initial_jacobians: list = field(default_factory=list)  #: J0 each module was (re)started with
+    tip_align_start: float | None = None  #: when the tip alignment started (s; None: it did not)
     wall_time_s: float = 0.0
 
 
@@ -134,6 +143,7 @@ class GrowToShape:
         self.coast = CoastRule(config.coast_s)
         self.stall = StallRule(config.stall_time_s, config.replan_margin_step, config.max_replans)
         self.restart = JacobianRestart(self.geometry.offset_mm, 1.0 + config.jacobian_gain_error)
+        self.tip = TipStage(config.tip_align.limited_as(servo_cfg), self.n)
 
     def plan(self, start: Pose, goal: Pose, base_view, obstacles=(), clearance_px: float = 0.0,
              first: int = 0):
@@ -208,6 +218,7 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
         t = sim.t
         frames = [f for f in sim.poll_frames() if f.base is not None and f.ee is not None]
         fresh = []
+        ee_poses = []
         views = None
         for frame in frames:
             try:
@@ -221,7 +232,9 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
                 ctl.estimator.forget_recent_tips()
             views, last_arc = v_now, arc
             fresh.append(Measurement(frame.stamp, (arc.s, arc.kappa)))
+            ee_poses.append(ctl.estimator.ee_tip_pose(v_now[1]))
         meas = Measurement.mean(fresh)
+        ee_meas = pose_mean(ee_poses) if ee_poses else None
         state = seq.update(t, len(ctl.estimator.frozen), None if meas is None else meas.f)
         if ctl.coast.freeze_due(len(ctl.estimator.frozen), state.active):
             ctl.estimator.freeze(last_arc)
@@ -230,17 +243,37 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
                 last_arc = ctl.estimator.fit_active(*views)
                 meas = Measurement(fresh[-1].stamp, (last_arc.s, last_arc.kappa))
                 state = seq.update(t, len(ctl.estimator.frozen), meas.f)
-        if state.phase == Phase.HOLDING and record.done_time is None:
-            record.done_time = t
+        holding = state.phase == Phase.HOLDING
+        if holding and record.growth_time is None:
+            record.growth_time = t
         i = state.active
+        if ctl.tip.due(holding):
+            ctl.tip.remember(i, ctl.servo.jacobian)
+            try:
+                ctl.tip.start(goal, record.desired[0].base, record.targets, t)
+            except OrigamiArmError as exc:
+                record.failure = f"the tip alignment could not start: {exc}"
+                break
+            record.tip_align_start = t
+        if holding and record.done_time is None and (ctl.tip.aligner.done or not ctl.tip.config.enabled):
+            record.done_time = t
         if ctl.restart.due(state.phase, i, active_servo):
             # A module starts growing: the Jacobian restarts from its guess (paper §III-D).
+            if active_servo >= 0:
+                ctl.tip.remember(active_servo, ctl.servo.jacobian)
             record.initial_jacobians.append(ctl.initial_jacobian(i, last_arc.s, record.targets[i, 1]))
             ctl.servo.activate(record.initial_jacobians[-1], record.targets[i, 0], t)
             record.switch_times.append(t)
             active_servo = i
         lengths = sim.tendon_lengths()
-        if state.phase in SERVOING:
+        cmd = np.zeros(2 * n)
+        if ctl.tip.aligner.active:
+            # Growth is done: every channel servos the measured end-effector pose (doc/design.md §3).
+            v_tip, _ = ctl.tip.aligner.step(t, None if ee_meas is None else float(np.mean([m.stamp for m in fresh])),
+                                            ee_meas, lengths, dt)
+            out = ctl.servo.hold(t, "aligning" if not ctl.tip.aligner.done else "hold")
+            cmd = v_tip
+        elif state.phase in SERVOING:
             out = ctl.servo.step(t, meas, state.f_ref, state.fdot_ref, lengths[i], dt)
         else:
             out = ctl.servo.hold(t, "switching")
@@ -265,8 +298,8 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
             record.desired = tuple(ctl.estimator.frozen) + ik.best.arcs if i else ik.best.arcs
             seq.retarget(t, record.targets[i:], last_arc.s)
             record.replans.append((t, i, record.targets[i:].tolist()))
-        cmd = np.zeros(2 * n)
-        cmd[2 * i:2 * i + 2] = out.v
+        if not ctl.tip.aligner.active:
+            cmd[2 * i:2 * i + 2] = out.v
 
         gt = sim.ground_truth()
         grown = [sim.project(gt.arcs_mm[m].points(64)) for m in range(i + 1)]
@@ -278,7 +311,8 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
             true_features=gt.features_px, deviation_px=dev, tendon_mm=gt.tendon_lengths_mm,
             noise=ctl.servo.noise(), clearance_px=_clearance(sim, gt.arcs_mm, obstacles),
             clearance_grown_px=_clearance(sim, gt.arcs_mm[:i + 1], obstacles),
-            meas_stamp=meas.stamp if meas is not None else np.nan))
+            meas_stamp=meas.stamp if meas is not None else np.nan,
+            tip_meas_err=_tip_error(goal, ee_meas)))
         if t >= next_snapshot - 1e-9:
             record.snapshots.append((t, [g.tolist() for g in _all_modules_px(sim, gt)]))
             next_snapshot += snapshot_every_s
@@ -290,6 +324,11 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
     if record.done_time is None and record.failure is None:
         record.failure = f"did not converge within {cfg.max_time_s} s (module {seq.active + 1} active)"
     return _finish(record, rows, wall0)
+
+
+def _tip_error(goal: Pose, ee) -> tuple[float, float]:
+    """Measured end-effector pose [u, v, psi] against the goal: (px, deg); NaN without a frame."""
+    return (float("nan"), float("nan")) if ee is None else tip_error(goal, Pose(*ee))
 
 
 def _clearance(sim: ArmSimulator, arcs_mm, obstacles) -> float:
@@ -326,5 +365,6 @@ def _finish(record: RunRecord, rows: list[LoopRow], wall0: float) -> RunRecord:
         record.clearance_px = np.array(cols.clearance_px, dtype=float)
         record.clearance_grown_px = np.array(cols.clearance_grown_px, dtype=float)
         record.meas_stamp = np.array(cols.meas_stamp, dtype=float)
+        record.tip_meas_err = np.array(cols.tip_meas_err, dtype=float)
     record.wall_time_s = time.perf_counter() - wall0
     return record

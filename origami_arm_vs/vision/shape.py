@@ -180,7 +180,7 @@ class ShapeEstimator:
         if i >= self.n_modules:
             raise InvalidInputError("every module is frozen; nothing is active")
         if i == self.n_modules - 1:
-            tip = ee.pose_at(self.ee_mount.offset_mm, self.ee_mount.angle_rad)
+            tip = self.ee_tip_pose(ee)
         else:
             if i not in self.tip_offsets:
                 self.check_calibrated()
@@ -188,6 +188,11 @@ class ShapeEstimator:
         arc = fit_arc(self.active_base(base), tip.position)
         self._recent_tips.append(tip)
         return arc
+
+    def ee_tip_pose(self, ee: MarkerView) -> Pose:
+        """The end effector's backbone pose (px, rad) in the current view of the EE marker: what
+        the user's goal is compared with (the last module's tip, whichever module is active)."""
+        return ee.pose_at(self.ee_mount.offset_mm, self.ee_mount.angle_rad)
 
     def arcs(self, active_arc: Arc) -> tuple[Arc, ...]:
         """Frozen arcs followed by the active one: the whole estimated body so far."""
