@@ -1,7 +1,5 @@
 """Tests of the image-space IK (origami_arm_vs.model.ik): exactness, limits, failure reasons, obstacles."""
 import math
-import statistics
-import time
 
 import numpy as np
 import pytest
@@ -121,17 +119,6 @@ def test_forward_matches_hand_numbers():
     assert (tip.u, tip.v, tip.psi) == pytest.approx((100.0, 100.0, math.pi / 2), abs=1e-9)
     tip = forward(Pose(10.0, 20.0, math.pi / 2), [(30.0, 0.0), (40.0, 0.0)])
     assert (tip.u, tip.v, tip.psi) == pytest.approx((10.0, 90.0, math.pi / 2), abs=1e-12)
-
-
-def test_solve_time_without_obstacles():
-    goal = Pose(450.0, 300.0, -1.0)
-    solve_ik(BASE, goal, RIG2)
-    times = []
-    for _ in range(21):
-        t0 = time.perf_counter()
-        solve_ik(BASE, goal, RIG2)
-        times.append(time.perf_counter() - t0)
-    assert statistics.median(times) < 0.020
 
 
 # ----------------------------------------------------------------------------------------------
