@@ -72,7 +72,7 @@ def launched(tmp_path):
 
 def test_sim_profile_grows_both_modules_to_the_goal(launched):
     from geometry_msgs.msg import PoseStamped
-    from origami_arm_vs_msgs.msg import Features, GoalStatus, Reference
+    from origami_arm_vs_msgs.msg import ControllerState, Features, GoalStatus, Reference
     from std_msgs.msg import Float64MultiArray
 
     from origami_arm_vs.nodes.common import RELIABLE_QOS, SENSOR_QOS, decode
@@ -81,7 +81,10 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
     holding = Reference.PHASE_HOLDING
     obs = Observer(DOMAIN, "integration_observer")
     node = obs.node
-    seen = {"features": [], "reference": [], "command": [], "status": []}
+    seen = {"features": [], "reference": [], "command": [], "status": [], "state": []}
+    node.create_subscription(ControllerState, "controller_state",
+                             lambda m: seen["state"].append((time.monotonic(), decode("ControllerState", m))),
+                             RELIABLE_QOS)
     node.create_subscription(Features, "features",
                              lambda m: seen["features"].append((time.monotonic(), decode("Features", m))),
                              SENSOR_QOS)
@@ -119,12 +122,24 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
         obs.send_until_accepted(goal_pub, goal, seen["status"], 10, alive=proc, log=logfile)
         assert seen["status"] and seen["status"][-1]["accepted"] == 1, seen["status"]
 
-        def holding_for(seconds):
-            refs = [(t, r) for t, r in seen["reference"] if r["phase"] == holding]
-            return refs and time.monotonic() - refs[0][0] > seconds
+        def settled_for(seconds):
+            # Growth done and the tip alignment finished: the servo holds (STATUS_HOLD) in phase HOLDING.
+            refs = [t for t, r in seen["reference"] if r["phase"] == holding]
+            held = [t for t, c in seen["state"] if c["status"] == ControllerState.STATUS_HOLD and refs and t > refs[0]]
+            return bool(held) and time.monotonic() - held[0] > seconds
 
-        spin_for(150, lambda: holding_for(4.0))
-        assert holding_for(4.0), "never held the final shape:\n" + logfile.read_text()[-3000:]
+        spin_for(150, lambda: settled_for(4.0))
+        assert settled_for(4.0), "never settled on the final shape:\n" + logfile.read_text()[-3000:]
+        aligning = [t for t, c in seen["state"] if c["status"] == ControllerState.STATUS_ALIGNING]
+        assert aligning, "the tip alignment never ran"
+        # What the user judges: the measured tip on the goal (mean of the last second's states).
+        tips = np.array([(c["tip_error_px"], c["tip_error_deg"]) for t, c in seen["state"]
+                         if c["tip_valid"] and t > seen["state"][-1][0] - 1.0])
+        assert len(tips) >= 5, "no measured tip error in the last second"
+        tip = tips.mean(axis=0)
+        print(f"\nmeasured tip {tip[0]:.2f} px, {tip[1]:.2f} deg from the goal; "
+              f"aligned in {aligning[-1] - aligning[0]:.1f} s")
+        assert tip[0] <= 3.0 and tip[1] <= 1.0, tip
         # An infeasible goal now is rejected with a reason, and the grown shape stays.
         n_status, n_ref = len(seen["status"]), len(seen["reference"])
         far = PoseStamped()
@@ -139,15 +154,18 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
     finally:
         obs.close()
 
-    # Features converged to the reference for both modules: module 1 just before its switch,
-    # module 2 while holding — mean of the last 10 frames within the acceptance bands.
+    # Features converged to the reference for both modules just before each one's switch rule
+    # fired (afterwards the tip alignment trades module 2's features for the tip pose): mean of the
+    # last 10 frames before then within the acceptance bands.
+    t_hold = next(t for t, r in seen["reference"] if r["phase"] == holding)
     by_module = {}
     ref_by_module = {}
     for _, r in seen["reference"]:
         if r["phase"] in (2, 4):  # SETTLING / HOLDING: the reference stands at the target
             ref_by_module[r["active"]] = (r["s_ref"], r["kappa_ref"])
-    for _, f in seen["features"]:
-        by_module.setdefault(f["active"], []).append((f["s"], f["kappa"]))
+    for t, f in seen["features"]:
+        if t < t_hold:
+            by_module.setdefault(f["active"], []).append((f["s"], f["kappa"]))
     assert set(ref_by_module) == {0, 1} and {0, 1} <= set(by_module)
     for i in (0, 1):
         s_star, k_star = ref_by_module[i]
@@ -159,8 +177,10 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
     last = np.array([c for t, c in seen["command"] if t > t_end - 2.0])
     assert last.shape[0] >= 10 and np.all(np.isfinite(last))
     assert np.max(np.abs(last)) < 0.6 and np.mean(np.abs(last)) < 0.2, last
-    # Module 1's channels are held while module 2 is active.
-    assert np.all(last[:, :2] == 0.0)
+    # Module 1's channels are held while module 2 grows.
+    t_m2 = next(t for t, r in seen["reference"] if r["active"] == 1)
+    growing_2 = np.array([c for t, c in seen["command"] if t_m2 + 0.3 < t < t_hold - 0.3])
+    assert growing_2.shape[0] >= 20 and np.all(growing_2[:, :2] == 0.0)
 
 
 def test_services_pause_resume_stop_and_reset(launched):

@@ -34,7 +34,8 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
     obs = Observer(DOMAIN, "hil_observer")
     node = obs.node
     seen = {"features": [], "reference": [], "status": [], "state": [], "diag": []}
-    node.create_subscription(Features, "features", lambda m: seen["features"].append(decode("Features", m)), SENSOR_QOS)
+    node.create_subscription(Features, "features",
+                             lambda m: seen["features"].append((time.monotonic(), decode("Features", m))), SENSOR_QOS)
     node.create_subscription(Reference, "reference",
                              lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))),
                              RELIABLE_QOS)
@@ -79,14 +80,17 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
         obs.close()
         stop_group(proc)
         log.close()
-    # Converged: both modules' features at their final references (mean of the last frames).
+    # Grown: both modules' features at their final references (mean of the last frames before
+    # growth ended; after it the tip alignment trades features for the tip pose).
+    t_hold = next(t for t, r in seen["reference"] if r["phase"] == holding)
     refs = {}
     for _, r in seen["reference"]:
         if r["phase"] in (2, 4):
             refs[r["active"]] = (r["s_ref"], r["kappa_ref"])
     feats = {}
-    for f in seen["features"]:
-        feats.setdefault(f["active"], []).append((f["s"], f["kappa"]))
+    for t, f in seen["features"]:
+        if t < t_hold:
+            feats.setdefault(f["active"], []).append((f["s"], f["kappa"]))
     assert set(refs) == {0, 1}
     for i in (0, 1):
         s_star, k_star = refs[i]

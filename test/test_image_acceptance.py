@@ -1,8 +1,10 @@
 """Vision issue acceptance: the launcher's ``sim`` profile — arm_simulator rendering 1280x720 camera
 images, marker_tracker finding the ArUco markers with OpenCV, arc_fitter, reference_generator,
 servo_controller as separate processes on a private domain (LOCALHOST) — grows the arm to three
-different goals. A separate rclpy node checks the final shape against the simulator's ground truth
-with the core issue's closed-loop bounds: |e_s| < 1 % of s* and |e_kappa|·s* < 0.02 rad, both modules."""
+different goals. A separate rclpy node checks, against the simulator's ground truth, what the user
+judges — the true tip within 3 px of the goal once the tip alignment is done, the measured heading
+within 1° — and the shape the growth reached before that alignment with the core issue's bounds:
+|e_s| < 1 % of s* and |e_kappa|·s* < 0.02 rad, both modules."""
 import json
 import math
 import pathlib
@@ -24,15 +26,17 @@ DOMAIN = claim_domain()
 #: to the right, a C-shape to the left and a C-shape to the right (goal_from_shape of
 #: [[150,-0.5],[170,0.9]], [[150,0.6],[170,0.7]], [[160,-0.4],[150,-0.6]] mm/rad).
 GOALS = {"s_right": (726.0, 450.0, 112.0), "c_left": (385.6, 371.0, 165.2), "c_right": (822.2, 413.9, 31.4)}
-HOLD_S = 4.0          #: the reference must hold the final target this long ...
-MEASURE_S = 2.0       #: ... and the ground truth of its last MEASURE_S seconds is judged
+HOLD_S = 4.0          #: the servo must hold the aligned tip this long ...
+MEASURE_S = 2.0       #: ... and the ground truth of its last MEASURE_S seconds is judged (and of the
+                      #: MEASURE_S before growth ended, for the features)
 RUN_TIMEOUT_S = 200.0
 
 
 @pytest.mark.parametrize("name", sorted(GOALS))
 def test_image_based_loop_reaches_goal(name, tmp_path):
-    from origami_arm_vs_msgs.msg import DesiredShape, MarkerPoses, ModuleArcs, Reference
+    from origami_arm_vs_msgs.msg import ControllerState, DesiredShape, MarkerPoses, ModuleArcs, Reference
 
+    from origami_arm_vs.model.arc import Arc, Pose
     from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, decode
 
     u, v, yaw = GOALS[name]
@@ -42,7 +46,7 @@ def test_image_based_loop_reaches_goal(name, tmp_path):
     proc = start_launcher("sim", domain, log, f"--goal={u},{v},{yaw}")
     holding = Reference.PHASE_HOLDING
     obs = Observer(domain, f"image_acceptance_{name}")
-    seen = {"markers": [], "reference": [], "truth": [], "desired": []}
+    seen = {"markers": [], "reference": [], "truth": [], "desired": [], "state": []}
     sub = obs.node.create_subscription
     sub(MarkerPoses, "markers", lambda m: seen["markers"].append(decode("MarkerPoses", m)), SENSOR_QOS)
     sub(Reference, "reference", lambda m: seen["reference"].append((time.monotonic(), decode("Reference", m))),
@@ -50,9 +54,17 @@ def test_image_based_loop_reaches_goal(name, tmp_path):
     sub(ModuleArcs, "sim/ground_truth", lambda m: seen["truth"].append((time.monotonic(), decode("ModuleArcs", m))),
         RELIABLE_QOS)
     sub(DesiredShape, "desired_shape", lambda m: seen["desired"].append(decode("DesiredShape", m)), LATCHED_QOS)
+    sub(ControllerState, "controller_state",
+        lambda m: seen["state"].append((time.monotonic(), decode("ControllerState", m))), RELIABLE_QOS)
+
+    def growth_end():
+        ts = [t for t, r in seen["reference"] if r["phase"] == holding]
+        return ts[0] if ts else None
 
     def hold_start():
-        ts = [t for t, r in seen["reference"] if r["phase"] == holding]
+        # The tip alignment is done: the servo holds in phase HOLDING.
+        g = growth_end()
+        ts = [t for t, c in seen["state"] if g is not None and t > g and c["status"] == ControllerState.STATUS_HOLD]
         return ts[0] if ts else None
 
     t0 = time.monotonic()
@@ -72,17 +84,30 @@ def test_image_based_loop_reaches_goal(name, tmp_path):
     assert math.hypot(desired["goal_u"] - u, desired["goal_v"] - v) < 1e-6
     end = max(t for t, _ in seen["truth"])
     window = [tr for t, tr in seen["truth"] if t > end - MEASURE_S and t > hold_start()]
-    assert len(window) >= 10, len(window)
+    # Module 2 from the moment its reference stood still (SETTLING) to the end of growth; module 1,
+    # frozen long before, over the MEASURE_S before the end of growth.
+    t_settle = next(t for t, r in seen["reference"] if r["active"] == 1 and r["phase"] == 2)
+    grown = [[tr for t, tr in seen["truth"] if growth_end() - MEASURE_S < t < growth_end()],
+             [tr for t, tr in seen["truth"] if t_settle < t < growth_end()]]
+    assert len(window) >= 10 and min(map(len, grown)) >= 5, (len(window), [len(g) for g in grown])
     rows = {}
     for i in range(2):
         s_star, k_star = desired["s_star"][i], desired["kappa_star"][i]
-        s = np.mean([tr["s"][i] for tr in window])
-        k = np.mean([tr["kappa"][i] for tr in window])
+        s = np.mean([tr["s"][i] for tr in grown[i]])
+        k = np.mean([tr["kappa"][i] for tr in grown[i]])
         rows[f"module{i + 1}"] = {"e_s_percent": 100.0 * abs(s - s_star) / s_star,
                                   "e_kappa_s_rad": abs(k - k_star) * s_star}
+    # The true tip: the end of the last true image arc (its position is the imaged backbone point).
+    tips = [Arc(Pose(tr["base_u"][-1], tr["base_v"][-1], tr["base_psi"][-1]), tr["s"][-1], tr["kappa"][-1]).tip()
+            for tr in window]
+    rows["tip_error_px"] = float(np.mean([math.hypot(p.u - u, p.v - v) for p in tips]))
+    heads = [c["tip_error_deg"] for t, c in seen["state"] if t > end - MEASURE_S and c["tip_valid"]]
+    rows["measured_heading_error_deg"] = float(np.mean(heads)) if heads else None
     rows["markers_detected"] = float(detected)
-    rows["time_to_hold_s"] = hold_start() - t0
+    rows["time_to_grown_s"] = growth_end() - t0
+    rows["time_to_aligned_s"] = hold_start() - t0
     print(f"\nIMAGE_ACCEPTANCE {name} {json.dumps(rows)}")
     for i in (1, 2):
         r = rows[f"module{i}"]
         assert r["e_s_percent"] < 1.0 and r["e_kappa_s_rad"] < 0.02, (name, rows)
+    assert rows["tip_error_px"] <= 3.0 and heads and rows["measured_heading_error_deg"] <= 1.0, (name, rows)

@@ -20,14 +20,15 @@ from origami_arm_vs.messages import as_dict, check, constants, problem  # noqa: 
 from origami_arm_vs.nodes.common import decode, encode  # noqa: E402
 
 VALID = {
-    "Features": {"stamp": 12.5, "frame_id": "cam", "active": 1, "s": 180.2, "kappa": 0.0031, "frames": 3},
+    "Features": {"stamp": 12.5, "frame_id": "cam", "active": 1, "s": 180.2, "kappa": 0.0031, "frames": 3,
+                 "ee_valid": True, "ee_u": 700.0, "ee_v": 420.0, "ee_psi": 1.9},
     "Reference": {"stamp": 3.0, "active": 0, "s_ref": 100.0, "kappa_ref": -0.002, "s_dot_ref": 20.0,
                   "kappa_dot_ref": 0.0, "phase": 1, "n_modules": 2},
     "ModuleArcs": {"stamp": 1.0, "n_modules": 2, "active": 1, "base_u": (1.0, 2.0), "base_v": (3.0, 4.0),
                    "base_psi": (0.1, 0.2), "s": (50.0, 60.0), "kappa": (0.001, -0.001), "frozen": (True, False)},
     "ControllerState": {"stamp": 5.0, "measurement_stamp": 4.9, "active": 0, "error_s": 1.5, "error_kappa": 1e-4,
                         "jacobian": (1.0, 2.0, 3.0, 4.0), "saturated": (False, True), "at_limit": (False, False),
-                        "updated": True, "status": 0},
+                        "updated": True, "status": 0, "tip_valid": True, "tip_error_px": 2.5, "tip_error_deg": 0.4},
     "GoalStatus": {"stamp": 2.0, "accepted": False, "reason": 1, "goal_u": 700.0, "goal_v": 400.0, "goal_psi": 1.9},
     "Obstacles": {"stamp": 2.0, "n_obstacles": 1, "u_min": (1.0,), "v_min": (2.0,), "u_max": (3.0,), "v_max": (4.0,)},
 }
@@ -72,7 +73,7 @@ def _bad(name: str, **change):
     ("ModuleArcs", {"s": [1.0]}, "n_modules = 2 but s has 1"),
     ("Obstacles", {"n_obstacles": 2}, "n_obstacles = 2 but u_min has 1"),
     ("Reference", {"phase": 9}, "Reference.phase = 9 is none of PHASE_IDLE=0"),
-    ("ControllerState", {"status": 8}, "ControllerState.status = 8 is none of"),
+    ("ControllerState", {"status": 9}, "ControllerState.status = 9 is none of"),
     ("GoalStatus", {"reason": 7}, "GoalStatus.reason = 7 is none of"),
     ("ControllerState", {"jacobian": [1.0, math.nan, 0.0, 0.0]}, "jacobian must be finite"),
     ("ModuleArcs", {"n_modules": 255, "base_u": [0.0] * 255}, "n_modules = 255 but base_v has 2"),
@@ -134,3 +135,12 @@ def test_a_recorded_message_reads_as_the_node_reads_it():
     assert package_message("origami_arm_vs_msgs/msg/Features", rec) is None
     check(store.deserialize_cdr(serialize_message(encode("Features", VALID["Features"])),
                                 "origami_arm_vs_msgs/msg/Features"))
+
+
+def test_the_ros_free_copies_of_message_constants_match_the_definitions():
+    from origami_arm_vs_msgs.msg import ControllerState, Reference
+
+    from origami_arm_vs.runtime import converge
+
+    assert converge.STATUS_ALIGNING == ControllerState.STATUS_ALIGNING
+    assert converge.PHASE_HOLDING == Reference.PHASE_HOLDING

@@ -155,7 +155,8 @@ def changed(msg, **fields):
 
 
 def features(t: float, active: int = 0, s: float = 100.0, kappa: float = 0.001) -> dict:
-    return {"stamp": t, "active": active, "s": s, "kappa": kappa, "frames": 1}
+    return {"stamp": t, "active": active, "s": s, "kappa": kappa, "frames": 1,
+            "ee_valid": False, "ee_u": 0.0, "ee_v": 0.0, "ee_psi": 0.0}
 
 
 def reference(t: float, active: int = 0, phase: int = 1, s_ref: float = 100.0, kappa_ref: float = 0.001) -> dict:
@@ -167,7 +168,7 @@ def controller_state(t: float) -> dict:
     return {"stamp": t, "measurement_stamp": t, "active": 0, "error_s": 0.0, "error_kappa": 0.0,
             "jacobian": (1.0, 2.0, -0.001, 0.001), "saturated": (False, False), "at_limit": (False, False),
             "updated": False,
-            "status": 0}
+            "status": 0, "tip_valid": False, "tip_error_px": 0.0, "tip_error_deg": 0.0}
 
 
 def desired_shape(t: float, **over) -> dict:

@@ -43,6 +43,7 @@ import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
 from origami_arm_vs.control.jacobian import broyden_update, damped_pinv, project_to_bounds
+from origami_arm_vs.control.tip_align import TipAlignConfig
 from origami_arm_vs.model.tendon import TendonGeometry
 from origami_arm_vs.parameters import DIMENSIONLESS, N_MODULES, Param, param, params_of, parameter
 
@@ -103,11 +104,13 @@ class ServoConfig:
             raise ConfigurationError("tendon limits leave no room inside the margin")
 
 
-#: servo_controller's parameters: :class:`ServoConfig`'s, then the node's own.
+#: servo_controller's parameters: :class:`ServoConfig`'s, the tip alignment's (``tip_align_*``;
+#: its tendon limits are the servo's), then the node's own.
 SERVO_NODE_PARAMETERS: tuple[Param, ...] = (
     N_MODULES,
     Param("control_rate_hz", 10.0, "Hz", "control rate", low=0.1, high=1000.0),
     *params_of(ServoConfig),
+    *params_of(TipAlignConfig),
     parameter(params_of(TendonGeometry), "tendon_offset_mm"),
     Param("initial_jacobian_gain", 1.0, DIMENSIONLESS, "scale of the initial Jacobian guess (experiments)", low=0.0),
     Param("tendon_state_timeout_s", 0.5, "s", "tendon state older than this is missing", low=0.0),

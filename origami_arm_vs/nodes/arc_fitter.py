@@ -8,8 +8,8 @@ Subscribes
                  finished module is frozen at the switch (measured at rest, doc/design.md §4).
 Publishes
   ``arcs``       ModuleArcs, sensor-data QoS: frozen arcs and the active one, per frame.
-  ``features``   Features, sensor-data QoS: [s, kappa] of the active module, per frame, stamped
-                 with the frame's capture time.
+  ``features``   Features, sensor-data QoS: [s, kappa] of the active module and the measured
+                 end-effector pose, per frame, stamped with the frame's capture time.
 Parameters
   :data:`origami_arm_vs.vision.shape.FITTER_PARAMETERS` (doc/parameters.md).
 Frames
@@ -106,9 +106,10 @@ class ArcFitterNode(Node):
         self.last_arc = arc
         arcs = est.arcs(arc)
         active = len(est.frozen)
+        ee = est.ee_tip_pose(views[1])
         self.features_pub.publish(encode("Features", {
             "stamp": m["stamp"], "frame_id": m["frame_id"], "active": active, "s": arc.s, "kappa": arc.kappa,
-            "frames": 1}))
+            "frames": 1, "ee_valid": True, "ee_u": ee.u, "ee_v": ee.v, "ee_psi": ee.psi}))
         self.arcs_pub.publish(encode("ModuleArcs", {
             "stamp": m["stamp"], "frame_id": m["frame_id"], "n_modules": len(arcs), "active": active,
             "base_u": tuple(a.base.u for a in arcs), "base_v": tuple(a.base.v for a in arcs),

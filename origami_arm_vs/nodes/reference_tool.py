@@ -356,7 +356,12 @@ class ReferenceToolNode(Node):
             parts.append(f"module {int(ref['active']) + 1}: "
                          f"{phases[ref['phase']] if ref['phase'] < 6 else ref['phase']}")
         if st is not None:
-            parts.append(f"e_s {st['error_s']:+.1f} px, e_k {st['error_kappa']:+.2e} /px")
+            if st["status"] == ControllerState.STATUS_ALIGNING:
+                parts.append("aligning the tip")
+            else:
+                parts.append(f"e_s {st['error_s']:+.1f} px, e_k {st['error_kappa']:+.2e} /px")
+            if st["tip_valid"]:   # what the user judges: the measured tip against the goal
+                parts.append(f"tip {st['tip_error_px']:.1f} px, {st['tip_error_deg']:.1f}° from the goal")
         if verdict is not None:
             parts.append("last goal " + ("accepted" if verdict["accepted"] else f"rejected: {verdict['reason']}"))
         return {"summary": " | ".join(parts) or "waiting for the graph", "goal_status": verdict,

@@ -1,21 +1,26 @@
-"""servo_controller — the adaptive Jacobian shape servo of the active module (paper eqs. 4–6).
+"""servo_controller — the adaptive Jacobian shape servo of the active module (paper eqs. 4–6),
+then, once growth is done, the tip alignment on every channel (doc/design.md §3).
 
 Subscribes
-  ``features``        Features, sensor-data: measured [s, kappa] of the active module, stamped
-                      with the frames' capture time (latency is compensated from that stamp).
+  ``features``        Features, sensor-data: measured [s, kappa] of the active module and the
+                      end-effector pose, stamped with the frames' capture time (latency is
+                      compensated from that stamp).
   ``reference``       Reference, reliable: f*, fdot*, active module, phase.
-  ``desired_shape``   DesiredShape, reliable + transient local: s*, kappa* and the image scale
-                      per module (length scale and initial Jacobian guess).
+  ``desired_shape``   DesiredShape, reliable + transient local: the goal pose, s*, kappa* and the
+                      image scale per module (length scale and initial Jacobian guess).
   ``tendons/state``   sensor_msgs/JointState: tendon lengths (mm), for the limit clip.
 Publishes
   ``tendons/command``   std_msgs/Float64MultiArray, reliable: 4 tendon velocities (mm/s), order
-                        [m1 tendon 1, m1 tendons 2+3, m2 tendon 1, m2 tendons 2+3]; the channels of
-                        modules other than the active one are held at 0.
-  ``controller_state``  ControllerState, reliable: error, J, saturation, status, both stamps.
+                        [m1 tendon 1, m1 tendons 2+3, m2 tendon 1, m2 tendons 2+3]; while growing,
+                        the channels of modules other than the active one are held at 0; while
+                        aligning the tip (reference phase HOLDING), every channel moves.
+  ``controller_state``  ControllerState, reliable: error, J, saturation, status, both stamps, and
+                        the measured tip error against the goal.
 Services (std_srvs/Trigger)
   ``stop``: zero the command at once and keep it zero until ``resume``; ``resume``.
 Parameters
-  :data:`origami_arm_vs.control.servo.SERVO_NODE_PARAMETERS` (doc/parameters.md).
+  :data:`origami_arm_vs.control.servo.SERVO_NODE_PARAMETERS`, the ``tip_align_*`` ones included
+  (doc/parameters.md).
 Frames
   image pixels; tendon space mm.
 """
@@ -34,13 +39,15 @@ from origami_arm_vs.errors import OrigamiArmError
 from origami_arm_vs.control.grow import SERVOING, JacobianRestart
 from origami_arm_vs.control.sequencer import Phase
 from origami_arm_vs.control.servo import SERVO_NODE_PARAMETERS, AdaptiveServo, Measurement, ServoConfig
+from origami_arm_vs.control.tip_align import TipAlignConfig, TipStage, pose_mean, tip_error
+from origami_arm_vs.model.arc import Pose
 from origami_arm_vs.parameters import from_parameters
 from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, decode_or_warn,
                                          encode, now_s, spin)
 
 STATUS = {"ok": "STATUS_OK", "stale": "STATUS_STALE", "invalid": "STATUS_INVALID",
           "no_tendon_state": "STATUS_NO_TENDON_STATE", "inactive": "STATUS_INACTIVE", "hold": "STATUS_HOLD",
-          "switching": "STATUS_SWITCHING", "stopped": "STATUS_STOPPED"}
+          "switching": "STATUS_SWITCHING", "stopped": "STATUS_STOPPED", "aligning": "STATUS_ALIGNING"}
 
 
 class ServoControllerNode(Node):
@@ -50,6 +57,7 @@ class ServoControllerNode(Node):
         rate = prm["control_rate_hz"]
         try:
             self.cfg = from_parameters(ServoConfig, prm)
+            tip_cfg = from_parameters(TipAlignConfig, prm).limited_as(self.cfg)
         except OrigamiArmError as exc:
             self.get_logger().fatal(f"bad servo parameters: {exc}")
             raise SystemExit(2)
@@ -58,6 +66,9 @@ class ServoControllerNode(Node):
         self.state_timeout = prm["tendon_state_timeout_s"]
         self.restart = JacobianRestart(self.offset_mm, self.j0_gain)
         self.servo = AdaptiveServo(self.cfg)
+        self.tip = TipStage(tip_cfg, prm["n_modules"])
+        self.tip_refused = False     # the aligner could not start for this shape: hold the features
+        self.ee: tuple[float, Pose] | None = None   # newest measured end-effector pose (stamp s, px/rad)
         self.dt = 1.0 / rate
         self.n = prm["n_modules"]
         self.shape = None
@@ -81,7 +92,8 @@ class ServoControllerNode(Node):
     def on_features(self, msg) -> None:
         f = decode_or_warn(self, "Features", msg)
         if f is not None:
-            self.features.append((int(f["active"]), Measurement(f["stamp"], (f["s"], f["kappa"]))))
+            ee = Pose(f["ee_u"], f["ee_v"], f["ee_psi"]) if f["ee_valid"] else None
+            self.features.append((int(f["active"]), Measurement(f["stamp"], (f["s"], f["kappa"])), ee))
 
     def on_reference(self, msg) -> None:
         self.ref = decode_or_warn(self, "Reference", msg) or self.ref
@@ -97,6 +109,8 @@ class ServoControllerNode(Node):
             return
         self.shape = s
         self.active = -1  # a new shape restarts the Jacobian of whatever module grows next
+        self.tip.stop()
+        self.tip_refused = False
 
     def on_tendons(self, msg: JointState) -> None:
         pos = np.asarray(msg.position, dtype=float)
@@ -131,25 +145,40 @@ class ServoControllerNode(Node):
         err = out.error if out is not None else np.zeros(2)
         sat = out.saturated if out is not None else np.zeros(2, dtype=bool)
         lim = out.at_limit if out is not None else np.zeros(2, dtype=bool)
+        tip = self._tip_error(t)
         self.state_pub.publish(encode("ControllerState", {
             "stamp": t, "measurement_stamp": float(meas_stamp), "active": int(active),
             "error_s": float(err[0]), "error_kappa": float(err[1]), "jacobian": tuple(float(x) for x in J),
             "saturated": tuple(int(x) for x in sat), "at_limit": tuple(int(x) for x in lim),
             "updated": int(out.updated) if out is not None else 0,
-            "status": getattr(ControllerState, STATUS.get(status, "STATUS_HOLD"))}))
+            "status": getattr(ControllerState, STATUS.get(status, "STATUS_HOLD")),
+            "tip_valid": tip is not None, "tip_error_px": tip[0] if tip else 0.0,
+            "tip_error_deg": tip[1] if tip else 0.0}))
+
+    def _tip_error(self, t: float) -> tuple[float, float] | None:
+        """Newest measured end-effector pose against the goal (px, deg), if recent enough."""
+        if self.ee is None or self.shape is None or t - self.ee[0] > self.cfg.max_measurement_age_s:
+            return None
+        s = self.shape
+        return tip_error(Pose(s["goal_u"], s["goal_v"], s["goal_psi"]), self.ee[1])
 
     def on_tick(self) -> None:
         t = now_s(self)
         feats, self.features = self.features, []
         ref = self.ref
+        ee = [(m.stamp, p) for _, m, p in feats if p is not None]
+        if ee:
+            self.ee = (float(np.mean([st for st, _ in ee])), Pose(*pose_mean([p for _, p in ee])))
         if self.stopped or ref is None or self.shape is None:
             self._publish(np.zeros(2 * self.n), None, t, "stopped" if self.stopped else "inactive")
             return
         phase, i = Phase(ref["phase"]) if ref["phase"] <= 5 else Phase.IDLE, int(ref["active"])
-        meas = Measurement.mean([m for k, m in feats if k == i])
+        meas = Measurement.mean([m for k, m, _ in feats if k == i])
         if self.restart.due(phase, i, self.active) and meas is not None and i < self.shape["n_modules"]:
             try:
                 J0 = self.restart.guess(self.shape["px_per_mm"][i], meas.f[0], self.shape["kappa_star"][i])
+                if self.active >= 0:
+                    self.tip.remember(self.active, self.servo.jacobian)  # what module `active` learned
                 self.servo.activate(J0, self.shape["s_star"][i], t)  # reset at the switch (§III-D)
             except OrigamiArmError as exc:
                 self.get_logger().error(f"cannot start servoing module {i + 1}: {exc}", throttle_duration_sec=2.0)
@@ -157,11 +186,19 @@ class ServoControllerNode(Node):
                 return
             self.active = i
             self.get_logger().info(f"servoing module {i + 1}; Jacobian reset to its initial guess")
+        holding = phase == Phase.HOLDING and i == self.active
+        if self.tip.aligner.active and not holding:
+            self.tip.stop()
+        if self.tip.due(holding) and not self.tip_refused:
+            self._start_alignment(t, i)
+        if self.tip.aligner.active:
+            self._align(t, i)
+            return
         if phase not in SERVOING or i != self.active:
             self.servo.hold(t, "switching" if phase == Phase.SWITCHING else "hold")
             self._publish(np.zeros(2 * self.n), None, t, "switching" if phase == Phase.SWITCHING else "hold", active=i)
             return
-        lengths = self.lengths[i] if self.lengths is not None and t - self.lengths_time <= self.state_timeout else None
+        lengths = self.lengths[i] if self._lengths_fresh(t) else None
         try:
             out = self.servo.step(t, meas, (ref["s_ref"], ref["kappa_ref"]), (ref["s_dot_ref"], ref["kappa_dot_ref"]),
                                   lengths, self.dt)
@@ -174,6 +211,45 @@ class ServoControllerNode(Node):
         cmd = np.zeros(2 * self.n)
         cmd[2 * i:2 * i + 2] = out.v
         self._publish(cmd, out, t, out.status, meas.stamp if meas is not None else 0.0, i)
+
+    def _lengths_fresh(self, t: float) -> bool:
+        return self.lengths is not None and t - self.lengths_time <= self.state_timeout
+
+    def _start_alignment(self, t: float, i: int) -> None:
+        s = self.shape
+        self.tip.remember(i, self.servo.jacobian)
+        try:
+            self.tip.start(Pose(s["goal_u"], s["goal_v"], s["goal_psi"]),
+                           Pose(s["base_u"][0], s["base_v"][0], s["base_psi"][0]),
+                           list(zip(s["s_star"], s["kappa_star"])), t)
+        except OrigamiArmError as exc:
+            self.tip_refused = True
+            self.get_logger().error(f"tip alignment not started (holding the features instead): {exc}")
+            return
+        self.get_logger().info("growth done: aligning the measured tip pose onto the goal with every channel")
+
+    def _align(self, t: float, i: int) -> None:
+        """One tip-alignment step: every channel; zero on stale pose or missing tendon state."""
+        aligner = self.tip.aligner
+        stamp = self.ee[0] if self.ee is not None else None
+        if not self._lengths_fresh(t):
+            aligner.hold(t)
+            self.get_logger().warn("command zeroed: no tendon state", throttle_duration_sec=2.0)
+            self._publish(np.zeros(2 * self.n), None, t, "no_tendon_state", active=i)
+            return
+        was_done = aligner.done
+        # The aligner uses a pose only when its stamp is newer than the last one it used.
+        pose = None if self.ee is None else np.array([self.ee[1].u, self.ee[1].v, self.ee[1].psi])
+        v, _ = aligner.step(t, stamp, pose, self.lengths, self.dt)
+        if not aligner.fresh(t):
+            self.get_logger().warn("command zeroed: no fresh end-effector pose", throttle_duration_sec=2.0)
+            self._publish(np.zeros(2 * self.n), None, t, "stale", active=i)
+            return
+        if aligner.done and not was_done:
+            tip = self._tip_error(t)
+            where = f": {tip[0]:.2f} px, {tip[1]:.2f} deg from the goal" if tip else ""
+            self.get_logger().info("tip aligned" + where)
+        self._publish(v, None, t, "hold" if aligner.done else "aligning", stamp or 0.0, i)
 
 
 def main(args=None) -> int:

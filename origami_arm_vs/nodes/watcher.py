@@ -1,14 +1,17 @@
 """converge_watch — the launcher's ``--watch`` helper: exit once the arm holds its final shape.
 
 Run by ``origami_arm_vs_launch --watch`` (a child of ``--until-converged``, or on its own against
-a running graph); the launcher imports this module only in that mode. Converged means the
-reference phase has been ``PHASE_HOLDING`` for ``hold_s`` (:class:`~origami_arm_vs.runtime.converge.HoldDetector`,
-wall clock); it then prints one summary line and, with a run folder, writes ``summary.json`` and
-the feature plots there.
+a running graph); the launcher imports this module only in that mode. It waits until the arm is
+settled — reference phase ``PHASE_HOLDING`` and the servo done aligning the tip — for ``hold_s``
+(:class:`~origami_arm_vs.runtime.converge.HoldDetector`, wall clock), then prints one summary line
+with the measured tip error and, with a run folder, writes ``summary.json`` and the feature plots
+there. Exit 0 when the measured tip is on the goal (:func:`~origami_arm_vs.runtime.converge.tip_verdict`),
+1 when the arm settled with its tip off the goal.
 
 Subscribes
   ``reference``         Reference, reliable: the phase (and the summary's s_ref, kappa_ref).
-  ``controller_state``  ControllerState, reliable: the summary's errors and status.
+  ``controller_state``  ControllerState, reliable: aligning or not, the measured tip error, the
+                        summary's errors and status.
   ``features``          Features, sensor-data: recorded for the run folder's plots.
 """
 
@@ -28,7 +31,7 @@ from origami_arm_vs_msgs.msg import ControllerState, Features, Reference
 
 from origami_arm_vs.errors import ProtocolError
 from origami_arm_vs.nodes.common import RELIABLE_QOS, SENSOR_QOS, decode
-from origami_arm_vs.runtime.converge import HOLD_S, HoldDetector, convergence_summary
+from origami_arm_vs.runtime.converge import HOLD_S, HoldDetector, convergence_summary, settled, tip_verdict
 from origami_arm_vs.runtime.lifeline import watch_parent
 
 
@@ -37,7 +40,6 @@ class ConvergeWatcherNode(Node):
 
     def __init__(self, hold_s: float = HOLD_S):
         super().__init__("origami_arm_vs_converge_watch")
-        self.holding = Reference.PHASE_HOLDING
         self.detector = HoldDetector(hold_s)
         self.last = {"ref": None, "state": None, "bad": 0}
         self.streams: dict[str, list] = {"features": [], "reference": []}
@@ -55,7 +57,7 @@ class ConvergeWatcherNode(Node):
             return
         self.last["ref"] = ref
         self.streams["reference"].append(ref)
-        self.detector.update(time.monotonic(), ref["phase"] == self.holding)
+        self.detector.update(time.monotonic(), settled(ref, self.last["state"]))
 
     def on_features(self, msg) -> None:
         try:
@@ -67,7 +69,8 @@ class ConvergeWatcherNode(Node):
         try:
             self.last["state"] = decode("ControllerState", msg)
         except ProtocolError:
-            pass
+            return
+        self.detector.update(time.monotonic(), settled(self.last["ref"], self.last["state"]))
 
 
 def _write_run(run_dir: Path, streams: Mapping, last: Mapping) -> None:
@@ -91,10 +94,10 @@ def _write_run(run_dir: Path, streams: Mapping, last: Mapping) -> None:
 
 def watch_main(timeout_s: Optional[float] = None, hold_s: float = HOLD_S,
                run_dir: Optional[str] = None) -> int:
-    """Subscribe to ``reference`` and ``controller_state``; exit 0 with a one-line summary once
-    the reference phase has been ``PHASE_HOLDING`` for ``hold_s`` (wall clock), 124 after
-    ``timeout_s``, 130 on Ctrl-C. With ``run_dir``, also record ``features`` and ``reference`` and
-    write ``summary.json`` and the feature plots there
+    """Subscribe to ``reference`` and ``controller_state``; once the arm has been settled for
+    ``hold_s`` (wall clock; :func:`settled`) print a one-line summary and exit 0 if the measured
+    tip is on the goal, 1 if it is not; 124 after ``timeout_s``, 130 on Ctrl-C. With ``run_dir``,
+    also record ``features`` and ``reference`` and write ``summary.json`` and the feature plots there
     (:func:`origami_arm_vs.evaluation.plots.plot_streams`)."""
     t0 = time.monotonic()
     rclpy.init(args=None)
@@ -111,7 +114,7 @@ def watch_main(timeout_s: Optional[float] = None, hold_s: float = HOLD_S,
                       flush=True)
                 if run_dir is not None:
                     _write_run(Path(run_dir), node.streams, node.last)
-                return 0
+                return 0 if tip_verdict(node.last["state"])[0] else 1
             if timeout_s is not None and now - t0 >= timeout_s:
                 print(f"not converged within {timeout_s:g} s", file=sys.stderr)
                 return 124
