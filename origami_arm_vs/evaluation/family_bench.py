@@ -75,7 +75,8 @@ def _line(r: dict, total: int) -> str:
     c = r.get("corridor")
     corridor = "" if not c else f"; corridor: {'-' if c['contacts'] is None else c['contacts']} contact(s)"
     return (f"rig {r['index'] + 1}/{total}: {state}; tip {f('ee_err_px')} px, {f('heading_err_deg')}°, "
-            f"body dev {f('body_dev_px')} px (final {f('final_body_dev_px')}), bend overshoot {f('bend_overshoot_pct', '{:.1f}')} %{corridor}"
+            f"body dev {f('body_dev_px')} px (final {f('final_body_dev_px')}), "
+            f"bend overshoot {f('bend_overshoot_pct', '{:.1f}')} %{corridor}"
             + (f" [{why}]" if why else ""))
 
 
@@ -85,7 +86,8 @@ def table(summary: dict, speed: float) -> str:
         s = summary[key]
         return " / ".join("-" if s[x] is None else fmt.format(s[x]) for x in ("median", "worst"))
     head = ("speed", "goals", "converged", "ee_err_px med/worst", "heading_err_deg med/worst",
-            "body_dev_px med/worst", "final_body_dev_px med/worst", "bend_overshoot_pct med/worst", "ik_refused", "broken")
+            "body_dev_px med/worst", "final_body_dev_px med/worst", "bend_overshoot_pct med/worst", "ik_refused",
+            "broken")
     row = (f"x{speed:g}", str(summary["goals"]), str(summary["converged"]), mw("ee_err_px"),
            mw("heading_err_deg"), mw("body_dev_px"), mw("final_body_dev_px"), mw("bend_overshoot_pct", "{:.1f}"),
            str(summary["ik_refused"]), str(summary["broken"]))
