@@ -135,6 +135,9 @@ def parameter(table: Iterable[Param], name: str) -> Param:
 
 
 # ------------------------------------------------------------------ shared (``/**`` in params.yaml)
+#: How old the tendon state may be before it counts as missing (servo_controller, reference_generator).
+TENDON_STATE_TIMEOUT = Param("tendon_state_timeout_s", 0.5, "s", "tendon state older than this is missing: "
+                             "the command is zero (servo) and shrinking waits (reference generator)", low=0.0)
 #: The modules of the arm: one value for every node (config/params.yaml ``/**``).
 N_MODULES = Param("n_modules", 2, DIMENSIONLESS, "number of modules of the arm", low=1, high=16)
 #: Marker → backbone point, in each marker's own frame (vision.marker.MarkerMount).

@@ -73,8 +73,8 @@ def _bad(name: str, **change):
     ("ModuleArcs", {"s": [1.0]}, "n_modules = 2 but s has 1"),
     ("Obstacles", {"n_obstacles": 2}, "n_obstacles = 2 but u_min has 1"),
     ("Reference", {"phase": 9}, "Reference.phase = 9 is none of PHASE_IDLE=0"),
-    ("ControllerState", {"status": 9}, "ControllerState.status = 9 is none of"),
-    ("GoalStatus", {"reason": 7}, "GoalStatus.reason = 7 is none of"),
+    ("ControllerState", {"status": 10}, "ControllerState.status = 10 is none of"),
+    ("GoalStatus", {"reason": 8}, "GoalStatus.reason = 8 is none of"),
     ("ControllerState", {"jacobian": [1.0, math.nan, 0.0, 0.0]}, "jacobian must be finite"),
     ("ModuleArcs", {"n_modules": 255, "base_u": [0.0] * 255}, "n_modules = 255 but base_v has 2"),
 ])
@@ -97,7 +97,7 @@ def test_encode_refuses_what_decode_would():
     with pytest.raises(ProtocolError, match="finite"):
         encode("Features", {**VALID["Features"], "s": math.nan})
     with pytest.raises(ProtocolError, match="none of"):
-        encode("Reference", {**VALID["Reference"], "phase": 6})
+        encode("Reference", {**VALID["Reference"], "phase": 7})
     with pytest.raises(ProtocolError, match="missing fields \\['kappa'\\]"):
         encode("Features", {k: v for k, v in VALID["Features"].items() if k != "kappa"})
     with pytest.raises(ProtocolError, match="unknown fields \\['sigma'\\]"):

@@ -65,3 +65,18 @@ def test_features_of_another_module_do_not_count():
     for k in range(5):
         st = seq.update(1.0 + 0.1 * k, 1, (150.0, 0.002))
     assert st.phase == Phase.SETTLING
+
+
+def test_shrinking_keeps_the_plan_and_holds_until_reset():
+    from origami_arm_vs.control.sequencer import GrowSequencer, Phase
+
+    seq = GrowSequencer()
+    seq.set_targets([(150.0, 0.003), (180.0, -0.002)])
+    seq.shrink(1)
+    st = seq.update(1.0, 1, (120.0, 0.001))
+    assert st.phase == Phase.SHRINKING and st.active == 1 and not st.f_ref.any() and not st.fdot_ref.any()
+    seq.shrink(0)
+    assert seq.update(2.0).active == 0
+    seq.reset()
+    assert seq.phase == Phase.IDLE and [tuple(x) for x in seq.targets] == [(150.0, 0.003), (180.0, -0.002)]
+    assert Phase.of(6) == Phase.SHRINKING and Phase.of(42) == Phase.IDLE

@@ -60,7 +60,7 @@ def test_converges_with_a_wrong_initial_jacobian():
     plant = _LinearPlant(A, [600.0, 300.0, 0.5], [140.0, 140.0, 150.0, 150.0])
     goal = Pose(606.0, 296.0, 0.5 + math.radians(2.0))
     tip = _run(plant, goal, 1.4 * A)
-    assert tip.done
+    assert tip.done and tip.aligned
     p = plant.pose()
     assert math.hypot(p[0] - goal.u, p[1] - goal.v) < 1.0
     assert abs(p[2] - goal.psi) < math.radians(0.4)
@@ -74,7 +74,7 @@ def test_a_channel_at_its_tendon_limit_is_dropped_and_the_others_still_reach_the
     tip = _run(plant, goal, A, cfg)
     assert plant.L[3] <= 199.5 + 1e-9
     p = plant.pose()
-    assert tip.done and math.hypot(p[0] - goal.u, p[1] - goal.v) < 1.0
+    assert tip.aligned and math.hypot(p[0] - goal.u, p[1] - goal.v) < 1.0
 
 
 def test_rejects_bad_input():
@@ -98,3 +98,10 @@ def test_a_tip_sweeping_across_the_goal_is_not_aligned():
         side = 1.0 if k % 2 else -1.0
         tip.step(t, t - 1e-3, [goal.u + 8.0 * side, goal.v, goal.psi], L, 0.1)
     assert not tip.done
+
+
+def test_giving_up_is_done_but_not_aligned():
+    # A plant that does not move: the stage ends after its max time and says it did not align.
+    plant = _LinearPlant(np.zeros_like(A), [600.0, 300.0, 0.5], [140.0, 140.0, 150.0, 150.0])
+    tip = _run(plant, Pose(610.0, 300.0, 0.5), A, TipAlignConfig(max_time_s=5.0), steps=100, hold_steps=1)
+    assert tip.done and not tip.aligned

@@ -13,6 +13,7 @@ uint8 STATUS_HOLD=5             # holding on request (paused, or the final shape
 uint8 STATUS_SWITCHING=6        # the active module is being switched; command is zero
 uint8 STATUS_STOPPED=7          # stopped by the user or an error; command is zero
 uint8 STATUS_ALIGNING=8         # growth done; every channel servos the measured tip pose onto the goal
+uint8 STATUS_SHRINKING=9        # retracting the active module to shrunk before a new goal (tendon space)
 
 std_msgs/Header header        # stamp: time of the command this state belongs to; frame_id: camera optical frame
 builtin_interfaces/Time measurement_stamp  # capture stamp of the features used (zero if none yet)

@@ -11,6 +11,7 @@ uint8 REASON_BENDING_LIMIT=3        # reaching the goal's heading needs more ben
 uint8 REASON_BLOCKED_BY_OBSTACLE=4  # every shape reaching the goal hits an obstacle
 uint8 REASON_INVALID_GOAL=5         # the goal message itself is unusable (non-finite, wrong frame)
 uint8 REASON_NOT_CALIBRATED=6       # a needed calibration (tip offset) is missing
+uint8 REASON_CANNOT_SHRINK=7        # the arm is grown and its tendon lengths are unknown: it cannot be shrunk first
 
 std_msgs/Header header   # stamp: time the goal was judged; frame_id: camera optical frame
 bool accepted     # true = accepted (growing towards it), false = rejected

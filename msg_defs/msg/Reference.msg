@@ -9,6 +9,7 @@ uint8 PHASE_SETTLING=2    # the reference reached its target; waiting for the sw
 uint8 PHASE_SWITCHING=3   # the active module is done; the next one is being activated
 uint8 PHASE_HOLDING=4     # every module reached its target; holding the final shape
 uint8 PHASE_PAUSED=5      # growing paused by the user; the reference stands still
+uint8 PHASE_SHRINKING=6   # a new goal while grown: module `active` retracts to shrunk (the last first)
 
 std_msgs/Header header   # stamp: time the reference is for; frame_id: camera optical frame
 uint8 active             # index of the active module, 0-based

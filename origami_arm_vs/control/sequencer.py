@@ -31,8 +31,10 @@ import numpy as np
 
 from origami_arm_vs.errors import InvalidInputError
 from origami_arm_vs.control.reference import GrowingReference, ReferenceConfig
+from origami_arm_vs.control.shrink import ShrinkRule
 from origami_arm_vs.model.tendon import TendonGeometry
-from origami_arm_vs.parameters import DIMENSIONLESS, MOUNTS, N_MODULES, NOT_A_NUMBER, OBSTACLES, Param, param, params_of
+from origami_arm_vs.parameters import (DIMENSIONLESS, MOUNTS, N_MODULES, NOT_A_NUMBER, OBSTACLES,
+                                      TENDON_STATE_TIMEOUT, Param, param, parameter, params_of)
 
 
 class Phase(enum.IntEnum):
@@ -42,6 +44,12 @@ class Phase(enum.IntEnum):
     SWITCHING = 3
     HOLDING = 4
     PAUSED = 5
+    SHRINKING = 6   #: back to fully shrunk, the last module first, before a new goal (control/shrink.py)
+
+    @classmethod
+    def of(cls, value: int) -> "Phase":
+        """The phase of a received number; an unknown one is IDLE (hold still)."""
+        return cls(value) if value in cls._value2member_map_ else cls.IDLE
 
 
 @dataclass(frozen=True)
@@ -113,6 +121,12 @@ class GrowSequencer:
         if self.ref is not None:
             self.set_targets(self.ref.targets)
 
+    def shrink(self, module: int) -> None:
+        """Shrink the arm back before growing again: ``module`` is the one retracting now (the
+        caller moves on to the one before it as each finishes, :class:`~origami_arm_vs.control.
+        shrink.ShrinkRule`). The plan stays; :meth:`reset` ends the shrinking."""
+        self.phase, self.active, self.stopped_at, self._paused_from = Phase.SHRINKING, int(module), None, None
+
     def retarget(self, t: float, targets: Sequence[Sequence[float]], s_start_px: float) -> None:
         """A re-plan of the active module and the ones after it."""
         self.ref.retarget(t, targets, s_start_px)
@@ -120,7 +134,7 @@ class GrowSequencer:
 
     # -- one cycle -----------------------------------------------------------------------
     def _state(self, t: float, froze: bool = False) -> SequencerState:
-        if self.active < 0 or self.ref is None:
+        if self.active < 0 or self.ref is None or self.phase == Phase.SHRINKING:
             return SequencerState(self.phase, self.active, np.zeros(2), np.zeros(2), self.stopped_at, froze)
         if self.phase == Phase.PAUSED:
             f_ref, _, _ = self.ref.reference(self._pause_t)
@@ -175,6 +189,8 @@ GENERATOR_PARAMETERS: tuple[Param, ...] = (
     *params_of(SequencerConfig),
     *IK_PARAMETERS,
     OBSTACLES,
+    parameter(params_of(ShrinkRule), "shrink_tol_mm"),
+    TENDON_STATE_TIMEOUT,
     Param("stall_time_s", 3.0, "s", "held at a tendon limit this long while settling: re-plan", low=0.0),
     Param("replan_margin_step", 0.05, DIMENSIONLESS, "IK margin added to a stalled module per re-plan", low=0.0),
     Param("max_replans", 3, DIMENSIONLESS, "re-plans per module", low=0),

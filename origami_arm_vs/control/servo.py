@@ -43,9 +43,11 @@ import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
 from origami_arm_vs.control.jacobian import broyden_update, damped_pinv, project_to_bounds
+from origami_arm_vs.control.shrink import ShrinkRule
 from origami_arm_vs.control.tip_align import TipAlignConfig
 from origami_arm_vs.model.tendon import TendonGeometry
-from origami_arm_vs.parameters import DIMENSIONLESS, N_MODULES, Param, param, params_of, parameter
+from origami_arm_vs.parameters import (DIMENSIONLESS, N_MODULES, TENDON_STATE_TIMEOUT, Param, param, params_of,
+                                      parameter)
 
 
 @dataclass(frozen=True)
@@ -113,7 +115,8 @@ SERVO_NODE_PARAMETERS: tuple[Param, ...] = (
     *params_of(TipAlignConfig),
     parameter(params_of(TendonGeometry), "tendon_offset_mm"),
     Param("initial_jacobian_gain", 1.0, DIMENSIONLESS, "scale of the initial Jacobian guess (experiments)", low=0.0),
-    Param("tendon_state_timeout_s", 0.5, "s", "tendon state older than this is missing", low=0.0),
+    TENDON_STATE_TIMEOUT,
+    parameter(params_of(ShrinkRule), "shrink_v_max_mm_s"),
 )
 
 

@@ -151,7 +151,8 @@ class TipAligner:
     def __init__(self, config: TipAlignConfig | None = None):
         self.config = config or TipAlignConfig()
         self.active = False
-        self.done = False
+        self.done = False       #: the stage has finished: aligned, or given up after max_time_s
+        self.aligned = False    #: ... and the tip was within tolerance when it finished
 
     def activate(self, goal: Pose, length_scale_px: float, J0_px: np.ndarray, t: float) -> None:
         """Start at ``t`` (s) towards ``goal``. ``J0_px``: (3, 2N) initial d[u, v, psi]/d(tendon
@@ -173,7 +174,7 @@ class TipAligner:
         self._errors: deque = deque(maxlen=int(self.config.window))
         self._integral_e = np.zeros(3)
         self._t0 = t
-        self.active, self.done = True, False
+        self.active, self.done, self.aligned = True, False, False
 
     def hold(self, t: float) -> None:
         """A control period with a zero command (missing tendon state): recorded as applied, so
@@ -225,7 +226,7 @@ class TipAligner:
             if len(self._errors) == self._errors.maxlen and not self.done:
                 m = np.mean(np.asarray(self._errors), axis=0)
                 if m[0] < cfg.tol_px and m[1] < cfg.tol_rad:
-                    self.done = True
+                    self.done = self.aligned = True
         if not self.done and t - self._t0 >= cfg.max_time_s:
             self.done = True
         if not self.fresh(t):
@@ -314,5 +315,5 @@ class TipStage:
     def stop(self) -> None:
         """Growth left its final state (a new goal, a pause, a reset): the aligner stops. The
         learned Jacobians stay; each module overwrites its own as it finishes again."""
-        self.aligner.active = self.aligner.done = False
+        self.aligner.active = self.aligner.done = self.aligner.aligned = False
 

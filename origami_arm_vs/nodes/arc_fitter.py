@@ -144,7 +144,7 @@ class ArcFitterNode(Node):
         r = decode_or_warn(self, "Reference", msg, "reference")
         if r is None:
             return
-        phase, active = Phase(r["phase"]) if r["phase"] <= 5 else Phase.IDLE, int(r["active"])
+        phase, active = Phase.of(r["phase"]), int(r["active"])
         est = self.estimator
         if phase == Phase.SWITCHING and self.switch_seen_at is None and est is not None and active == len(est.frozen):
             self.switch_seen_at = r["stamp"]

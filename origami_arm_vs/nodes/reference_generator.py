@@ -9,6 +9,10 @@ Subscribes
   ``controller_state``  ControllerState, reliable: tendon-limit flags (re-plan on a stall).
   ``obstacles``         Obstacles, reliable + transient local: rectangles the IK keeps clear of
                         (used from the next goal or re-plan on).
+  ``tendons/state``     sensor_msgs/JointState: tendon lengths (mm). A goal (or a reset) while the
+                        arm is grown first shrinks it back, the last module first (phase
+                        SHRINKING), until every channel is at the lower limit; without tendon
+                        state a grown arm's new goal is refused (REASON_CANNOT_SHRINK).
 Publishes
   ``reference``         Reference, reliable, every control period: f*, fdot*, active, phase.
   ``desired_shape``     DesiredShape, reliable + transient local: the accepted goal's shape.
@@ -28,6 +32,7 @@ import math
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
+from sensor_msgs.msg import JointState
 from origami_arm_vs_msgs.msg import (ControllerState, DesiredShape, Features, GoalStatus, MarkerPoses, Obstacles,
                                      Reference)
 from std_srvs.srv import Trigger
@@ -39,6 +44,7 @@ from origami_arm_vs.model.planner import plan_shape
 from origami_arm_vs.control.grow import StallRule
 from origami_arm_vs.control.reference import ReferenceConfig
 from origami_arm_vs.control.sequencer import GENERATOR_PARAMETERS, GrowSequencer, Phase, SequencerConfig
+from origami_arm_vs.control.shrink import ShrinkRule
 from origami_arm_vs.vision.shape import ShapeEstimator
 from origami_arm_vs.model.tendon import TendonGeometry
 from origami_arm_vs.parameters import from_parameters
@@ -78,6 +84,9 @@ class ReferenceGeneratorNode(Node):
                                                      reference=from_parameters(ReferenceConfig, prm)))
             self.geometry = from_parameters(TendonGeometry, prm)
             self.base_mount, self.ee_mount = mounts(prm)
+            # Shrunk = every channel within shrink_tol_mm of the lower limit (the servo stops at it
+            # plus its margin).
+            self.shrink = from_parameters(ShrinkRule, prm, shrunk_mm=prm["tendon_min_mm"])
         except OrigamiArmError as exc:
             self.get_logger().fatal(f"bad reference_generator parameters: {exc}")
             raise SystemExit(2)
@@ -103,6 +112,9 @@ class ReferenceGeneratorNode(Node):
         self.stalled_for = 0.0
         self.at_limit = False
         self.frame_id = ""  # the camera frame of the markers, for the headers of what this node publishes
+        self.lengths = None          # newest tendon lengths (N, 2) mm and when they came (s)
+        self.lengths_time = -math.inf
+        self.state_timeout = prm["tendon_state_timeout_s"]
         self.dt = 1.0 / rate
         self.ref_pub = self.create_publisher(Reference, "reference", RELIABLE_QOS)
         self.shape_pub = self.create_publisher(DesiredShape, "desired_shape", LATCHED_QOS)
@@ -111,6 +123,7 @@ class ReferenceGeneratorNode(Node):
         self.create_subscription(MarkerPoses, "markers", self.on_markers, SENSOR_QOS)
         self.create_subscription(Features, "features", self.on_features, SENSOR_QOS)
         self.create_subscription(ControllerState, "controller_state", self.on_controller_state, RELIABLE_QOS)
+        self.create_subscription(JointState, "tendons/state", self.on_tendons, RELIABLE_QOS)
         self.drawn_obstacles: tuple = ()  # from the obstacles topic (the click tool), beside the parameter's
         self.create_subscription(Obstacles, "obstacles", self.on_obstacles, LATCHED_QOS)
         self.create_service(Trigger, "grow/start", self.on_start)
@@ -149,6 +162,19 @@ class ReferenceGeneratorNode(Node):
             self.get_logger().warn("ignored features with s <= 0", throttle_duration_sec=2.0)
             return
         self.fresh.append((int(f["active"]), f["s"], f["kappa"]))
+
+    def on_tendons(self, msg: JointState) -> None:
+        pos = np.asarray(msg.position, dtype=float)
+        if pos.shape != (2 * self.n,) or not np.all(np.isfinite(pos)):
+            self.get_logger().warn(f"ignored tendon state with {pos.size} positions", throttle_duration_sec=2.0)
+            return
+        self.lengths, self.lengths_time = pos.reshape(self.n, 2), now_s(self)
+
+    def _to_shrink(self) -> tuple[bool, int | None]:
+        """(tendon state known?, the module to retract now or None when the arm is shrunk)."""
+        if self.lengths is None or now_s(self) - self.lengths_time > self.state_timeout:
+            return False, None
+        return True, self.shrink.module_to_shrink(self.lengths)
 
     def on_controller_state(self, msg: ControllerState) -> None:
         c = decode_or_warn(self, "ControllerState", msg, "controller_state")
@@ -192,6 +218,13 @@ class ReferenceGeneratorNode(Node):
                 self.get_logger().error("goal rejected: no frame with both markers yet")
                 self._status(False, "REASON_NOT_CALIBRATED", raw)
                 return
+            known, grown = self._to_shrink()
+            if not known and self.seq.phase != Phase.IDLE:
+                self.get_logger().error("goal rejected: the arm may be grown and its tendon lengths are unknown "
+                                        "(no tendons/state), so it cannot be shrunk back first; the previous goal "
+                                        "stays")
+                self._status(False, "REASON_CANNOT_SHRINK", raw)
+                return
             self.margins = [self.margin] * self.n
             ik, scales = self._plan(goal)
         except UnreachableGoalError as exc:
@@ -208,6 +241,12 @@ class ReferenceGeneratorNode(Node):
         self._status(True, "REASON_NONE", raw)
         self.get_logger().info("goal accepted: " + ", ".join(
             f"module {k + 1} s*={s:.1f} px kappa*={kk:.5f} /px" for k, (s, kk) in enumerate(ik.best.shapes)))
+        if grown is not None:
+            # Module 1's tip is seen through the tip offset only while the later modules are shrunk:
+            # growing again from here would servo on a tip it cannot measure.
+            self.seq.shrink(grown)
+            self.get_logger().info(f"the arm is grown: shrinking it back first (module {grown + 1} first), "
+                                   "then growing to the new goal")
         self.pending_start = bool(self.auto_start)
 
     def _publish_shape(self, ik) -> None:
@@ -242,12 +281,22 @@ class ReferenceGeneratorNode(Node):
     def on_reset(self, _req, res):
         self.seq.reset()
         self.pending_start = False
-        res.success, res.message = True, "reset: module 1 next; call grow/start (or send a goal) to grow"
+        known, grown = self._to_shrink()
+        if grown is not None:
+            self.seq.shrink(grown)
+            res.success, res.message = True, (f"reset: shrinking the arm back (module {grown + 1} first); then "
+                                              "module 1 next; call grow/start (or send a goal) to grow")
+        else:
+            res.success, res.message = True, "reset: module 1 next; call grow/start (or send a goal) to grow"
+            if not known:
+                res.message += " (tendon lengths unknown: the arm is taken to be shrunk)"
         return res
 
     # -- the control period ----------------------------------------------------------------
     def on_tick(self) -> None:
         t = now_s(self)
+        if self.seq.phase == Phase.SHRINKING:
+            self._shrink_step()
         fresh, self.fresh = self.fresh, []
         want = self.seq.active if self.seq.active >= 0 else 0
         mine = [x for x in fresh if x[0] == want]
@@ -267,6 +316,21 @@ class ReferenceGeneratorNode(Node):
             "kappa_ref": float(state.f_ref[1]), "s_dot_ref": float(state.fdot_ref[0]),
             "kappa_dot_ref": float(state.fdot_ref[1]), "phase": int(state.phase),
             "n_modules": self.n}))
+
+    def _shrink_step(self) -> None:
+        """Move the shrinking on to the module before once one is shrunk; when all are, back to
+        IDLE with the plan kept (and growth starts again if it is to). Stale tendon state: wait."""
+        known, k = self._to_shrink()
+        if not known:
+            self.get_logger().warn("shrinking paused: no fresh tendon state", throttle_duration_sec=2.0)
+            return
+        if k is None:
+            self.seq.reset()
+            self.get_logger().info("the arm is shrunk: " + ("growing to the goal" if self.pending_start
+                                                            else "call grow/start (or send a goal) to grow"))
+        elif k != self.seq.active:
+            self.seq.shrink(k)
+            self.get_logger().info(f"module {k + 2} shrunk; shrinking module {k + 1}")
 
     def _stall_check(self, t: float, state) -> None:
         self.stalled_for = self.stall.clock(self.stalled_for, state.phase, self.at_limit, self.dt)

@@ -350,11 +350,11 @@ class ReferenceToolNode(Node):
             verdict = {"accepted": bool(status["accepted"]),
                        "reason": self.reason_names.get(status["reason"], "unknown"),
                        "goal": [status["goal_u"], status["goal_v"], status["goal_psi"]]}
-        phases = ("idle", "growing", "settling", "switching", "holding", "paused")
+        phases = ("idle", "growing", "settling", "switching", "holding", "paused", "shrinking back first")
         parts = []
         if ref is not None:
             parts.append(f"module {int(ref['active']) + 1}: "
-                         f"{phases[ref['phase']] if ref['phase'] < 6 else ref['phase']}")
+                         f"{phases[ref['phase']] if ref['phase'] < len(phases) else ref['phase']}")
         if st is not None:
             if st["status"] == ControllerState.STATUS_ALIGNING:
                 parts.append("aligning the tip")

@@ -13,7 +13,9 @@ Publishes
   ``tendons/command``   std_msgs/Float64MultiArray, reliable: 4 tendon velocities (mm/s), order
                         [m1 tendon 1, m1 tendons 2+3, m2 tendon 1, m2 tendons 2+3]; while growing,
                         the channels of modules other than the active one are held at 0; while
-                        aligning the tip (reference phase HOLDING), every channel moves.
+                        aligning the tip (reference phase HOLDING), every channel moves; while
+                        shrinking back before a new goal (phase SHRINKING), the active module's
+                        channels retract in tendon space (control/shrink.py).
   ``controller_state``  ControllerState, reliable: error, J, saturation, status, both stamps, and
                         the measured tip error against the goal.
 Services (std_srvs/Trigger)
@@ -39,6 +41,7 @@ from origami_arm_vs.errors import OrigamiArmError
 from origami_arm_vs.control.grow import SERVOING, JacobianRestart
 from origami_arm_vs.control.sequencer import Phase
 from origami_arm_vs.control.servo import SERVO_NODE_PARAMETERS, AdaptiveServo, Measurement, ServoConfig
+from origami_arm_vs.control.shrink import ShrinkRule
 from origami_arm_vs.control.tip_align import TipAlignConfig, TipStage, pose_mean, tip_error
 from origami_arm_vs.model.arc import Pose
 from origami_arm_vs.parameters import from_parameters
@@ -47,7 +50,8 @@ from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, 
 
 STATUS = {"ok": "STATUS_OK", "stale": "STATUS_STALE", "invalid": "STATUS_INVALID",
           "no_tendon_state": "STATUS_NO_TENDON_STATE", "inactive": "STATUS_INACTIVE", "hold": "STATUS_HOLD",
-          "switching": "STATUS_SWITCHING", "stopped": "STATUS_STOPPED", "aligning": "STATUS_ALIGNING"}
+          "switching": "STATUS_SWITCHING", "stopped": "STATUS_STOPPED", "aligning": "STATUS_ALIGNING",
+          "shrinking": "STATUS_SHRINKING"}
 
 
 class ServoControllerNode(Node):
@@ -58,6 +62,7 @@ class ServoControllerNode(Node):
         try:
             self.cfg = from_parameters(ServoConfig, prm)
             tip_cfg = from_parameters(TipAlignConfig, prm).limited_as(self.cfg)
+            self.shrink = from_parameters(ShrinkRule, prm, shrunk_mm=self.cfg.tendon_min_mm + self.cfg.limit_margin_mm)
         except OrigamiArmError as exc:
             self.get_logger().fatal(f"bad servo parameters: {exc}")
             raise SystemExit(2)
@@ -172,8 +177,11 @@ class ServoControllerNode(Node):
         if self.stopped or ref is None or self.shape is None:
             self._publish(np.zeros(2 * self.n), None, t, "stopped" if self.stopped else "inactive")
             return
-        phase, i = Phase(ref["phase"]) if ref["phase"] <= 5 else Phase.IDLE, int(ref["active"])
+        phase, i = Phase.of(ref["phase"]), int(ref["active"])
         meas = Measurement.mean([m for k, m, _ in feats if k == i])
+        if phase == Phase.SHRINKING:
+            self._shrink(t, i)
+            return
         if self.restart.due(phase, i, self.active) and meas is not None and i < self.shape["n_modules"]:
             try:
                 J0 = self.restart.guess(self.shape["px_per_mm"][i], meas.f[0], self.shape["kappa_star"][i])
@@ -212,6 +220,17 @@ class ServoControllerNode(Node):
         cmd[2 * i:2 * i + 2] = out.v
         self._publish(cmd, out, t, out.status, meas.stamp if meas is not None else 0.0, i)
 
+    def _shrink(self, t: float, i: int) -> None:
+        """Retract module ``i`` to shrunk in tendon space (the reference generator says which);
+        zero without fresh tendon state. Whatever grows next restarts its Jacobian."""
+        self.tip.stop()
+        self.active = -1
+        if not self._lengths_fresh(t) or not 0 <= i < self.n:
+            self.get_logger().warn("command zeroed while shrinking: no tendon state", throttle_duration_sec=2.0)
+            self._publish(np.zeros(2 * self.n), None, t, "no_tendon_state", active=max(i, 0))
+            return
+        self._publish(self.shrink.command(self.lengths, i, self.dt), None, t, "shrinking", active=i)
+
     def _lengths_fresh(self, t: float) -> bool:
         return self.lengths is not None and t - self.lengths_time <= self.state_timeout
 
@@ -248,7 +267,11 @@ class ServoControllerNode(Node):
         if aligner.done and not was_done:
             tip = self._tip_error(t)
             where = f": {tip[0]:.2f} px, {tip[1]:.2f} deg from the goal" if tip else ""
-            self.get_logger().info("tip aligned" + where)
+            if aligner.aligned:
+                self.get_logger().info("tip aligned" + where)
+            else:
+                self.get_logger().warn(f"tip alignment gave up after {aligner.config.max_time_s:g} s{where}; "
+                                       "holding there")
         self._publish(v, None, t, "hold" if aligner.done else "aligning", stamp or 0.0, i)
 
 

@@ -257,6 +257,9 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
             record.tip_align_start = t
         if holding and record.done_time is None and (ctl.tip.aligner.done or not ctl.tip.config.enabled):
             record.done_time = t
+            if ctl.tip.config.enabled and not ctl.tip.aligner.aligned:
+                record.failure = (f"the tip alignment gave up after {ctl.tip.config.max_time_s:g} s without "
+                                  "reaching the goal within its tolerance")
         if ctl.restart.due(state.phase, i, active_servo):
             # A module starts growing: the Jacobian restarts from its guess (paper §III-D).
             if active_servo >= 0:
