@@ -30,6 +30,9 @@ VALID = {
                         "updated": True, "status": 0},
     "GoalStatus": {"stamp": 2.0, "accepted": False, "reason": 1, "goal_u": 700.0, "goal_v": 400.0, "goal_psi": 1.9},
     "Obstacles": {"stamp": 2.0, "n_obstacles": 1, "u_min": (1.0,), "v_min": (2.0,), "u_max": (3.0,), "v_max": (4.0,)},
+    "TipOffsetStatus": {"stamp": 7.0, "frame_id": "cam", "click_stamp": 6.5, "click_u": 640.0, "click_v": 147.7,
+                        "accepted": True, "reason": 0, "module": 0, "offset_x_mm": -99.9, "offset_y_mm": -0.4,
+                        "saved": True},
 }
 
 
@@ -49,6 +52,8 @@ def test_header_and_time_fields_carry_stamps():
     msg = encode("ControllerState", VALID["ControllerState"])
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (5, 0)
     assert (msg.measurement_stamp.sec, msg.measurement_stamp.nanosec) == (4, 900_000_000)
+    msg = encode("TipOffsetStatus", VALID["TipOffsetStatus"])
+    assert (msg.click_stamp.sec, msg.click_stamp.nanosec) == (6, 500_000_000)
     assert encode("Features", VALID["Features"]).header.frame_id == "cam"
 
 
@@ -56,6 +61,8 @@ def test_constants_come_from_the_definition():
     c = constants(M.Reference)
     assert c["PHASE_HOLDING"] == 4 and all(k.startswith("PHASE_") for k in c)
     assert constants(M.GoalStatus()) ["REASON_NOT_CALIBRATED"] == 6
+    assert constants(M.TipOffsetStatus) == {"REASON_NONE": 0, "REASON_NO_EE_MARKER": 1, "REASON_ALREADY_GROWN": 2,
+                                            "REASON_INVALID_CLICK": 3}
 
 
 def _bad(name: str, **change):
@@ -75,6 +82,8 @@ def _bad(name: str, **change):
     ("ControllerState", {"status": 8}, "ControllerState.status = 8 is none of"),
     ("GoalStatus", {"reason": 7}, "GoalStatus.reason = 7 is none of"),
     ("ControllerState", {"jacobian": [1.0, math.nan, 0.0, 0.0]}, "jacobian must be finite"),
+    ("TipOffsetStatus", {"reason": 4}, "TipOffsetStatus.reason = 4 is none of"),
+    ("TipOffsetStatus", {"offset_x_mm": math.nan}, "TipOffsetStatus.offset_x_mm must be finite"),
     ("ModuleArcs", {"n_modules": 255, "base_u": [0.0] * 255}, "n_modules = 255 but base_v has 2"),
 ])
 def test_a_bad_message_is_refused_whole(name, change, words):
