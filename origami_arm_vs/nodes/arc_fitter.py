@@ -10,6 +10,9 @@ Publishes
   ``arcs``       ModuleArcs, sensor-data QoS: frozen arcs and the active one, per frame.
   ``features``   Features, sensor-data QoS: [s, kappa] of the active module, per frame, stamped
                  with the frame's capture time.
+  ``tip_offset_status``  TipOffsetStatus, reliable + transient local: the answer to every tip click
+                 (accepted with the offset, or refused with a reason), echoing the click's stamp; a
+                 repeat of a click (same non-zero stamp and point) gets the same answer, applied once.
 Parameters
   :data:`origami_arm_vs.vision.shape.FITTER_PARAMETERS` (doc/parameters.md).
 Frames
@@ -18,20 +21,22 @@ Frames
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
-from origami_arm_vs_msgs.msg import Features, MarkerPoses, ModuleArcs, Reference
+from origami_arm_vs_msgs.msg import Features, MarkerPoses, ModuleArcs, Reference, TipOffsetStatus
 
 from origami_arm_vs.vision.tip_offset import load_tip_offsets, save_tip_offsets
 from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.messages import problem
 from origami_arm_vs.control.grow import CoastRule
 from origami_arm_vs.control.sequencer import Phase
 from origami_arm_vs.vision.shape import FITTER_PARAMETERS, ShapeEstimator, calibrate_tip_offset
-from origami_arm_vs.nodes.common import (RELIABLE_QOS, SENSOR_QOS, declare_parameters, decode_or_warn, encode, mounts,
-                     marker_frame_problem, spin)
+from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, decode_or_warn,
+                                         encode, mounts, marker_frame_problem, now_s, spin, stamp_to_s)
 
 
 class ArcFitterNode(Node):
@@ -56,6 +61,8 @@ class ArcFitterNode(Node):
         self.last_arc = None
         self.arcs_pub = self.create_publisher(ModuleArcs, "arcs", SENSOR_QOS)
         self.features_pub = self.create_publisher(Features, "features", SENSOR_QOS)
+        self.tip_status_pub = self.create_publisher(TipOffsetStatus, "tip_offset_status", LATCHED_QOS)
+        self.tip_answered = None  # (click key, the TipOffsetStatus sent): a re-sent click is answered alike
         self.create_subscription(MarkerPoses, "markers", self.on_markers, SENSOR_QOS)
         self.create_subscription(PointStamped, "tip_click", self.on_click, RELIABLE_QOS)
         self.create_subscription(Reference, "reference", self.on_reference, RELIABLE_QOS)
@@ -116,28 +123,57 @@ class ArcFitterNode(Node):
             "kappa": tuple(a.kappa for a in arcs), "frozen": tuple(k < active for k in range(len(arcs)))}))
 
     def on_click(self, msg: PointStamped) -> None:
+        """Judge a tip click once and answer it on ``tip_offset_status``; a repeat is answered again."""
+        stamp = msg.header.stamp
+        key = (stamp.sec, stamp.nanosec, msg.point.x, msg.point.y)
+        if self.tip_answered is not None and self.tip_answered[0] == key and key[:2] != (0, 0):
+            # The sender re-sends until it hears an answer: this one crossed ours. Applying it again
+            # would re-measure with newer frames (or refuse it once the arm grew): answer alike.
+            self.tip_status_pub.publish(self.tip_answered[1])
+            self.get_logger().info("repeated tip click (same stamp): answered again, not applied twice")
+            return
+        bad_header = problem(msg)  # nanoseconds >= 1e9, a huge frame_id: the answer could not echo them
+        values = {"stamp": now_s(self), "frame_id": msg.header.frame_id[:256],
+                  "click_stamp": 0.0 if bad_header else stamp_to_s(stamp),
+                  "click_u": msg.point.x if math.isfinite(msg.point.x) else 0.0,
+                  "click_v": msg.point.y if math.isfinite(msg.point.y) else 0.0,
+                  "accepted": False, "module": 0, "offset_x_mm": 0.0, "offset_y_mm": 0.0, "saved": False}
+        reason = "REASON_INVALID_CLICK" if bad_header else self._apply_click(msg, values)
+        if bad_header:
+            self.get_logger().error(f"tip click rejected: {bad_header}")
+        answer = encode("TipOffsetStatus", {**values, "reason": getattr(TipOffsetStatus, reason)})
+        if not bad_header:
+            answer.click_stamp.sec, answer.click_stamp.nanosec = stamp.sec, stamp.nanosec  # exact, for pairing
+        self.tip_status_pub.publish(answer)
+        self.tip_answered = (key, answer)
+
+    def _apply_click(self, msg: PointStamped, values: dict) -> str:
+        """Set (and save) module 1's tip offset from ``msg``, filling ``values``; the reason constant."""
         if not self.recent_ee or self.estimator is None:
             self.get_logger().warn("tip click ignored: no end-effector marker seen yet")
-            return
+            return "REASON_NO_EE_MARKER"
         if self.estimator.frozen:
             self.get_logger().warn("tip click ignored: module 1 has already grown (click while fully shrunk)")
-            return
+            return "REASON_ALREADY_GROWN"
         ee = self.estimator.ee_view(np.mean(list(self.recent_ee), axis=0))
         try:
             off = calibrate_tip_offset(0, ee, (msg.point.x, msg.point.y))
         except OrigamiArmError as exc:
             self.get_logger().error(f"tip click rejected: {exc}")
-            return
+            return "REASON_INVALID_CLICK"
         self.estimator.set_tip_offset(off)
+        values.update(accepted=True, module=off.module, offset_x_mm=off.offset_mm[0], offset_y_mm=off.offset_mm[1])
         self.get_logger().info(f"tip offset of module 1: {off.offset_mm[0]:.1f}, {off.offset_mm[1]:.1f} mm "
                                f"in the end-effector marker frame")
         if self.calib_file:
             try:
                 saved = save_tip_offsets(self.calib_file, list(self.estimator.tip_offsets.values()),
                                          self.estimator.marker_side_mm)
+                values["saved"] = True
                 self.get_logger().info(f"tip-offset calibration saved to {saved}")
             except OSError as exc:
                 self.get_logger().error(f"could not save the tip-offset calibration to {self.calib_file}: {exc}")
+        return "REASON_NONE"
 
     def on_reference(self, msg: Reference) -> None:
         r = decode_or_warn(self, "Reference", msg, "reference")

@@ -1,0 +1,181 @@
+"""arc_fitter answers every tip click on ``tip_offset_status``: refused with the right reason, or
+accepted with the offset it saved; a re-sent click (same stamp) gets the same answer and is not
+applied twice; a late subscriber still gets the latest answer (transient local).
+
+arc_fitter runs alone as a real process (config/params.yaml plus a tip_offset_file in the test's
+temp directory) in a private domain on loopback; the test is a second rclpy participant that sends
+it marker frames of the core simulator's shrunk arm, tip clicks and a reference."""
+import math
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from rosgraph import Observer, claim_domain, start_node, stop_group  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+DOMAIN = claim_domain()
+
+
+class Probe:
+    """The observer with arc_fitter's inputs and its answers, keyed by the clicks' exact stamps."""
+
+    def __init__(self, proc, log_path):
+        from geometry_msgs.msg import PointStamped
+        from origami_arm_vs_msgs.msg import Features, MarkerPoses, Reference, TipOffsetStatus
+
+        from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
+
+        self.proc, self.log_path = proc, log_path
+        self.obs = Observer(DOMAIN, "tip_offset_probe")
+        node = self.obs.node
+        self.answers, self.features = [], []
+        self.status_sub = node.create_subscription(TipOffsetStatus, "tip_offset_status", self.answers.append,
+                                                   LATCHED_QOS)
+        node.create_subscription(Features, "features", self.features.append, SENSOR_QOS)
+        self.click_pub = node.create_publisher(PointStamped, "tip_click", RELIABLE_QOS)
+        self.markers_pub = node.create_publisher(MarkerPoses, "markers", SENSOR_QOS)
+        self.ref_pub = node.create_publisher(Reference, "reference", RELIABLE_QOS)
+
+    def log(self) -> str:
+        return self.log_path.read_text(errors="replace")
+
+    def until(self, what: str, cond, timeout_s: float = 10.0):
+        ok = self.obs.spin_until(lambda: self.proc.poll() is not None or cond(), timeout_s)
+        assert self.proc.poll() is None, f"arc_fitter exited:\n{self.log()}"
+        assert ok, f"timed out after {timeout_s:g} s waiting for {what}:\n{self.log()}"
+
+    def click(self, u: float, v: float, stamp_ns: int | None = None):
+        from geometry_msgs.msg import PointStamped
+
+        msg = PointStamped()
+        ns = time.time_ns() if stamp_ns is None else stamp_ns
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+        msg.header.frame_id = "camera_optical"
+        msg.point.x, msg.point.y = float(u), float(v)
+        return msg
+
+    def send_click(self, msg) -> list:
+        """Publish ``msg`` once and wait for an answer echoing its stamp; every answer to it."""
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        n0 = len(self.answered(key))
+        self.click_pub.publish(msg)
+        self.until(f"the answer to the click stamped {key}", lambda: len(self.answered(key)) > n0)
+        return self.answered(key)
+
+    def answered(self, key) -> list:
+        from origami_arm_vs.nodes.common import decode
+
+        return [decode("TipOffsetStatus", a) for a in self.answers
+                if (a.click_stamp.sec, a.click_stamp.nanosec) == key]
+
+    def close(self):
+        self.obs.close()
+
+
+def shrunk_frames():
+    """MarkerPoses values of the core simulator's shrunk, resting arm (with pixel noise), and the
+    pixel of module 1's tip."""
+    from origami_arm_vs.nodes.arm_simulator import marker_values
+    from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
+
+    sim = ArmSimulator(SimConfig(n_modules=2, pixel_noise_px=0.3, seed=5))
+    sim.step(np.zeros(4), 3.0)
+    frames = [f for f in sim.poll_frames() if f.base is not None and f.ee is not None]
+    assert len(frames) >= 60
+    side = sim.config.marker_side_mm
+    return (lambda i, stamp: marker_values(frames[i % len(frames)], side, stamp)), tuple(sim.shrunk_tip_click_px())
+
+
+def test_every_tip_click_is_answered_with_the_right_reason(tmp_path):
+    from origami_arm_vs_msgs.msg import TipOffsetStatus as T
+
+    from origami_arm_vs.nodes.common import encode
+
+    calib = tmp_path / "tip_offset.yaml"
+    log_path = tmp_path / "arc_fitter.log"
+    log = open(log_path, "w")
+    proc = start_node("arc_fitter", {"tip_offset_file": str(calib)}, tmp_path, log, DOMAIN)
+    probe = None
+    try:
+        probe = Probe(proc, log_path)
+        probe.until("arc_fitter's subscriptions and its status publisher",
+                    lambda: all(p.get_subscription_count() > 0 for p in (probe.click_pub, probe.markers_pub,
+                                                                          probe.ref_pub))
+                    and probe.status_sub.get_publisher_count() > 0, 20.0)
+        values, tip = shrunk_frames()
+        frame_no = iter(range(10_000))
+
+        def send_frames(k: int):
+            for _ in range(k):
+                probe.markers_pub.publish(encode("MarkerPoses", values(next(frame_no), probe.obs.now())))
+                probe.obs.spin_for(0.02)
+
+        # 1. Before any marker frame: refused, nothing to measure the offset in; the stamp echoed exactly.
+        first = probe.click(*tip)
+        (a,) = probe.send_click(first)
+        assert (a["accepted"], a["reason"], a["saved"]) == (False, T.REASON_NO_EE_MARKER, False), a
+        assert (a["click_u"], a["click_v"], a["frame_id"]) == (tip[0], tip[1], "camera_optical"), a
+        assert not calib.exists()
+
+        # 2. Markers seen; a click that is no pixel: refused as an invalid click.
+        send_frames(30)
+        (a,) = probe.send_click(probe.click(math.nan, 100.0))
+        assert (a["accepted"], a["reason"], a["click_u"]) == (False, T.REASON_INVALID_CLICK, 0.0), a
+
+        # 3. module 1's tip: accepted, saved, and the file holds the offset the answer names.
+        good = probe.click(*tip)
+        (a,) = probe.send_click(good)
+        assert (a["accepted"], a["reason"], a["module"], a["saved"]) == (True, T.REASON_NONE, 0, True), a
+        saved = yaml.safe_load(calib.read_text())["tip_offsets"]
+        assert saved == [{"module": 1, "x_mm": a["offset_x_mm"], "y_mm": a["offset_y_mm"]}], (saved, a)
+        file_id = (calib.stat().st_ino, calib.stat().st_mtime_ns)
+
+        # 4. The same click again (a re-send that crossed the answer), after newer frames that would
+        #    give a slightly other offset: the same answer again, not applied or saved twice.
+        send_frames(15)
+        again = probe.send_click(good)
+        assert len(again) == 2 and again[1]["accepted"], again
+        assert {k: again[1][k] for k in ("offset_x_mm", "offset_y_mm", "saved", "reason", "click_stamp")} == \
+            {k: a[k] for k in ("offset_x_mm", "offset_y_mm", "saved", "reason", "click_stamp")}
+        assert (calib.stat().st_ino, calib.stat().st_mtime_ns) == file_id, "the repeat rewrote the calibration"
+        assert "answered again, not applied twice" in probe.log()
+
+        # 5. Module 1 grows and is frozen (features flow; the reference moves to module 2): refused.
+        for _ in range(20):
+            send_frames(5)
+            if probe.features:
+                break
+        assert probe.features, f"no features after the accepted click:\n{probe.log()}"
+        probe.ref_pub.publish(encode("Reference", {"stamp": probe.obs.now(), "active": 1, "s_ref": 100.0,
+                                                   "kappa_ref": 0.0, "s_dot_ref": 0.0, "kappa_dot_ref": 0.0,
+                                                   "phase": 1, "n_modules": 2}))
+        probe.until("module 1 frozen", lambda: "module 1 frozen" in probe.log())
+        late = probe.click(*tip)
+        (a,) = probe.send_click(late)
+        assert (a["accepted"], a["reason"], a["saved"]) == (False, T.REASON_ALREADY_GROWN, False), a
+        assert (calib.stat().st_ino, calib.stat().st_mtime_ns) == file_id
+
+        # 6. A subscriber that comes late still gets the latest answer (transient local), only that one.
+        from origami_arm_vs_msgs.msg import TipOffsetStatus
+
+        from origami_arm_vs.nodes.common import LATCHED_QOS
+
+        late_box = []
+        probe.obs.node.create_subscription(TipOffsetStatus, "tip_offset_status", late_box.append, LATCHED_QOS)
+        probe.until("the latched answer", lambda: late_box, 10.0)
+        probe.obs.spin_for(0.5)
+        assert [(m.click_stamp.sec, m.click_stamp.nanosec) for m in late_box] == \
+            [(late.header.stamp.sec, late.header.stamp.nanosec)]
+    finally:
+        if probe is not None:
+            probe.close()
+        stop_group(proc)
+        log.close()
+    text = log_path.read_text()
+    for words in ("tip click ignored: no end-effector marker seen yet", "tip click rejected",
+                  "tip-offset calibration saved to", "tip click ignored: module 1 has already grown"):
+        assert words in text, (words, text)
+    assert "Traceback" not in text, text
