@@ -13,6 +13,8 @@ Subscribes
   ``markers``, ``arcs``, ``features``   MarkerPoses, ModuleArcs, Features (sensor-data QoS).
   ``desired_shape``                     DesiredShape (reliable, transient local).
   ``reference``, ``controller_state``, ``goal_status``   Reference, ControllerState, GoalStatus (reliable).
+  ``tip_offset_status``                 TipOffsetStatus (reliable, transient local): arc_fitter's answer
+                                        to each tip click, paired with the click by its stamp.
   ``<annotated_topic>_mouse_left``      geometry_msgs/Point, reliable: rqt_image_view's clicks on the
                                         annotated image (x, y = source px): 1st = position, 2nd = heading.
 Publishes
@@ -20,7 +22,10 @@ Publishes
                                         camera frame, only while someone subscribes (the overlay is
                                         not drawn at all while neither it nor a page is watched).
   ``goal_pose``                         geometry_msgs/PoseStamped, reliable (msg_defs/README.md, goal_pose).
-  ``tip_click``                         geometry_msgs/PointStamped, reliable: module 1's tip (px).
+  ``tip_click``                         geometry_msgs/PointStamped, reliable: module 1's tip (px),
+                                        each click with a stamp of its own, re-sent every
+                                        ``tip_click_resend_s`` (at most ``tip_click_resends`` times)
+                                        until arc_fitter answers it (origami_arm_vs/tool/tip_ack.py).
   ``obstacles``                         Obstacles, reliable + transient local: the page's rectangles,
                                         for the reference generator's IK.
 Service clients (std_srvs/Trigger)
@@ -48,7 +53,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 from origami_arm_vs_msgs.msg import (ControllerState, DesiredShape, Features, GoalStatus, MarkerPoses, ModuleArcs,
                                      Obstacles,
-                                     Reference)
+                                     Reference, TipOffsetStatus)
 from std_srvs.srv import Trigger
 
 from origami_arm_vs.tool.annotate import Overlay, draw
@@ -58,6 +63,7 @@ from origami_arm_vs.errors import InvalidInputError, OrigamiArmError, Unreachabl
 from origami_arm_vs.tool.gesture import ClickPair, ImageView, check_inside, finite, goal_from_drag, yaw_quaternion
 from origami_arm_vs.vision.image import ImageFields, from_array, to_array, to_bgr
 from origami_arm_vs.tool.preview import GoalPreview, rectangle
+from origami_arm_vs.tool.tip_ack import PendingTipClick, TipAnswer
 from origami_arm_vs.model.tendon import TendonGeometry
 from origami_arm_vs.tool.server import TOOL_PARAMETERS, App, FrameSlot, ToolServer, allowed_host_set
 from origami_arm_vs.parameters import from_parameters
@@ -88,6 +94,8 @@ class ReferenceToolNode(Node):
         self.size = (prm["image_width_px"], prm["image_height_px"])
         self.service_timeout = prm["service_timeout_s"]
         self.plot_window = prm["plot_window_s"]
+        self.tip_resend_s = prm["tip_click_resend_s"]
+        self.tip_resends = prm["tip_click_resends"]
         n = prm["n_modules"]
         try:
             geometry = from_parameters(TendonGeometry, prm)
@@ -110,6 +118,11 @@ class ReferenceToolNode(Node):
         self.goal_consts = constants(GoalStatus)
         self.reason_names = {v: k[len("REASON_"):].lower() for k, v in self.goal_consts.items()
                              if k.startswith("REASON_")}
+        self.tip_reason_names = {v: k[len("REASON_"):].lower() for k, v in constants(TipOffsetStatus).items()
+                                 if k.startswith("REASON_")}
+        self.tip_pending: PendingTipClick | None = None
+        self.tip_msg: PointStamped | None = None
+        self.tip_last_ns = 0
 
         self.annot_pub = self.create_publisher(Image, annotated, SENSOR_QOS)
         self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
@@ -124,9 +137,11 @@ class ReferenceToolNode(Node):
                                  RELIABLE_QOS)
         self.create_subscription(GoalStatus, "goal_status", self.on_goal_status, RELIABLE_QOS)
         self.create_subscription(Reference, "reference", self.on_reference, RELIABLE_QOS)
+        self.create_subscription(TipOffsetStatus, "tip_offset_status", self.on_tip_status, LATCHED_QOS)
         self.create_subscription(Features, "features", self.on_features, SENSOR_QOS)
         self.create_subscription(Point, f"{annotated}_mouse_left", self.on_rqt_click, RELIABLE_QOS)
         self.create_timer(0.1, self.on_no_image_tick)
+        self.create_timer(min(0.1, self.tip_resend_s / 2), self.on_tip_resend_tick)
 
         self.frames = FrameSlot(quality)
         actions = {"preview": self.act_preview, "goal": self.act_goal, "tip": self.act_tip,
@@ -186,6 +201,30 @@ class ReferenceToolNode(Node):
             self.latest["status"] = st
         if not st["accepted"]:
             self.get_logger().warn(f"goal rejected by reference_generator: {self.reason_names.get(st['reason'])}")
+
+    def on_tip_status(self, msg) -> None:
+        st = decode_or_warn(self, "TipOffsetStatus", msg)
+        if st is None:
+            return
+        answer = TipAnswer(bool(st["accepted"]), self.tip_reason_names.get(st["reason"], "unknown"),
+                           int(st["module"]), (st["offset_x_mm"], st["offset_y_mm"]), bool(st["saved"]))
+        with self.lock:
+            pending = self.tip_pending
+        # The exact stamp pairs answer and click (the decoded float seconds would not be exact).
+        if pending is not None and pending.answer((msg.click_stamp.sec, msg.click_stamp.nanosec), answer):
+            self.get_logger().info(f"arc_fitter answered the tip click after {pending.sends} send(s): "
+                                   f"{pending.message()}")
+
+    def on_tip_resend_tick(self) -> None:
+        """Publish the pending tip click again when its re-send is due (never waits)."""
+        with self.lock:
+            pending, msg = self.tip_pending, self.tip_msg
+        if pending is None or pending.settled:
+            return
+        if pending.due(time.monotonic()):
+            self.tip_pub.publish(msg)
+        elif pending.settled and pending.answer_ is None and not pending.superseded:
+            self.get_logger().warn(f"no answer from arc_fitter to the tip click after {pending.sends} send(s)")
 
     def _t(self) -> float:
         return time.monotonic() - self.t0
@@ -293,14 +332,30 @@ class ReferenceToolNode(Node):
         return self._commit(body.get("u"), body.get("v"), body.get("psi"))
 
     def act_tip(self, body: dict) -> dict:
+        """Publish a tip click and wait (this HTTP thread only) until arc_fitter answers it or the
+        re-sends run out (on_tip_resend_tick); the answer in words for the page."""
         u, v = self._view(body).to_image(body.get("x"), body.get("y"), "tip click")
         msg = PointStamped()
-        s_to_stamp(now_s(self), msg.header.stamp)
-        msg.header.frame_id = self.frame_id
-        msg.point.x, msg.point.y = float(u), float(v)
+        with self.lock:
+            # A stamp of its own: the answer echoes it, and arc_fitter takes a repeat for a re-send.
+            ns = max(self.get_clock().now().nanoseconds, self.tip_last_ns + 1)
+            self.tip_last_ns = ns
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+            msg.header.frame_id = self.frame_id
+            msg.point.x, msg.point.y = float(u), float(v)
+            pending = PendingTipClick((msg.header.stamp.sec, msg.header.stamp.nanosec), time.monotonic(),
+                                      self.tip_resend_s, self.tip_resends)
+            if self.tip_pending is not None:
+                self.tip_pending.supersede()
+            self.tip_pending, self.tip_msg = pending, msg
         self.tip_pub.publish(msg)
         self.get_logger().info(f"tip click published at ({u:.1f}, {v:.1f}) px")
-        return {"u": u, "v": v}
+        if not pending.wait(pending.longest_wait_s + 1.0):
+            pending.expire()  # the timer is late (a loaded machine): stop re-sending, say so
+        a = pending.answer_
+        return {"u": u, "v": v, "answered": a is not None, "accepted": bool(a and a.accepted),
+                "reason": None if a is None else a.reason, "offset_mm": None if a is None else list(a.offset_mm),
+                "saved": bool(a and a.saved), "sends": pending.sends, "message": pending.message()}
 
     def act_service(self, body: dict) -> dict:
         name = body.get("name")

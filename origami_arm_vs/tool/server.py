@@ -13,7 +13,8 @@ Routes
                                             ``X-Frame-Stamp`` (capture time, s, ROS/wall clock)
   ``GET /api/state?since=T``                JSON: status, last goal verdict, plot samples after T
   ``POST /api/<action>``                    JSON object in, JSON object out; the node's actions
-                                            (``preview``, ``goal``, ``tip``, ``service``, ``obstacles``)
+                                            (``preview``, ``goal``, ``tip``, ``service``, ``obstacles``;
+                                            ``tip`` answers once arc_fitter has, within a few s)
 
 Safety: every request must name this server in ``Host`` (loopback names and the bound address,
 plus ``allowed_hosts``), which stops DNS rebinding. Every POST must carry ``Origin`` equal to
@@ -361,6 +362,10 @@ TOOL_PARAMETERS: tuple[Param, ...] = (
     Param("jpeg_quality", 80, DIMENSIONLESS, "JPEG quality of the page's image stream", low=1, high=100),
     Param("service_timeout_s", 2.0, "s", "how long a button waits for its service", low=0.0),
     Param("plot_window_s", 300.0, "s", "plot samples kept", low=0.0),
+    Param("tip_click_resend_s", 0.5, "s", "a tip click is sent again this often until arc_fitter answers it",
+          gt=0.0, high=10.0),
+    Param("tip_click_resends", 6, DIMENSIONLESS, "re-sends of an unanswered tip click before the page says "
+          "arc_fitter did not answer", low=0, high=100),
     N_MODULES,
     *IK_PARAMETERS,
     *MOUNTS,

@@ -123,10 +123,13 @@ canvas.addEventListener("pointerup", async (e) => {
   drag = null; redraw();
   const m = mode();
   if (m === "tip") {
+    // The node answers once arc_fitter has (it re-sends the click meanwhile, a few s at most).
+    say("tip click sent: waiting for arc_fitter's answer…", false);
     const r = await post("tip", { x: g.x0, y: g.y0, w: g.w, h: g.h });
     if (r.ok) {
-      say(`tip click sent at (${r.data.u.toFixed(1)}, ${r.data.v.toFixed(1)}) px`, false);
-      document.querySelector("input[value=goal]").checked = true;
+      say(`${r.data.message} (click at (${r.data.u.toFixed(1)}, ${r.data.v.toFixed(1)}) px)`, !r.data.accepted);
+      // Accepted: back to goals. Otherwise stay in tip mode, to click again.
+      if (r.data.accepted) document.querySelector("input[value=goal]").checked = true;
     } else say("tip click refused: " + r.data.error, true);
   } else if (m === "obstacle") {
     const r = await post("obstacles", { op: "add", ...g });
