@@ -45,7 +45,7 @@ MSGS = "origami_arm_vs_msgs"
 #: The package's own topics and their types, as the running nodes must advertise them.
 TYPED_TOPICS = {"/features": "Features", "/reference": "Reference", "/desired_shape": "DesiredShape",
                 "/controller_state": "ControllerState", "/markers": "MarkerPoses", "/arcs": "ModuleArcs",
-                "/goal_status": "GoalStatus", "/obstacles": "Obstacles"}
+                "/goal_status": "GoalStatus", "/obstacles": "Obstacles", "/tip_offset_status": "TipOffsetStatus"}
 #: Started together by the run test (camera_capture and tendon_driver need a device or port).
 NODES = ("arm_simulator", "arc_fitter", "reference_generator", "servo_controller", "marker_tracker",
          "reference_tool")

@@ -58,7 +58,7 @@ class Graph:
 
     def __init__(self, tmp: pathlib.Path):
         from geometry_msgs.msg import Point, PointStamped, PoseStamped
-        from origami_arm_vs_msgs.msg import ControllerState, GoalStatus, ModuleArcs, Obstacles
+        from origami_arm_vs_msgs.msg import ControllerState, GoalStatus, ModuleArcs, Obstacles, TipOffsetStatus
         from std_msgs.msg import Float64MultiArray
 
         from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, decode
@@ -83,7 +83,8 @@ class Graph:
                                      start_new_session=True)
         self.obs = Observer(DOMAIN, "reference_tool_probe")
         node = self.obs.node
-        self.seen = {k: [] for k in ("goal", "tip", "command", "status", "truth", "state", "obstacles")}
+        self.seen = {k: [] for k in ("goal", "tip", "tip_status", "command", "status", "truth", "state",
+                                             "obstacles")}
         lock = self.lock = threading.Lock()
 
         def keep(key, fn):
@@ -96,6 +97,8 @@ class Graph:
             m.pose.position.x, m.pose.position.y, 2 * math.atan2(m.pose.orientation.z, m.pose.orientation.w))),
                                  RELIABLE_QOS)
         node.create_subscription(PointStamped, "tip_click", keep("tip", lambda m: (m.point.x, m.point.y)), RELIABLE_QOS)
+        node.create_subscription(TipOffsetStatus, "tip_offset_status",
+                                 keep("tip_status", lambda m: decode("TipOffsetStatus", m)), LATCHED_QOS)
         node.create_subscription(Float64MultiArray, "tendons/command", keep("command", lambda m: list(m.data)),
                                  RELIABLE_QOS)
         node.create_subscription(GoalStatus, "goal_status", keep("status", lambda m: decode("GoalStatus", m)),
@@ -234,26 +237,25 @@ def test_tip_offset_mode_writes_the_calibration_file(graph, browser):
     tip = (truth["base_u"][1], truth["base_v"][1])  # module 2's base = module 1's tip, shrunk
     assert not graph.calib.exists()
     page.check("input[value=tip]")
-    page.mouse.click(*_display(page, *tip))
-    got = graph.wait("the tip click", lambda: graph.items("tip"), 10)
-    u, v = got[-1][1]
+    t0 = time.monotonic()
+    page.mouse.click(*_display(page, *tip))  # once: the tool re-sends it until arc_fitter answers
+    text = graph.wait("the page to show arc_fitter's answer", lambda: (lambda t: t if t.startswith((
+        "tip offset set", "tip click refused", "no answer")) else None)(page.inner_text("#message")), 15)
+    assert text.startswith("tip offset set: "), text
+    got = graph.items("tip", t0)
+    assert got, "no tip_click seen by the observer"
+    u, v = got[0][1]
     assert math.hypot(u - tip[0], v - tip[1]) < 1.0, (got, tip)
-    # A one-shot tip click published before DDS has matched arc_fitter's reader is lost (seen once in
-    # two clean-clone runs: the observer got it, arc_fitter kept waiting). A user then clicks again, as
-    # arc_fitter's log asks; so does the test, at most twice more. Lost clicks are a known product gap.
-    for clicks in range(1, 4):
-        end = time.monotonic() + 5.0
-        while not graph.calib.exists() and time.monotonic() < end:
-            time.sleep(0.05)
-        if graph.calib.exists() or clicks == 3:
-            break
-        page.check("input[value=tip]")
-        page.mouse.click(*_display(page, *tip))
-    print(f"\ntip-offset calibration written after {clicks} click(s)")
-    graph.wait("the calibration file", graph.calib.exists, 5)
+    answers = [a for _, a in graph.items("tip_status", t0)]
+    assert answers and all(a["accepted"] and a["saved"] for a in answers), answers
+    assert len(got) <= 7, f"{len(got)} sends of one click (at most 1 + tip_click_resends)"
+    print(f"\ntip click: {len(got)} send(s) seen by the observer, {len(answers)} answer(s); page: {text}")
+    assert graph.calib.exists(), "the page said accepted before arc_fitter saved the calibration"
     saved = yaml.safe_load(graph.calib.read_text())
-    graph.wait("the page's answer", lambda: page.inner_text("#message").startswith("tip click sent"), 5)
-    assert saved, saved
+    assert saved["tip_offsets"] == [{"module": 1, "x_mm": answers[-1]["offset_x_mm"],
+                                     "y_mm": answers[-1]["offset_y_mm"]}], (saved, answers)
+    x, y = saved["tip_offsets"][0]["x_mm"], saved["tip_offsets"][0]["y_mm"]
+    assert f"{x:.1f}, {y:.1f} mm" in text, (text, saved)
     assert page.is_checked("input[value=goal]"), "back in goal mode after the tip click"
 
 
