@@ -72,3 +72,14 @@ def test_wait_returns_when_another_thread_answers():
         assert p.wait(5.0) and p.answer_ == OK
     finally:
         t.join()
+
+
+def test_late_timer_ticks_keep_the_cadence_and_never_burst():
+    p = PendingTipClick(STAMP, 0.0, 0.5, 6)
+    assert p.due(0.58)            # 80 ms late
+    assert not p.due(0.99)
+    assert p.due(1.0)             # still at 1.0, not 1.08: lateness does not add up
+    assert p.due(2.7)             # a 1.2 s stall: one send ...
+    assert not p.due(2.8)         # ... not a burst to catch up
+    assert p.due(3.2)
+    assert p.wait_bound_s > p.longest_wait_s

@@ -350,7 +350,7 @@ class ReferenceToolNode(Node):
             self.tip_pending, self.tip_msg = pending, msg
         self.tip_pub.publish(msg)
         self.get_logger().info(f"tip click published at ({u:.1f}, {v:.1f}) px")
-        if not pending.wait(pending.longest_wait_s + 1.0):
+        if not pending.wait(pending.wait_bound_s):
             pending.expire()  # the timer is late (a loaded machine): stop re-sending, say so
         a = pending.answer_
         return {"u": u, "v": v, "answered": a is not None, "accepted": bool(a and a.accepted),

@@ -84,7 +84,11 @@ class PendingTipClick:
                 self._done.set()
                 return False
             self.sends += 1
-            self._next = now + self.resend_s
+            # On the original cadence (a late timer tick must not push every later re-send back),
+            # but never two sends in a row after a long stall.
+            self._next += self.resend_s
+            if self._next <= now:
+                self._next = now + self.resend_s
             return True
 
     def answer(self, click_stamp: tuple[int, int], answer: TipAnswer) -> bool:
@@ -114,6 +118,12 @@ class PendingTipClick:
     def longest_wait_s(self) -> float:
         """From the first publication to the no-answer verdict (s), timer jitter aside."""
         return (self.resends + 1) * self.resend_s
+
+    @property
+    def wait_bound_s(self) -> float:
+        """How long a waiter waits at most before it gives up itself (:meth:`expire`): the longest
+        wait with room for a timer that runs late on a loaded machine."""
+        return 1.5 * self.longest_wait_s + 2.0
 
     def wait(self, timeout_s: float) -> bool:
         """Block (an HTTP thread, never a ROS callback) until settled or ``timeout_s``; whether settled."""
