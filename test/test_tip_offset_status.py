@@ -141,7 +141,7 @@ def test_every_tip_click_is_answered_with_the_right_reason(tmp_path):
         assert {k: again[1][k] for k in ("offset_x_mm", "offset_y_mm", "saved", "reason", "click_stamp")} == \
             {k: a[k] for k in ("offset_x_mm", "offset_y_mm", "saved", "reason", "click_stamp")}
         assert (calib.stat().st_ino, calib.stat().st_mtime_ns) == file_id, "the repeat rewrote the calibration"
-        assert "answered again, not applied twice" in probe.log()
+        probe.until("the repeat in the log", lambda: "answered again, not applied twice" in probe.log(), 5.0)
 
         # 5. Module 1 grows and is frozen (features flow; the reference moves to module 2): refused.
         for _ in range(20):
@@ -179,3 +179,91 @@ def test_every_tip_click_is_answered_with_the_right_reason(tmp_path):
                   "tip-offset calibration saved to", "tip click ignored: module 1 has already grown"):
         assert words in text, (words, text)
     assert "Traceback" not in text, text
+
+
+def _post_tip(port: int, timeout_s: float) -> tuple[int, dict]:
+    import http.client
+    import json
+
+    c = http.client.HTTPConnection("127.0.0.1", port, timeout=timeout_s)
+    host = f"127.0.0.1:{port}"
+    c.request("POST", "/api/tip", body=json.dumps({"x": 640.0, "y": 160.0, "w": 1280.0, "h": 720.0}),
+              headers={"Host": host, "Origin": f"http://{host}", "Content-Type": "application/json"})
+    r = c.getresponse()
+    return r.status, json.loads(r.read() or b"{}")
+
+
+def test_the_tool_sends_a_click_again_until_arc_fitter_answers(tmp_path):
+    """The lost-click case itself: the tool's first tip_click goes out before arc_fitter exists.
+    Without an arc_fitter the page hears "no answer" after a bounded number of sends; with one
+    started after the click, a re-send reaches it and its answer (here: refused, no marker seen)
+    is what the page is told."""
+    import socket
+    import threading
+
+    from geometry_msgs.msg import PointStamped
+
+    from origami_arm_vs.nodes.common import RELIABLE_QOS
+    from origami_arm_vs.tool.tip_ack import NO_ANSWER
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    resend_s, resends = 0.25, 40   # a 10 s window: room for arc_fitter's start-up on a loaded machine
+    http_timeout = 1.5 * (resends + 1) * resend_s + 10.0  # beyond the tool's own bound (PendingTipClick.wait_bound_s)
+    log_path = tmp_path / "nodes.log"
+    log = open(log_path, "w")
+    procs = [start_node("reference_tool", {"http_port": port, "tip_click_resend_s": resend_s,
+                                           "tip_click_resends": resends}, tmp_path, log, DOMAIN)]
+    obs = Observer(DOMAIN, "tip_resend_probe")
+    spin, spinner = threading.Event(), None
+    try:
+        sends = []
+        sub = obs.node.create_subscription(PointStamped, "tip_click", sends.append, RELIABLE_QOS)
+        obs.spin_until(lambda: sub.get_publisher_count() > 0 or procs[0].poll() is not None, 30.0)
+        assert procs[0].poll() is None and sub.get_publisher_count() > 0, log_path.read_text()
+        # The probe's reader has matched the tool's writer; the writer matches the reader on its own
+        # discovery, a moment later (before that a send to the probe would be lost, the very gap here).
+        obs.spin_for(1.0)
+        def spin_until_set():
+            while not spin.is_set():
+                obs.executor.spin_once(timeout_sec=0.05)
+        spinner = threading.Thread(target=spin_until_set, daemon=True)
+        spinner.start()
+
+        # 1. Nobody answers: the click is sent 1 + resends times, then the page is told so.
+        status, got = _post_tip(port, http_timeout)
+        assert status == 200, got
+        assert (got["answered"], got["accepted"], got["sends"], got["message"]) == (False, False, resends + 1,
+                                                                                     NO_ANSWER), got
+        end = time.monotonic() + 5.0
+        while len(sends) < resends + 1 and time.monotonic() < end:
+            time.sleep(0.05)
+        time.sleep(3 * resend_s)  # and no more after the verdict
+        assert len(sends) == resends + 1, f"{len(sends)} tip_click messages for one unanswered click"
+        assert len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in sends}) == 1, "one stamp per click"
+
+        # 2. arc_fitter starts after the click went out: a re-send reaches it, and its answer is the page's.
+        box = {}
+        poster = threading.Thread(target=lambda: box.update(res=_post_tip(port, http_timeout)))
+        poster.start()
+        procs.append(start_node("arc_fitter", {}, tmp_path, log, DOMAIN))
+        poster.join(timeout=http_timeout + 5.0)
+        assert not poster.is_alive()
+        status, got = box["res"]
+        assert status == 200, got
+        assert (got["answered"], got["accepted"], got["reason"]) == (True, False, "no_ee_marker"), (got,
+                                                                                                 log_path.read_text())
+        assert got["message"].startswith("tip click refused: arc_fitter has not seen the end-effector marker"), got
+        assert 2 <= got["sends"] <= resends + 1, got
+    finally:
+        spin.set()
+        if spinner is not None:
+            spinner.join(timeout=5)
+        obs.close()
+        for p in procs:
+            stop_group(p)
+        log.close()
+    text = log_path.read_text()
+    assert "no answer from arc_fitter to the tip click after 41 send(s)" in text, text
+    assert "arc_fitter answered the tip click after" in text and "Traceback" not in text, text
