@@ -121,6 +121,16 @@ def stop_group(proc: subprocess.Popen, timeout_s: float = 20.0) -> None:
             proc.wait(timeout=5)
 
 
+def stop_and_check_gone(proc: subprocess.Popen, marker: str, timeout_s: float = 5.0) -> None:
+    """stop_group, then wait (bounded) until no process whose command line holds ``marker`` (its
+    params file) is left, and fail if one is."""
+    stop_group(proc)
+    deadline = time.monotonic() + timeout_s
+    while alive_with(marker) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert alive_with(marker) == [], "processes left behind"
+
+
 class NodeProcess:
     """One node as a separate process (own session) with config/params.yaml alone, its stdout+stderr
     captured to a file (start_node: the same with overrides in a params file of their own)."""

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 
-from rosgraph import Observer, alive_with, claim_domain, goal_pose, start_launcher, stop_group  # noqa: E402
+from rosgraph import Observer, claim_domain, goal_pose, start_launcher, stop_and_check_gone  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -62,12 +62,8 @@ def launched(tmp_path):
     try:
         yield proc, tmp_path / "launch.log"
     finally:
-        stop_group(proc)
         log.close()
-        deadline = time.monotonic() + 5
-        while alive_with(str(params)) and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert alive_with(str(params)) == [], "processes left behind"
+        stop_and_check_gone(proc, str(params))
 
 
 def test_sim_profile_grows_both_modules_to_the_goal(launched):

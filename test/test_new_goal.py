@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 import yaml
-from rosgraph import Observer, alive_with, claim_domain, goal_pose, start_launcher, stop_group
+from rosgraph import Observer, claim_domain, goal_pose, start_launcher, stop_and_check_gone
 
 pytestmark = pytest.mark.ros
 
@@ -96,9 +96,5 @@ def test_a_changed_goal_and_a_second_goal_shrink_back_then_land_on_the_new_goal(
         assert "Traceback" not in logfile.read_text()
     finally:
         obs.close()
-        stop_group(proc)
         log.close()
-        deadline = time.monotonic() + 5
-        while alive_with(str(params)) and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert alive_with(str(params)) == [], "processes left behind"
+        stop_and_check_gone(proc, str(params))

@@ -124,6 +124,17 @@ MAX_IMAGE_COORD_PX = 1e5
 MARKER_SIDE_RANGE_MM = (0.1, 1e4)
 
 
+def tendon_lengths(node, msg, n_modules: int):
+    """The (N, 2) tendon lengths (mm) of a sensor_msgs/JointState, or None (logged, throttled)
+    when it has the wrong count or a non-finite value: a bad state is a missing one."""
+    pos = np.asarray(msg.position, dtype=float)
+    if pos.shape != (2 * n_modules,) or not np.all(np.isfinite(pos)):
+        node.get_logger().warn(f"ignored tendon state with {pos.size} positions (or a non-finite one)",
+                               throttle_duration_sec=2.0)
+        return None
+    return pos.reshape(n_modules, 2)
+
+
 def marker_frame_problem(m: dict) -> str | None:
     """Why a decoded MarkerPoses must not reach a ShapeEstimator, or ``None`` if it may."""
     corners = np.abs(np.asarray(m["base_corners"] + m["ee_corners"], dtype=float))

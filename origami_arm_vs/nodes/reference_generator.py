@@ -48,9 +48,8 @@ from origami_arm_vs.control.shrink import ShrinkRule
 from origami_arm_vs.vision.shape import ShapeEstimator
 from origami_arm_vs.model.tendon import TendonGeometry
 from origami_arm_vs.parameters import from_parameters
-from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, mounts, obstacles,
-                     decode_or_warn, encode,
-                     marker_frame_problem, now_s, spin)
+from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, decode_or_warn,
+                                         encode, marker_frame_problem, mounts, now_s, obstacles, spin, tendon_lengths)
 
 REASONS = {"too_far": "REASON_TOO_FAR", "too_close": "REASON_TOO_CLOSE", "bending_limit": "REASON_BENDING_LIMIT",
            "blocked_by_obstacle": "REASON_BLOCKED_BY_OBSTACLE", "invalid_goal": "REASON_INVALID_GOAL"}
@@ -164,11 +163,9 @@ class ReferenceGeneratorNode(Node):
         self.fresh.append((int(f["active"]), f["s"], f["kappa"]))
 
     def on_tendons(self, msg: JointState) -> None:
-        pos = np.asarray(msg.position, dtype=float)
-        if pos.shape != (2 * self.n,) or not np.all(np.isfinite(pos)):
-            self.get_logger().warn(f"ignored tendon state with {pos.size} positions", throttle_duration_sec=2.0)
-            return
-        self.lengths, self.lengths_time = pos.reshape(self.n, 2), now_s(self)
+        lengths = tendon_lengths(self, msg, self.n)
+        if lengths is not None:
+            self.lengths, self.lengths_time = lengths, now_s(self)
 
     def _to_shrink(self) -> tuple[bool, int | None]:
         """(tendon state known?, the module to retract now or None when the arm is shrunk)."""

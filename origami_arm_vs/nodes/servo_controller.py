@@ -46,7 +46,7 @@ from origami_arm_vs.control.tip_align import TipAlignConfig, TipStage, pose_mean
 from origami_arm_vs.model.arc import Pose
 from origami_arm_vs.parameters import from_parameters
 from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, decode_or_warn,
-                                         encode, now_s, spin)
+                                         encode, now_s, spin, tendon_lengths)
 
 STATUS = {"ok": "STATUS_OK", "stale": "STATUS_STALE", "invalid": "STATUS_INVALID",
           "no_tendon_state": "STATUS_NO_TENDON_STATE", "inactive": "STATUS_INACTIVE", "hold": "STATUS_HOLD",
@@ -118,11 +118,9 @@ class ServoControllerNode(Node):
         self.tip_refused = False
 
     def on_tendons(self, msg: JointState) -> None:
-        pos = np.asarray(msg.position, dtype=float)
-        if pos.shape != (2 * self.n,) or not np.all(np.isfinite(pos)):
-            self.get_logger().warn(f"ignored tendon state with {pos.size} positions", throttle_duration_sec=2.0)
-            return
-        self.lengths, self.lengths_time = pos.reshape(self.n, 2), now_s(self)
+        lengths = tendon_lengths(self, msg, self.n)
+        if lengths is not None:
+            self.lengths, self.lengths_time = lengths, now_s(self)
 
     def on_stop(self, _req, res):
         self.stopped = True
