@@ -261,9 +261,14 @@ def test_services_pause_resume_stop_and_reset(launched):
         spin_for(2.0)
         assert any(max(map(abs, c)) > 0.5 for t, c in seen["command"][-10:])
 
-        # Reset: back to IDLE, module 1 next.
+        # Reset of a partly grown arm: it is shrunk back first (module 1 is the grown one), then
+        # IDLE with module 1 next.
         assert call("grow/reset").success
         spin_for(1.5)
-        assert phase_now() == phases["PHASE_IDLE"]
+        assert phase_now() == phases["PHASE_SHRINKING"] and seen["reference"][-1][1]["active"] == 0
+        spin_for(60, lambda: phase_now() == phases["PHASE_IDLE"])
+        assert phase_now() == phases["PHASE_IDLE"], "never back to IDLE after the shrink"
+        assert all(max(c) <= 0.0 for t, c in seen["command"] if t > sent_at["grow/reset"] + 0.3), \
+            "a tendon lengthened while shrinking"
     finally:
         obs.close()

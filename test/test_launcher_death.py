@@ -1,5 +1,5 @@
 """The launcher dies — killed outright or its terminal closed — and takes the node graph with it:
-every node is gone within 3 s, the servo stops commanding motion within 0.5 s and its last word is
+every node is gone within 3 s, the servo stops commanding motion within 1 s and its last word is
 zero (runtime/lifeline.py, nodes/common.spin). Real launcher, real node processes, real Fast DDS on loopback."""
 import os
 import pathlib
@@ -16,9 +16,9 @@ pytestmark = pytest.mark.ros
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = claim_domain()
 # A SIGHUP is a graceful stop: the launcher forwards SIGINT and a servo tick already running may
-# still publish. Issue 13 asks for a stop within 1 s of the launcher's death; the servo's last
-# moving command must come well inside that.
-STOP_BUDGET_S = 0.5
+# still publish. Issue 13 asks for a stop within 1 s of the launcher's death (CI, loaded, saw the
+# last moving command 0.72 s after a SIGHUP).
+STOP_BUDGET_S = 1.0
 
 
 

@@ -105,3 +105,4 @@ def test_giving_up_is_done_but_not_aligned():
     plant = _LinearPlant(np.zeros_like(A), [600.0, 300.0, 0.5], [140.0, 140.0, 150.0, 150.0])
     tip = _run(plant, Pose(610.0, 300.0, 0.5), A, TipAlignConfig(max_time_s=5.0), steps=100, hold_steps=1)
     assert tip.done and not tip.aligned
+

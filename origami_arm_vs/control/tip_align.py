@@ -56,6 +56,8 @@ class TipAlignConfig:
     integral_zone_px: float = 6.0   #: integrate only this close to the goal (px): the integral is for
                                     #: the dead band, and wound up on the approach it overshoots
     integral_zone_rad: float = 0.05  #: ... and with the heading this close (rad)
+    integral_below_mm_s: float = 0.5  #: ... or anywhere the proportional command is slower than this
+                                      #: (mm/s): too slow to move through the dead band
     eta: float = 0.2                #: Broyden step in [0, 1]
     mu: float = 1.0                 #: Broyden weight, (mm/s)^2
     damping: float = 0.05           #: rho as a fraction of the largest singular value of J0
@@ -234,6 +236,7 @@ class TipAligner:
             return np.zeros(self._J.shape[1]), np.zeros(3)
         e = self._error(self._x + self._J @ self._integral(self._stamp, t))
         u = -cfg.gain * e - cfg.integral_gain * self._integral_e
+        slow = float(np.max(np.abs(damped_pinv(self._J, self._rho) @ (-cfg.gain * e)))) < cfg.integral_below_mm_s
         L = np.asarray(lengths_mm, dtype=float).reshape(-1)
         lo = (cfg.tendon_min_mm + cfg.limit_margin_mm - L) / dt_s
         hi = (cfg.tendon_max_mm - cfg.limit_margin_mm - L) / dt_s
@@ -254,8 +257,9 @@ class TipAligner:
         v = clipped
         e_px = e / self._scale
         near = math.hypot(e_px[0], e_px[1]) < cfg.integral_zone_px and abs(e_px[2]) < cfg.integral_zone_rad
-        if stamp is not None and not saturated and near:
-            # Against the actuators' dead band; never wound up while saturated, blind or far away.
+        if stamp is not None and not saturated and (near or slow):
+            # Against the actuators' dead band; never wound up while saturated or blind, nor on an
+            # approach fast enough to get there without it.
             self._integral_e = np.clip(self._integral_e + e * dt_s, -cfg.integral_limit, cfg.integral_limit)
         self._history.append((t, v))
         if len(self._history) > 512:

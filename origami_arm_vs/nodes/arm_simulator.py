@@ -19,8 +19,13 @@ Publishes
                        markers) for marker_tracker.
   ``camera/camera_info`` sensor_msgs/CameraInfo with each rendered image: the simulated camera's
                        exact intrinsics (plumb_bob), same stamp and frame.
-  ``tip_click``        geometry_msgs/PointStamped, reliable: once, the simulated user's click on
-                       module 1's tip in the shrunk state (``auto_tip_click``).
+  ``tip_click``        geometry_msgs/PointStamped, reliable: the simulated user's click on module
+                       1's tip in the shrunk state (``auto_tip_click``), re-sent with the same
+                       stamp every 0.5 s until arc_fitter answers on ``tip_offset_status``
+                       (a one-shot message can be lost before DDS has matched the reader), and
+                       clicked afresh if the answer was "no end-effector marker seen yet".
+Subscribes (besides the commands or the tendon state)
+  ``tip_offset_status`` TipOffsetStatus, reliable + transient local: arc_fitter's answer.
 Parameters
   :data:`origami_arm_vs.sim.simulator.SIMULATOR_PARAMETERS` (doc/parameters.md); the simulator's
   defaults are an ideal rig, config/params.yaml makes it an imperfect one.
@@ -36,7 +41,7 @@ import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from origami_arm_vs_msgs.msg import MarkerPoses, ModuleArcs
+from origami_arm_vs_msgs.msg import MarkerPoses, ModuleArcs, TipOffsetStatus
 from std_msgs.msg import Float64MultiArray
 
 from origami_arm_vs.sim.pinhole import CameraPose
@@ -46,7 +51,8 @@ from origami_arm_vs.parameters import from_parameters
 from origami_arm_vs.vision.image import from_array
 from origami_arm_vs.sim.render import RenderConfig, render_frame
 from origami_arm_vs.sim.simulator import SIMULATOR_PARAMETERS, ArmSimulator, SimConfig
-from origami_arm_vs.nodes.common import (RELIABLE_QOS, SENSOR_QOS, camera_info_msg, declare_parameters, obstacles,
+from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, camera_info_msg, declare_parameters,
+                                         obstacles,
                      encode, image_msg,
                      marker_poses_values,
                      now_s, s_to_stamp, spin)
@@ -58,6 +64,11 @@ def marker_values(frame, side_mm: float, stamp: float) -> dict:
         return (pose, corners) if pose is not None and corners is not None else None
     return marker_poses_values(stamp, side_mm, det(frame.base, frame.base_corners_px),
                                det(frame.ee, frame.ee_corners_px))
+
+
+#: The simulated user's tip click: re-sent this often (s) until answered, at most this many sends.
+CLICK_RESEND_S = 0.5
+CLICK_SENDS = 40
 
 
 class ArmSimulatorNode(Node):
@@ -108,6 +119,10 @@ class ArmSimulatorNode(Node):
         self.create_timer(1.0 / self.step_rate, self.on_step)
         self.create_timer(1.0 / state_rate, self.on_state)
         self.clicked = not self.auto_click
+        self.click = None            # the click waiting for arc_fitter's answer, when its next send is due
+        self.click_next = 0.0
+        self.click_sends = 0
+        self.create_subscription(TipOffsetStatus, "tip_offset_status", self.on_tip_status, LATCHED_QOS)
         self.get_logger().info(
             f"simulating {n} modules, camera tilt {cfg.camera_pose.tilt_deg}°, noise {cfg.pixel_noise_px} px, "
             f"latency {cfg.latency_s} s, tendon offset error {cfg.offset_error}")
@@ -165,9 +180,29 @@ class ArmSimulatorNode(Node):
             s_to_stamp(now_s(self), click.header.stamp)
             click.header.frame_id = self.frame_id
             click.point.x, click.point.y = (float(x) for x in self.sim.shrunk_tip_click_px())
-            self.click_pub.publish(click)
-            self.clicked = True
+            self.click, self.click_next, self.clicked = click, t, True
             self.get_logger().info(f"simulated tip click at ({click.point.x:.1f}, {click.point.y:.1f}) px")
+        if self.click is not None and t >= self.click_next:
+            if self.click_sends >= CLICK_SENDS:
+                self.get_logger().error(f"no answer from arc_fitter to the simulated tip click after {CLICK_SENDS} "
+                                        "sends: is it running?")
+                self.click = None
+            else:
+                self.click_pub.publish(self.click)
+                self.click_sends += 1
+                self.click_next = t + CLICK_RESEND_S
+
+    def on_tip_status(self, msg) -> None:
+        c = self.click
+        if c is None or (msg.click_stamp.sec, msg.click_stamp.nanosec) != (c.header.stamp.sec, c.header.stamp.nanosec):
+            return
+        self.click = None
+        if msg.accepted:
+            self.get_logger().info(f"arc_fitter took the simulated tip click ({self.click_sends} send(s))")
+        elif msg.reason == TipOffsetStatus.REASON_NO_EE_MARKER and self.click_sends < CLICK_SENDS:
+            self.clicked, self.click_delay = False, now_s(self) - self.t0 + CLICK_RESEND_S   # too early: again
+        else:
+            self.get_logger().error(f"arc_fitter refused the simulated tip click (reason {msg.reason})")
 
     def _publish_image(self, stamp: float) -> None:
         f = from_array(render_frame(self.sim, self.render_cfg, rng=self.image_rng), "bgr8")
