@@ -89,7 +89,9 @@ def test_image_based_loop_reaches_goal(name, tmp_path):
     t_settle = next(t for t, r in seen["reference"] if r["active"] == 1 and r["phase"] == 2)
     grown = [[tr for t, tr in seen["truth"] if growth_end() - MEASURE_S < t < growth_end()],
              [tr for t, tr in seen["truth"] if t_settle < t < growth_end()]]
-    assert len(window) >= 10 and min(map(len, grown)) >= 5, (len(window), [len(g) for g in grown])
+    # Sample counts, not tolerances: the ground truth comes at the simulator's state rate, which a
+    # loaded machine lowers (CI: 9 in 2 s).
+    assert len(window) >= 5 and min(map(len, grown)) >= 5, (len(window), [len(g) for g in grown])
     rows = {}
     for i in range(2):
         s_star, k_star = desired["s_star"][i], desired["kappa_star"][i]

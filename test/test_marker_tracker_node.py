@@ -45,13 +45,17 @@ def test_debug_image_on_request(tmp_path):
         obs.close()
         log.close()
     assert len(debug) >= 3, log_path.read_text()[-3000:]
-    msg = debug[-1]
+    # The newest debug image whose frame's markers message also arrived (both are sensor-data
+    # QoS: either may be dropped, and the last image may come before its markers message).
+    by_stamp = {m["stamp"]: m for m in markers}
+    paired = [d for d in debug if stamp_to_s(d.header.stamp) in by_stamp]
+    assert paired, (len(debug), len(markers))
+    msg = paired[-1]
     img = to_array(ImageFields(msg.height, msg.width, msg.encoding, msg.is_bigendian, msg.step, bytes(msg.data)))
     assert msg.encoding == "bgr8" and img.shape == (720, 1280, 3)
     # The detections are drawn: the outline colour (0, 200, 0) lies on the detected marker corners.
-    by_stamp = {m["stamp"]: m for m in markers}
-    m = by_stamp.get(stamp_to_s(msg.header.stamp))
-    assert m is not None and m["base_detected"] and m["ee_detected"]
+    m = by_stamp[stamp_to_s(msg.header.stamp)]
+    assert m["base_detected"] and m["ee_detected"]
     green = np.all(img == (0, 200, 0), axis=2)
     for key in ("base_corners", "ee_corners"):
         for u, v in np.reshape(m[key], (4, 2)):
