@@ -73,3 +73,46 @@ def test_bad_config_and_targets():
     ref = make()
     with pytest.raises(InvalidInputError):
         ref.update(0.0, (1.0, 0.0))
+
+
+def _governed(lead=0.03, floor=0.25):
+    return GrowingReference([(200.0, 0.004)], ReferenceConfig(speed_px_s=10.0, bend_lead_rad=lead,
+                                                              min_growth_fraction=floor))
+
+
+def test_the_growth_waits_for_the_bend():
+    """Bending error |kappa - kappa*| s: under the lead full speed, at twice the lead the floor,
+    linear in between; the arc length already grown is kept when the rate changes."""
+    ref = _governed()
+    ref.start(0.0, 100.0)
+    st = ref.update(1.0, (100.0, 0.004 - 0.02 / 100.0))         # 0.02 rad < lead: full speed
+    assert st.fdot_ref[0] == pytest.approx(10.0) and st.f_ref[0] == pytest.approx(110.0)
+    st = ref.update(2.0, (110.0, 0.0))                          # 0.44 rad >> 2 x lead: the floor
+    assert st.f_ref[0] == pytest.approx(120.0)                  # grown at full speed until now
+    assert st.fdot_ref[0] == pytest.approx(2.5)
+    assert ref.reference(4.0)[0][0] == pytest.approx(125.0)     # 2 s at 2.5 px/s
+    st = ref.update(4.0, (125.0, 0.004 - 0.045 / 125.0))        # 1.5 x lead: halfway to the floor
+    assert st.fdot_ref[0] == pytest.approx(10.0 * (1 - 0.5 * 0.75))
+    st = ref.update(5.0, None)                                  # no fresh frame: the rate stays
+    assert st.fdot_ref[0] == pytest.approx(6.25) and st.f_ref[0] == pytest.approx(131.25)
+    st = ref.update(6.0, (np.nan, np.nan))                      # a bad frame changes nothing either
+    assert st.fdot_ref[0] == pytest.approx(6.25)
+
+
+def test_without_a_lead_the_growth_ignores_the_bend_and_a_floor_must_be_positive():
+    ref = _governed(lead=0.0)
+    ref.start(0.0, 100.0)
+    st = ref.update(1.0, (110.0, 0.0))
+    assert st.fdot_ref[0] == pytest.approx(10.0) and st.f_ref[0] == pytest.approx(110.0)
+    with pytest.raises(ConfigurationError):
+        ReferenceConfig(min_growth_fraction=0.0)
+    with pytest.raises(ConfigurationError):
+        ReferenceConfig(bend_lead_rad=-0.01)
+
+
+def test_a_pause_does_not_count_as_growth_under_the_governor():
+    ref = _governed()
+    ref.start(0.0, 100.0)
+    ref.update(1.0, (110.0, 0.0))        # floor: 2.5 px/s from t = 1 (10 px grown before)
+    ref.shift(3.0)                       # paused for 3 s
+    assert ref.reference(5.0)[0][0] == pytest.approx(112.5)   # 1 s of growth at 2.5 px/s after the pause

@@ -43,6 +43,16 @@ class ReferenceConfig:
                                  name="switch_tol_theta_rad")
     window: int = param(10, DIMENSIONLESS, "fresh measurements averaged by the switch rule", low=1,
                         name="switch_window")
+    #: The growth waits for the bend (doc/design.md §3): the reference grows at the full speed only
+    #: while the measured bending error of the module, ``|kappa - kappa*| s`` (rad at its current
+    #: length), is under ``bend_lead_rad``; beyond it the speed falls off linearly to
+    #: ``min_growth_fraction`` x the speed at twice that error. A module starts straight and must
+    #: bend before it grows, or its body leaves the curve (issue 12).
+    bend_lead_rad: float = param(0.03, "rad", "growth slows down when the bending error exceeds this (0 = off)",
+                                 low=0.0, name="growth_bend_lead_rad")
+    min_growth_fraction: float = param(0.25, DIMENSIONLESS, "the slowest growth, as a fraction of the speed, while "
+                                       "the bend catches up (> 0: the growth never stops on a bend it cannot make)",
+                                       gt=0.0, high=1.0, name="growth_min_fraction")
     #: Baseline only (``baselines.py``: direct shape servoing, the authors' previous approach): the
     #: reference stands at the final target from the moment a module is activated — no growth, no
     #: feed-forward. The module sequencing and the switch rule are unchanged.
@@ -53,6 +63,10 @@ class ReferenceConfig:
             raise ConfigurationError(f"growth speed must be > 0 px/s, got {self.speed_px_s}")
         if not (self.tol_s > 0 and self.tol_theta_rad > 0):
             raise ConfigurationError("switch tolerances must be > 0")
+        if not (math.isfinite(self.bend_lead_rad) and self.bend_lead_rad >= 0):
+            raise ConfigurationError(f"growth_bend_lead_rad must be >= 0, got {self.bend_lead_rad}")
+        if not 0.0 < self.min_growth_fraction <= 1.0:
+            raise ConfigurationError(f"growth_min_fraction must be in (0, 1], got {self.min_growth_fraction}")
         if int(self.window) < 1:
             raise ConfigurationError(f"switch window must be >= 1, got {self.window}")
 
@@ -82,8 +96,10 @@ class GrowingReference:
                 raise InvalidInputError(f"module targets need finite s* > 0, got {tgt}")
         self.active = -1
         self.done = False
-        self._t0 = 0.0
+        self._t0 = 0.0          # time the growth is counted from (s)
         self._s0 = 0.0
+        self._travelled = 0.0   # arc length the reference has grown by at _t0 (px)
+        self._rate = 1.0        # fraction of the speed it grows at since _t0
         self._errors: deque = deque(maxlen=int(self.config.window))
         self.switch_times: list[float] = []
 
@@ -99,10 +115,27 @@ class GrowingReference:
         if not (math.isfinite(s_start_px) and s_start_px > 0):
             raise InvalidInputError(f"start length must be > 0 px, got {s_start_px}")
         self.active = i
+        self._restart(t, s_start_px)
+        self.switch_times.append(float(t))
+
+    def _restart(self, t: float, s_start_px: float) -> None:
         self._t0 = float(t)
         self._s0 = float(s_start_px)
+        self._travelled = 0.0
+        self._rate = 1.0
         self._errors.clear()
-        self.switch_times.append(float(t))
+
+    def _growth_rate(self, f_measured) -> float:
+        """The fraction of the speed to grow at, from the active module's measured bending error."""
+        lead = self.config.bend_lead_rad
+        if lead <= 0 or f_measured is None:
+            return self._rate if lead > 0 else 1.0
+        f = np.asarray(f_measured, dtype=float)
+        if f.shape != (2,) or not np.all(np.isfinite(f)):
+            return self._rate
+        bend_error = abs(f[1] - self.targets[self.active][1]) * abs(f[0])
+        slow = min(1.0, max(0.0, bend_error / lead - 1.0))
+        return 1.0 - slow * (1.0 - self.config.min_growth_fraction)
 
     def reference(self, t: float, module: int | None = None) -> tuple[np.ndarray, np.ndarray, bool]:
         """``(f_ref, fdot_ref, growing)`` of the active module (or a finished one) at time ``t``."""
@@ -115,11 +148,12 @@ class GrowingReference:
         if self.config.jump:
             return np.array([s_star, k_star]), np.zeros(2), False
         span = s_star - self._s0
-        travelled = self.config.speed_px_s * max(0.0, t - self._t0)
+        speed = self.config.speed_px_s * self._rate
+        travelled = self._travelled + speed * max(0.0, t - self._t0)
         if travelled < abs(span):
             direction = math.copysign(1.0, span)
             return (np.array([self._s0 + direction * travelled, k_star]),
-                    np.array([direction * self.config.speed_px_s, 0.0]), True)
+                    np.array([direction * speed, 0.0]), True)
         return np.array([s_star, k_star]), np.zeros(2), False
 
     def shift(self, dt: float) -> None:
@@ -138,9 +172,7 @@ class GrowingReference:
         if not (math.isfinite(s_start_px) and s_start_px > 0):
             raise InvalidInputError(f"start length must be > 0 px, got {s_start_px}")
         self.targets[self.active:] = new
-        self._t0 = float(t)
-        self._s0 = float(s_start_px)
-        self._errors.clear()
+        self._restart(t, s_start_px)
 
     def advance(self, t: float, s_start_px: float) -> None:
         """Make the next module active, growing from its measured length ``s_start_px``."""
@@ -158,6 +190,11 @@ class GrowingReference:
         if not self.started:
             raise InvalidInputError("the reference has not been started")
         switch_due = False
+        if not self.done and self.active >= 0 and not self.config.jump:
+            # Bank the growth so far at the old rate, then grow at the rate the bend allows now.
+            self._travelled += self.config.speed_px_s * self._rate * max(0.0, t - self._t0)
+            self._t0 = max(self._t0, float(t))
+            self._rate = self._growth_rate(f_measured)
         _, _, growing = self.reference(t)
         if f_measured is not None and not self.done:
             f = np.asarray(f_measured, dtype=float)

@@ -54,7 +54,10 @@ from origami_arm_vs.parameters import (DIMENSIONLESS, N_MODULES, TENDON_STATE_TI
 class ServoConfig:
     """Servo parameters. Scaled units: see module docstring (fraction of L, rad)."""
 
-    gain: float = param(1.0, "1/s", "lambda of eq. 4", low=0.0)
+    #: 1.5 rather than 1: a module starts straight and has to bend onto the curve before its body
+    #: strays from it; over 20 family rigs 1.5 cut the body deviation's median 2.2 -> 2.0 px
+    #: (issue 12). The latency (up to 150 ms) leaves room: 2.0 gave the same shape and more overshoot.
+    gain: float = param(1.5, "1/s", "lambda of eq. 4", low=0.0)
     integral_gain: float = param(0.4, "1/s^2", "integral gain k_i on the scaled error", low=0.0)
     integral_limit: float = param(0.02, "s (scaled units)",
                                   "clamp of each component of the integral of the scaled error",
@@ -82,12 +85,16 @@ class ServoConfig:
     predict_latency: bool = True         #: predict the measured features forward to now
     kappa_gain_length_exponent: float = param(4.0, DIMENSIONLESS, "kappa gain x min(1, s_ref / s*)^this while the "
                                               "module is short (0 = the plain eq. 4 gain)", low=0.0)
+    #: The length scaling above is against noise, which is small; a large bending error (a module
+    #: that starts straight on a bent curve) gets the full gain whatever the length.
+    kappa_full_gain_error_rad: float = param(0.02, "rad", "a bending error |e_kappa| s* this large gets the full kappa "
+                                             "gain at any length (0 = off)", low=0.0)
 
     def __post_init__(self):
         for name in ("gain", "integral_gain", "integral_limit", "mu", "damping", "v_max_mm_s",
                      "min_update_speed_mm_s", "noise_s_px", "noise_theta_rad", "noise_factor",
                      "max_measurement_age_s", "max_update_interval_s", "limit_margin_mm", "noise_warmup_frames",
-                     "kappa_gain_length_exponent"):
+                     "kappa_gain_length_exponent", "kappa_full_gain_error_rad"):
             x = getattr(self, name)
             if not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0):
                 raise ConfigurationError(f"servo parameter {name} must be a finite number >= 0, got {x!r}")
@@ -375,10 +382,14 @@ class AdaptiveServo:
         # ~ 1/s^2: the shrunk module (~0.4 s*) sees ~6x the noise it sees at full length, and at full
         # gain it follows that noise (20 random goals: up to 0.03 rad of bending past the target).
         # The noise-driven wander of kappa goes as sqrt(gain) x noise, so a gain ~ s^4 holds it
-        # constant over the growth; at s* it is the full gain. The price: a short module bends
-        # towards kappa* more slowly (README, "Curvature gain while short").
+        # constant over the growth; at s* it is the full gain. A bending error beyond
+        # kappa_full_gain_error_rad is not noise: it gets the full gain at any length, or a module
+        # that starts straight would grow straight and bend late, off the curve (issue 12).
         gain = np.array([cfg.gain, cfg.gain])
-        gain[1] *= min(1.0, max(0.0, float(f_ref[0] * self._scale[0]))) ** cfg.kappa_gain_length_exponent
+        short = min(1.0, max(0.0, float(f_ref[0] * self._scale[0]))) ** cfg.kappa_gain_length_exponent
+        if cfg.kappa_full_gain_error_rad > 0:
+            short = max(short, min(1.0, abs(float(e[1])) / cfg.kappa_full_gain_error_rad))
+        gain[1] *= short
         u = -gain * e - cfg.integral_gain * self._integral + self._to_scaled(fdot_ref)
         v = damped_pinv(self._J, self._rho) @ u
         if not (np.all(np.isfinite(v)) and np.all(np.isfinite(e))):

@@ -7,14 +7,23 @@ so each module's limits use the base marker's px/mm carried along the plane's pe
 first guess the modules evenly along the straight line to the goal, then their midpoints in the
 previous solution. ``margins`` (per module, fraction of the tendon range kept free at each end)
 absorb what is still unknown (tendon offsets, perspective); a re-plan widens one.
+
+The last module alone (a re-plan from the measured tip of the one before it, doc/design.md §4)
+has two shape parameters for a goal of three: its arc is the one from the start pose through the
+goal position, and the heading at the goal is what that arc gives (the final tip alignment takes
+up the rest).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
-from origami_arm_vs.model.arc import Pose
-from origami_arm_vs.model.ik import IKResult, solve_ik
+import numpy as np
+
+from origami_arm_vs.errors import DegenerateGeometryError, UnreachableGoalError
+from origami_arm_vs.model.arc import Arc, Pose, fit_arc
+from origami_arm_vs.model.ik import IKResult, IKSolution, solve_ik
 from origami_arm_vs.model.limits import ModuleLimits
 from origami_arm_vs.vision.perspective import PlaneScale
 from origami_arm_vs.model.tendon import TendonGeometry
@@ -29,6 +38,8 @@ def plan_shape(start: Pose, goal: Pose, geometry: TendonGeometry, margins: Seque
     Raises :class:`~origami_arm_vs.errors.UnreachableGoalError` with the reason.
     """
     m = len(margins)
+    if m == 1:
+        return _one_module(start, goal, geometry, margins[0], plane, p_ref, px_per_mm_ref, obstacles, clearance_px)
     mids = [start.position + (goal.position - start.position) * (2 * k + 1) / (2 * m) for k in range(m)]
     scales = [px_per_mm_ref * plane.relative_scale(p, p_ref) for p in mids]
     ik = None
@@ -37,3 +48,31 @@ def plan_shape(start: Pose, goal: Pose, geometry: TendonGeometry, margins: Seque
         ik = solve_ik(start, goal, limits, obstacles=obstacles, clearance_px=clearance_px)
         scales = [px_per_mm_ref * plane.relative_scale(a.point(0.5 * a.s), p_ref) for a in ik.best.arcs]
     return ik, [float(x) for x in scales]
+
+
+def _one_module(start: Pose, goal: Pose, geometry: TendonGeometry, margin: float, plane: PlaneScale, p_ref,
+                px_per_mm_ref: float, obstacles, clearance_px: float) -> tuple[IKResult, list[float]]:
+    """The arc from ``start`` through the goal position, checked against the module's px limits
+    (at the scale of its midpoint) and the obstacles."""
+    if not all(math.isfinite(x) for x in (start.u, start.v, start.psi, goal.u, goal.v, goal.psi)):
+        raise UnreachableGoalError("invalid_goal", f"start {start} and goal {goal} must be finite")
+    try:
+        arc = fit_arc(start, goal.position)
+    except DegenerateGeometryError as exc:
+        raise UnreachableGoalError("too_close", f"the goal cannot be reached by one arc from {start}: {exc}") from exc
+    scale = px_per_mm_ref * plane.relative_scale(arc.point(0.5 * arc.s), p_ref)
+    limits = ModuleLimits.from_tendon_geometry(geometry, scale, margin)
+    if not limits.contains(arc.s, arc.theta):
+        reason = "too_far" if arc.s > limits.s_max else "too_close" if arc.s < limits.s_min else "bending_limit"
+        raise UnreachableGoalError(reason, f"the last module's arc to the goal (s {arc.s:.1f} px, "
+                                           f"theta {arc.theta:.3f} rad) is outside its limits")
+    clearance = math.inf
+    if obstacles:
+        body = arc.points(64)
+        clearance = min(float(np.min(ob.distance(body))) for ob in obstacles)
+        if clearance < clearance_px:
+            raise UnreachableGoalError("blocked_by_obstacle", f"the last module's arc to the goal passes "
+                                                             f"{clearance:.1f} px from an obstacle")
+    sol = IKSolution(shapes=((float(arc.s), float(arc.kappa)),), arcs=(Arc(arc.base, arc.s, arc.kappa),), cost=0.0,
+                     clearance=clearance)
+    return IKResult(best=sol, feasible=(sol,)), [float(scale)]

@@ -7,6 +7,10 @@ Subscribes
   ``markers``           MarkerPoses, sensor-data: base pose and the plane's scale for the IK.
   ``features``          Features, sensor-data: the active module's measured [s, kappa].
   ``controller_state``  ControllerState, reliable: tendon-limit flags (re-plan on a stall).
+  ``arcs``              ModuleArcs, sensor-data: the frozen modules' measured tip poses. When module
+                        i > 1 starts growing, modules i.. are planned again from module i-1's
+                        measured tip pose (doc/design.md §4); a goal that start cannot reach keeps
+                        the plan it had.
   ``obstacles``         Obstacles, reliable + transient local: rectangles the IK keeps clear of
                         (used from the next goal or re-plan on).
   ``tendons/state``     sensor_msgs/JointState: tendon lengths (mm). A goal (or a reset) while the
@@ -33,8 +37,8 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from origami_arm_vs_msgs.msg import (ControllerState, DesiredShape, Features, GoalStatus, MarkerPoses, Obstacles,
-                                     Reference)
+from origami_arm_vs_msgs.msg import (ControllerState, DesiredShape, Features, GoalStatus, MarkerPoses, ModuleArcs,
+                                     Obstacles, Reference)
 from std_srvs.srv import Trigger
 
 from origami_arm_vs.model.arc import Pose
@@ -121,6 +125,10 @@ class ReferenceGeneratorNode(Node):
         self.create_subscription(PoseStamped, "goal_pose", self.on_goal, RELIABLE_QOS)
         self.create_subscription(MarkerPoses, "markers", self.on_markers, SENSOR_QOS)
         self.create_subscription(Features, "features", self.on_features, SENSOR_QOS)
+        self.frozen_tips: dict[int, Pose] = {}   # module i's base = module i-1's measured tip, from ``arcs``
+        self.replanned_for = -1                  # the module whose start was re-planned from
+        self.desired: tuple = ()                 # the desired arcs now (frozen modules' plan + the rest)
+        self.create_subscription(ModuleArcs, "arcs", self.on_arcs, SENSOR_QOS)
         self.create_subscription(ControllerState, "controller_state", self.on_controller_state, RELIABLE_QOS)
         self.create_subscription(JointState, "tendons/state", self.on_tendons, RELIABLE_QOS)
         self.drawn_obstacles: tuple = ()  # from the obstacles topic (the click tool), beside the parameter's
@@ -162,6 +170,16 @@ class ReferenceGeneratorNode(Node):
             return
         self.fresh.append((int(f["active"]), f["s"], f["kappa"]))
 
+    def on_arcs(self, msg: ModuleArcs) -> None:
+        a = decode_or_warn(self, "ModuleArcs", msg, "arcs")
+        if a is None:
+            return
+        active = int(a["active"])
+        if 0 < active < len(a["base_u"]) and a["frozen"][active - 1]:
+            tip = Pose(a["base_u"][active], a["base_v"][active], a["base_psi"][active])
+            if all(math.isfinite(x) for x in (tip.u, tip.v, tip.psi)):
+                self.frozen_tips[active] = tip
+
     def on_tendons(self, msg: JointState) -> None:
         lengths = tendon_lengths(self, msg, self.n)
         if lengths is not None:
@@ -198,8 +216,8 @@ class ReferenceGeneratorNode(Node):
             "reason": getattr(GoalStatus, reason),
             "goal_u": goal[0], "goal_v": goal[1], "goal_psi": goal[2]}))
 
-    def _plan(self, goal: Pose, first: int = 0):
-        start = self.estimator.base_pose(self.base_view)
+    def _plan(self, goal: Pose, first: int = 0, start: Pose | None = None):
+        start = start or self.estimator.base_pose(self.base_view)
         p_ref = self.base_view.pose_at((0.0, 0.0)).position
         ik, scales = plan_shape(start, goal, self.geometry, self.margins[first:], self.estimator.plane, p_ref,
                                 float(np.mean(self.base_scale)), obstacles=tuple(self.obstacles) + self.drawn_obstacles,
@@ -233,6 +251,7 @@ class ReferenceGeneratorNode(Node):
             self._status(False, "REASON_INVALID_GOAL", tuple(x if math.isfinite(x) else 0.0 for x in raw))
             return
         self.goal, self.px_per_mm, self.replans = goal, scales, [0] * self.n
+        self.frozen_tips, self.replanned_for, self.desired = {}, -1, ik.best.arcs
         self.seq.set_targets(ik.best.shapes)
         self._publish_shape(ik)
         self._status(True, "REASON_NONE", raw)
@@ -247,7 +266,7 @@ class ReferenceGeneratorNode(Node):
         self.pending_start = bool(self.auto_start)
 
     def _publish_shape(self, ik) -> None:
-        arcs = ik.best.arcs
+        arcs = self.desired
         self.shape_pub.publish(encode("DesiredShape", {
             "stamp": now_s(self), "frame_id": self.frame_id, "n_modules": len(arcs), "goal_u": self.goal.u,
             "goal_v": self.goal.v,
@@ -307,6 +326,7 @@ class ReferenceGeneratorNode(Node):
         state = self.seq.update(t, want if f is not None else None, f)
         if state.froze:
             self.get_logger().info(f"module {state.active} done; module {state.active + 1} next")
+        self._switch_replan(t, state)
         self._stall_check(t, state)
         self.ref_pub.publish(encode("Reference", {
             "stamp": t, "frame_id": self.frame_id, "active": max(state.active, 0), "s_ref": float(state.f_ref[0]),
@@ -329,6 +349,33 @@ class ReferenceGeneratorNode(Node):
             self.seq.shrink(k)
             self.get_logger().info(f"module {k + 2} shrunk; shrinking module {k + 1}")
 
+    def _switch_replan(self, t: float, state) -> None:
+        """Module i > 0 has started growing: plan it (and the ones after it) from module i-1's measured
+        tip. The tip heading of an image circle is not the body's under perspective, and module i's
+        length multiplies that difference at the goal (issue 12)."""
+        i = state.active
+        if state.phase != Phase.GROWING or i <= 0 or self.replanned_for == i:
+            return
+        self.replanned_for = i
+        start = self.frozen_tips.get(i)
+        if start is None:
+            self.get_logger().warn(f"module {i + 1} starts on the plan made from the base: module {i}'s measured "
+                                   "tip pose has not arrived on arcs")
+            return
+        try:
+            ik, scales = self._plan(self.goal, first=i, start=start)
+        except UnreachableGoalError as exc:
+            self.get_logger().info(f"module {i + 1} keeps its plan: from module {i}'s measured tip the goal is "
+                                   f"out of its reach ({exc})")
+            return
+        self.px_per_mm[i:] = scales
+        self.desired = tuple(self.desired[:i]) + ik.best.arcs
+        self.seq.retarget(t, ik.best.shapes, self.last_s)
+        self._publish_shape(ik)
+        s, k = ik.best.shapes[0]
+        self.get_logger().info(f"module {i + 1} planned again from module {i}'s measured tip "
+                               f"({start.u:.1f}, {start.v:.1f}) px: s*={s:.1f} px kappa*={k:.5f} /px")
+
     def _stall_check(self, t: float, state) -> None:
         self.stalled_for = self.stall.clock(self.stalled_for, state.phase, self.at_limit, self.dt)
         if not self.stall.expired(self.stalled_for):
@@ -341,11 +388,18 @@ class ReferenceGeneratorNode(Node):
             return
         self.replans[i] += 1
         self.margins[i] = self.stall.widened(self.margins[i])
+        start = self.frozen_tips.get(i) if i > 0 else None
+        if i > 0 and start is None:
+            self.get_logger().error(f"module {i + 1} stalled and cannot be re-planned: module {i}'s measured tip "
+                                    "pose has not arrived on arcs")
+            return
         try:
-            ik, self.px_per_mm = self._plan(self.goal)
+            ik, scales = self._plan(self.goal, first=i, start=start)
         except UnreachableGoalError as exc:
             self.get_logger().error(f"module {i + 1} stalled and no re-plan reaches the goal: {exc}")
             return
+        self.px_per_mm[i:] = scales
+        self.desired = tuple(self.desired[:i]) + ik.best.arcs
         self.seq.retarget(t, ik.best.shapes, self.last_s)
         self._publish_shape(ik)
         self.get_logger().warn(f"module {i + 1} stalled at a tendon limit: re-planned with margin "

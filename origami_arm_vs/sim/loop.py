@@ -49,6 +49,10 @@ class LoopConfig:
     stall_time_s: float = 3.0            #: grown but held at a tendon limit this long → re-plan
     replan_margin_step: float = 0.05     #: each re-plan shrinks that module's IK margin by this much
     max_replans: int = 3                 #: per module; then the goal is reported out of reach
+    #: at each switch, plan the remaining modules again from the measured tip pose of the module
+    #: just finished (doc/design.md §4): its tip heading differs from the planned one by the
+    #: perspective of the image circle, and the next module's length multiplies that at the goal
+    replan_at_switch: bool = True
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     servo: ServoConfig = field(default_factory=ServoConfig)
     tip_align: TipAlignConfig = field(default_factory=TipAlignConfig)  #: final stage (tendon limits: the servo's)
@@ -264,6 +268,8 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
             # A module starts growing: the Jacobian restarts from its guess (paper §III-D).
             if active_servo >= 0:
                 ctl.tip.remember(active_servo, ctl.servo.jacobian)
+            if i > 0 and cfg.replan_at_switch:
+                _replan_from_measured_tip(ctl, record, seq, goal, base_v, obstacles, clearance_px, t, last_arc.s)
             record.initial_jacobians.append(ctl.initial_jacobian(i, last_arc.s, record.targets[i, 1]))
             ctl.servo.activate(record.initial_jacobians[-1], record.targets[i, 0], t)
             record.switch_times.append(t)
@@ -327,6 +333,21 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
     if record.done_time is None and record.failure is None:
         record.failure = f"did not converge within {cfg.max_time_s} s (module {seq.active + 1} active)"
     return _finish(record, rows, wall0)
+
+
+def _replan_from_measured_tip(ctl: GrowToShape, record: RunRecord, seq: GrowSequencer, goal: Pose, base_v,
+                              obstacles, clearance_px: float, t: float, s_start_px: float) -> None:
+    """Modules ``i..`` planned again from module ``i-1``'s frozen tip pose, ``i`` the one starting now.
+    A goal the new start cannot reach keeps the plan it had (the tip alignment still ends on the goal)."""
+    i = seq.active
+    try:
+        ik = ctl.plan(ctl.estimator.frozen_tips[-1], goal, base_v, obstacles, clearance_px, first=i)
+    except UnreachableGoalError:
+        return
+    record.targets[i:] = np.array(ik.best.shapes, dtype=float)
+    record.desired = tuple(record.desired[:i]) + ik.best.arcs
+    seq.retarget(t, record.targets[i:], s_start_px)
+    record.replans.append((t, i, record.targets[i:].tolist()))
 
 
 def _tip_error(goal: Pose, ee) -> tuple[float, float]:
