@@ -1,0 +1,143 @@
+"""The headline bench (origami_arm_vs/evaluation/headline.py): headline.json has exactly issue 12's
+schema, counts IK-refused goals as not converged, and the README table is built from its values."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from origami_arm_vs.evaluation.headline import (CONTROLLERS, ROW_KEYS, SPEEDS, STAT_KEYS, HeadlineConfig,
+                                                _MirroredRestart, headline_doc, headline_row, readme_table,
+                                                rolled_rig, run_headline, run_job)
+from origami_arm_vs.control.grow import JacobianRestart
+from origami_arm_vs.evaluation.report import update_readme
+from origami_arm_vs.sim.loop import LoopConfig
+from origami_arm_vs.sim.rig_family import FamilyRanges, draw_rig
+
+ISSUE_SCHEMA_ROW = {"controller": "ours", "speed": 1.0, "goals": 50, "converged": 49,
+                    "ee_err_px": {"median": 0.0, "worst": 0.0}, "heading_err_deg": {"median": 0.0, "worst": 0.0},
+                    "body_dev_px": {"median": 0.0, "worst": 0.0}, "bend_overshoot_pct": {"median": 0.0, "worst": 0.0},
+                    "corridor_runs": 27, "corridor_contacts": 0, "ik_refused": 0}
+
+
+def _run(k, controller="ours", speed=1.0, converged=True, ik_refused=False, ee=1.0, corridor=False, contacts=None):
+    r = {"index": k, "controller": controller, "speed": speed, "corridor": corridor, "converged": converged,
+         "ik_refused": ik_refused, "contacts": contacts, "wall_time_s": 1.0, "cpu_time_s": 1.0}
+    if ik_refused:   # as user_metrics reports a refused goal: nothing measured
+        r.update({key: None for key in STAT_KEYS + ("final_body_dev_px",)})
+        r["failure"] = "unreachable goal (too_far): ..."
+    else:
+        r.update({"ee_err_px": ee, "heading_err_deg": ee / 10, "body_dev_px": 2 * ee, "bend_overshoot_pct": ee,
+                  "final_body_dev_px": ee})
+    return r
+
+
+def _check_schema(doc):
+    assert list(doc) == ["family", "seed", "rows"]
+    for row in doc["rows"]:
+        assert set(row) == set(ISSUE_SCHEMA_ROW) and tuple(row) == ROW_KEYS
+        for key, example in ISSUE_SCHEMA_ROW.items():
+            if isinstance(example, dict):
+                assert set(row[key]) == {"median", "worst"}
+                assert all(v is None or isinstance(v, float) for v in row[key].values())
+            elif key == "controller":
+                assert row[key] in CONTROLLERS
+            else:
+                assert type(row[key]) is type(example), key
+    json.dumps(doc, allow_nan=False)   # strict JSON
+
+
+def test_a_row_counts_refused_goals_as_not_converged_and_says_how_many():
+    runs = [_run(0, ee=0.5), _run(1, ee=2.5), _run(2, ik_refused=True, converged=False),
+            _run(3, converged=False, ee=9.0), _run(4, ik_refused=True, converged=False)]
+    corridor = [_run(0, corridor=True, contacts=0), _run(1, corridor=True, contacts=2),
+                _run(2, corridor=True, contacts=None, ik_refused=True, converged=False),
+                _run(3, corridor=True, contacts=1)]
+    row = headline_row("ours", 1.0, runs, corridor)
+    assert row["goals"] == 5 and row["converged"] == 2 and row["ik_refused"] == 2
+    assert row["ee_err_px"] == {"median": 2.5, "worst": 9.0}       # over the three measured runs
+    assert row["heading_err_deg"]["worst"] == pytest.approx(0.9)
+    assert row["body_dev_px"] == {"median": 5.0, "worst": 18.0}
+    assert row["corridor_runs"] == 3 and row["corridor_contacts"] == 2   # the refused one is not judged
+
+
+def test_headline_json_has_exactly_the_issue_schema_for_every_controller_and_speed():
+    runs = [_run(k, c, f, ee=0.1 * (k + 1)) for k in range(3) for c in CONTROLLERS for f in SPEEDS]
+    runs += [_run(0, c, f, corridor=True, contacts=0) for c in CONTROLLERS for f in SPEEDS]
+    doc = headline_doc(FamilyRanges(), 0, runs)
+    _check_schema(doc)
+    assert doc["family"] == FamilyRanges().to_json() and doc["seed"] == 0
+    assert {(r["controller"], r["speed"]) for r in doc["rows"]} == {(c, f) for c in CONTROLLERS for f in SPEEDS}
+    assert len(doc["rows"]) == 9
+    assert all(r["goals"] == 3 and r["corridor_runs"] == 1 for r in doc["rows"])
+
+
+def test_a_row_with_nothing_measured_has_null_statistics_not_nan():
+    doc = headline_doc(FamilyRanges(), 0, [_run(0, ik_refused=True, converged=False)], ("ours",), (1.0,))
+    _check_schema(doc)
+    assert doc["rows"][0]["ee_err_px"] == {"median": None, "worst": None}
+    assert doc["rows"][0]["converged"] == 0 and doc["rows"][0]["ik_refused"] == 1
+
+
+def test_the_readme_table_is_built_from_the_json_values(tmp_path):
+    runs = [_run(0, c, f, ee=1.234 + i + j) for i, c in enumerate(CONTROLLERS) for j, f in enumerate(SPEEDS)]
+    doc = json.loads(json.dumps(headline_doc(FamilyRanges(), 0, runs)))   # as read back from headline.json
+    doc["rows"][4]["ee_err_px"]["worst"] = 77.77       # a value only the file has
+    doc["rows"][4]["converged"], doc["rows"][4]["goals"] = 3, 41
+    table = readme_table(doc)
+    lines = table.splitlines()
+    assert len(lines) == 2 + 9 + 1                      # header, rule, 9 rows, the paper's row
+    row = doc["rows"][4]
+    line = lines[2 + 4]
+    assert f"×{row['speed']:g}" in line and "77.77" in line and "3/41 (0)" in line
+    assert f"{row['heading_err_deg']['median']:.2f}" in line
+    readme = tmp_path / "README.md"
+    readme.write_text("intro\n<!-- bench:headline -->\nold table\n<!-- /bench:headline -->\nrest\n")
+    assert update_readme(readme, table, report_rel="doc/bench/headline.json")
+    text = readme.read_text()
+    assert "old table" not in text and table in text and "doc/bench/headline.json" in text
+    assert text.startswith("intro\n") and text.endswith("rest\n")
+
+
+def test_the_mirrored_j0_negates_the_curvature_row_of_the_mirrored_guess():
+    nominal, mirrored = JacobianRestart(40.0), _MirroredRestart(40.0)
+    J, Jm = nominal.guess(1.3, 120.0, 0.004), mirrored.guess(1.3, 120.0, 0.004)
+    np.testing.assert_allclose(Jm[0], J[0])                                  # lengths: no handedness
+    np.testing.assert_allclose(Jm[1], -nominal.guess(1.3, 120.0, -0.004)[1])
+    assert np.all(np.sign(Jm[1]) == -np.sign(J[1]))                          # every curvature sign flipped
+
+
+def test_a_camera_rolled_180_degrees_sees_the_goal_turned_about_the_principal_point():
+    rig = draw_rig(FamilyRanges(), 0, 3)
+    rolled = rolled_rig(rig)
+    assert -180.0 <= rolled.sim.camera_pose.roll_deg <= 180.0
+    assert math.cos(math.radians(rolled.sim.camera_pose.roll_deg - rig.sim.camera_pose.roll_deg)) == \
+        pytest.approx(-1.0)
+    k = rig.sim.intrinsics
+    assert (rolled.goal.u, rolled.goal.v) == pytest.approx((2 * k.cx - rig.goal.u, 2 * k.cy - rig.goal.v), abs=1e-6)
+    assert math.cos(rolled.goal.psi - rig.goal.psi) == pytest.approx(-1.0)
+
+
+def test_a_run_that_raises_is_reported_and_not_converged():
+    r = run_job((FamilyRanges(), 0, 0, "no_such_controller", 1.0, False, LoopConfig()))
+    assert r["converged"] is False and "no_such_controller" in r["error"]
+    row = headline_row("no_such_controller", 1.0, [r], [])
+    assert row["goals"] == 1 and row["converged"] == 0
+
+
+@pytest.mark.slow
+def test_a_short_bench_writes_the_schema_the_report_and_the_readme_table(tmp_path):
+    # Two rigs, one speed, runs cut at 14 s of simulated time: the files, not the numbers.
+    cfg = HeadlineConfig(goals=2, workers=1, corridors=1, mirror_rigs=0, speeds=(1.0,),
+                         loop=LoopConfig(max_time_s=14.0))
+    out = tmp_path / "bench"
+    headline = run_headline(cfg, out, log=lambda s: None)
+    on_disk = json.loads((out / "headline.json").read_text())
+    assert on_disk == json.loads(json.dumps(headline))
+    _check_schema(on_disk)
+    assert [(r["controller"], r["goals"]) for r in on_disk["rows"]] == [(c, 2) for c in CONTROLLERS]
+    results = json.loads((out / "headline_results.json").read_text())
+    assert len(results["runs"]) == 2 * 3 + 3 and all("cpu_time_s" in r for r in results["runs"])
+    for name in ("headline.md", "headline_tip.png", "headline_body.png"):
+        assert (out / name).stat().st_size > 0
+    assert readme_table(on_disk) in (out / "headline.md").read_text()
