@@ -13,7 +13,7 @@ GOAL ?= 726,450,112
 # DDS must stay on loopback and off other people's domains (doc/design.md §6).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: demo scenario test test-fast stress lint venv clean bench
+.PHONY: demo scenario test test-fast stress lint venv clean bench bench-scenario
 
 venv: $(MSGS_STAMP)
 
@@ -74,10 +74,20 @@ stress: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
-# Benchmarks (issue 7): ours vs baselines on random goals, obstacles, pipeline timings → doc/bench/
-# (report.md, PNG figures, results.json) and the README's headline table. Prints numbers; ~5-6 min on 2 cores.
-bench: $(MSGS_STAMP)
-	$(BIN)/python -m origami_arm_vs.evaluation.bench --out doc/bench --update-readme README.md
+# The headline (issue 12): ours, (a) frozen J and (b) the whole-body direct servo on 50 rigs of the
+# randomized family at x1, x1.5, x2, judged as the user sees them, with obstacle corridors ->
+# doc/bench/headline.json, headline_results.json, headline.md, figures, and the README's headline
+# table (built from headline.json). One line per run. About 45 min on 2 cores (doc/metrics.md);
+# a quick run: make bench BENCH_ARGS="--goals 6 --corridors 6 --mirror-rigs 0".
+BENCH_ARGS ?=
+bench: $(STAMP)
+	$(BIN)/python -m origami_arm_vs.evaluation.headline --out doc/bench --update-readme README.md $(BENCH_ARGS)
+
+# The paper's experiments on the fixed acceptance scenario (issue 7): feature metrics, the old
+# baselines, obstacle corridors and the pipeline's speed (the node graph needs ROS) ->
+# doc/bench/report.md, results.json and its figures. Leaves the README's table alone.
+bench-scenario: $(MSGS_STAMP)
+	$(BIN)/python -m origami_arm_vs.evaluation.bench --out doc/bench
 
 clean:
 	rm -rf $(VENV) build install log runs

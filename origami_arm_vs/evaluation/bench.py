@@ -1,4 +1,4 @@
-"""``make bench`` / ``python -m origami_arm_vs.evaluation.bench``: the paper's experiments side by side with
+"""``make bench-scenario`` / ``python -m origami_arm_vs.evaluation.bench``: the paper's experiments side by side with
 baselines, obstacle collisions and pipeline timings, in one run (a benchmark: it prints and writes
 numbers, it is not a timed test).
 
@@ -7,7 +7,8 @@ number behind them, per goal and variant), ``fig8_steady_state.png`` (box plot o
 errors per module, like the paper's Fig. 8), ``speed.png`` (overshoot and deviation against the
 growth speed), ``obstacles.png`` (one obstacle goal, (b) against (c)). With ``--update-readme
 FILE`` the headline table between the ``<!-- bench:headline -->`` markers of FILE is replaced by
-the one of this run.
+the one of this run (``make bench-scenario`` does not: the README's table is the headline of
+:mod:`origami_arm_vs.evaluation.headline`, ``make bench``).
 
 * **Control quality** — the realistic settings of ``config/scenario_acceptance.yaml`` (camera tilt
   15°, σ 0.5 px, 100 ms latency, 0.2 mm/s dead band, J0 50 % off, tendon offsets 20 % off) on
