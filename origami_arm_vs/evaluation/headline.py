@@ -323,20 +323,25 @@ def readme_table(headline: dict) -> str:
     return "\n".join(lines)
 
 
+def _rigs(indices) -> str:
+    """Rig numbers as the progress lines print them (rig n = ``draw_rig(..., index=n - 1)``)."""
+    return ", ".join(str(k + 1) for k in indices) or "—"
+
+
 def _failure_cell(extra: dict) -> str:
     return "; ".join(f"{k} ×{n}" for k, n in sorted(extra["failures"].items())) or "—"
 
 
 def _detail_table(headline: dict, extras: dict) -> str:
-    lines = ["| speed | controller | converged | not converged (rig indices) | final body deviation median / worst "
-             "(px) | corridor: converged / judged, contacts on rigs | why not converged | CPU s (all its runs) |",
+    lines = ["| speed | controller | converged | rigs not converged | final body deviation median / worst "
+             "(px) | corridor: converged / judged; rigs with a contact | why not converged | CPU s (all its runs) |",
              "|---|---|---|---|---|---|---|---|"]
     for r in headline["rows"]:
         e = extras[f"{r['controller']}@{r['speed']:g}"]
         lines.append(f"| ×{r['speed']:g} | {r['controller']} | {r['converged']}/{r['goals']} | "
-                     f"{', '.join(map(str, e['not_converged'])) or '—'} | {_mw(e['final_body_dev_px'], '.1f')} | "
-                     f"{e['corridor_converged']}/{r['corridor_runs']}, "
-                     f"{', '.join(map(str, e['corridor_with_contact'])) or 'none'} | {_failure_cell(e)} | "
+                     f"{_rigs(e['not_converged'])} | {_mw(e['final_body_dev_px'], '.1f')} | "
+                     f"{e['corridor_converged']}/{r['corridor_runs']}; {_rigs(e['corridor_with_contact'])} | "
+                     f"{_failure_cell(e)} | "
                      f"{e['cpu_time_s']:.0f} |")
     return "\n".join(lines)
 
@@ -427,9 +432,10 @@ worst {_f(max(per_run) if per_run else None, '.1f')} s). The numbers of the tabl
 [`headline.json`](headline.json); every run's are in [`headline_results.json`](headline_results.json).
 
 Rigs: {cfg['goals']} drawn from the family (`origami_arm_vs/sim/rig_family.py`, default ranges, seed
-{headline['seed']}), one goal each that the drawn rig itself reaches: tendon offsets ±20 %, actuator gains
-±25 %, lag, dead band, camera tilt and pan up to ±20°, any roll, focal length, distance, frame rate,
-latency, marker size and mounts, corner noise. Metrics (`origami_arm_vs/evaluation/user_metrics.py`,
+{headline['seed']}; rig n is `draw_rig(FamilyRanges(), {headline['seed']}, n - 1)`), one goal each that the
+drawn rig itself reaches: tendon offsets ±20 %, actuator gains ±25 %, lag, dead band, camera tilt
+and pan up to ±20°, any roll, focal length, distance, frame rate, latency, marker size and mounts,
+corner noise. Metrics (`origami_arm_vs/evaluation/user_metrics.py`,
 ground truth): **tip error** of the true end effector against the goal at the end; **body deviation**
 while growing against the curve the body can physically follow from the shrunk state; **bending
 overshoot** in % of θ\\* = κ\\*·s\\*; **converged** = tip within 3 px and 1° and the run finished (an
@@ -442,8 +448,9 @@ body radius; the IK keeps {OBSTACLE_CLEARANCE_PX:g} px); a contact is any cycle 
 Controllers:
 
 - **{LABELS['ours']}** at growth speed ×1, ×1.5, ×2 of {cfg['base_speed_px_s']:g} px/s;
-- **{LABELS['frozen_j']}**: `eta = 0`; J0 is the nominal model at the nominal offset and gain, the rig's are
-  drawn, so J0 is structurally wrong on every rig;
+- **{LABELS['frozen_j']}**: `eta = 0` in the module servo; J0 is the nominal model at the nominal offset and
+  gain, the rig's are drawn, so J0 is structurally wrong on every rig. The final tip alignment is ours
+  and still adapts its own Jacobian (`LoopConfig.freeze_jacobian` freezes the module servo only);
 - **{LABELS['direct_whole_body']}** (`origami_arm_vs/evaluation/whole_body.py`): every module servoed to its
   final features at once, no growing reference, no module sequencing; module boundaries between modules
   from the simulator's truth with the frames' latency (**this favours the baseline**: no tip estimate,
@@ -483,8 +490,9 @@ drawn rig. The same rigs' runs with the nominal J0 are in the headline rows.
 
 {_mirror_table(results_doc.get('mirror_summary', {}))}
 
-Both keep every Jacobian entry on its initial guess's side of zero (`control/jacobian.py`,
-`project_to_bounds`), so a J0 with a wrong sign cannot be learnt away by ours either.
+Ours and frozen J both keep every Jacobian entry on its initial guess's side of zero
+(`control/jacobian.py`, `project_to_bounds`), so a J0 with a wrong sign cannot be learnt away by
+ours either: the curvature is driven away from its target until a tendon limit stops it.
 
 ## Per-run time
 
