@@ -77,7 +77,7 @@ lint: $(STAMP)
 # The headline (issue 12): ours, (a) frozen J and (b) the whole-body direct servo on 50 rigs of the
 # randomized family at x1, x1.5, x2, judged as the user sees them, with obstacle corridors ->
 # doc/bench/headline.json, headline_results.json, headline.md, figures, and the README's headline
-# table (built from headline.json). One line per run. About 45 min on 2 cores (doc/metrics.md);
+# table (built from headline.json). One line per run. About 40-45 min on 2 idle cores (doc/metrics.md);
 # a quick run: make bench BENCH_ARGS="--goals 6 --corridors 6 --mirror-rigs 0".
 BENCH_ARGS ?=
 bench: $(STAMP)
