@@ -112,8 +112,13 @@ class ServoControllerNode(Node):
                 and all(x > 0 for x in s["px_per_mm"] + s["s_star"])):
             self.get_logger().warn("ignored a desired shape with inconsistent arrays or scales")
             return
+        replan = self.shape is not None and all(self.shape[k] == s[k] for k in ("goal_u", "goal_v", "goal_psi"))
         self.shape = s
-        self.active = -1  # a new shape restarts the Jacobian of whatever module grows next
+        if replan:
+            # The same goal planned again (at a switch, from the measured tip; after a stall): the
+            # modules grown so far keep what their Jacobians learned, for the tip alignment.
+            return
+        self.active = -1  # a new goal restarts the Jacobian of whatever module grows next
         self.tip.stop()
         self.tip_refused = False
 
