@@ -126,6 +126,8 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
 
         spin_for(150, lambda: settled_for(4.0))
         assert settled_for(4.0), "never settled on the final shape:\n" + logfile.read_text()[-3000:]
+        # Module 2 was planned again from module 1's measured tip when it started (doc/design.md §4).
+        assert "module 2 planned again from module 1's measured tip" in logfile.read_text()
         aligning = [t for t, c in seen["state"] if c["status"] == ControllerState.STATUS_ALIGNING]
         assert aligning, "the tip alignment never ran"
         # What the user judges: the measured tip on the goal (mean of the last second's states).
