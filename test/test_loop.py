@@ -2,8 +2,12 @@
 
 The acceptance numbers are those of config/scenario_acceptance.yaml (20 random reachable goals,
 tilt 15°, σ = 0.5 px, 100 ms latency, 0.2 mm/s dead band, J0 50 % off, tendon offsets 20 % off).
-The run takes ~30 s on one core; it is computed once per session.
+The 20 runs take ~160 s on one core of the CI machine; they are computed once per module, spread
+over a pool of processes (each run is independent and seeded by its index, so the results are the
+same in any process and any order).
 """
+import multiprocessing
+import os
 import pathlib
 
 import numpy as np
@@ -21,17 +25,35 @@ pytestmark = pytest.mark.slow
 CONFIG = pathlib.Path(__file__).resolve().parents[1] / "config"
 
 
-@pytest.fixture(scope="module")
-def acceptance():
+#: Processes for the independent closed-loop runs: the CI machine has 2 cores, and a run is
+#: single-threaded (numpy on small arrays), so two halve the wall time; more would only queue.
+WORKERS = max(1, min(2, os.cpu_count() or 1))
+
+
+def _in_pool(fn, jobs: list) -> list:
+    """``[fn(job) for job in jobs]``, in order, on WORKERS spawned processes (spawn, not fork: the
+    pytest process may hold rclpy/DDS threads from other test modules)."""
+    if WORKERS == 1 or len(jobs) == 1:
+        return [fn(job) for job in jobs]
+    with multiprocessing.get_context("spawn").Pool(min(WORKERS, len(jobs))) as pool:
+        return pool.map(fn, jobs, chunksize=1)
+
+
+def _acceptance_run(job):
+    """Goal ``k`` of the acceptance scenario on its own seeded simulator: the record and its judgement."""
     from dataclasses import replace
 
+    sim_config, loop_config, goal, k = job
+    sim = ArmSimulator(replace(sim_config, seed=sim_config.seed + 1000 * k))
+    rec = run_closed_loop(sim, goal, loop_config)
+    return rec, judge(rec, sim.config)
+
+
+@pytest.fixture(scope="module")
+def acceptance():
     sc = load_scenario(CONFIG / "scenario_acceptance.yaml")
     assert len(sc.goals) == 20
-    runs = []
-    for k, goal in enumerate(sc.goals):
-        sim = ArmSimulator(replace(sc.sim, seed=sc.sim.seed + 1000 * k))
-        rec = run_closed_loop(sim, goal, sc.loop)
-        runs.append((rec, judge(rec, sim.config)))
+    runs = _in_pool(_acceptance_run, [(sc.sim, sc.loop, goal, k) for k, goal in enumerate(sc.goals)])
     summary = summarize([m for _, m in runs])
     print("\nacceptance summary:", summary)
     print("user summary:", summarize_user([m["user"] for _, m in runs]))
@@ -124,11 +146,15 @@ def test_the_tip_lands_under_a_two_axis_tilt_with_a_long_second_module():
     assert u["ee_err_px"] <= 2.0 and u["heading_err_deg"] <= 1.0
 
 
+def _seed_9_run(_):
+    sim = ArmSimulator(SimConfig(pixel_noise_px=0.5, seed=9))
+    return run_closed_loop(sim, goal_from_shape(sim, [(140.0, 0.3), (150.0, 0.4)]), LoopConfig())
+
+
 def test_deterministic_for_a_seed():
-    def once():
-        sim = ArmSimulator(SimConfig(pixel_noise_px=0.5, seed=9))
-        return run_closed_loop(sim, goal_from_shape(sim, [(140.0, 0.3), (150.0, 0.4)]), LoopConfig())
-    a, b = once(), once()
+    # The two runs go to two fresh processes (at the same time): equal results then also rule out
+    # state carried over inside one interpreter.
+    a, b = _in_pool(_seed_9_run, [0, 1])
     assert np.array_equal(a.v, b.v) and np.array_equal(a.f_meas, b.f_meas, equal_nan=True)
 
 
