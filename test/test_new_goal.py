@@ -15,9 +15,18 @@ pytestmark = pytest.mark.ros
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = claim_domain()
-#: (u px, v px, yaw deg): goals of config/params.yaml's camera (test_image_acceptance's).
-FIRST, CHANGED, SECOND = (822.2, 413.9, 31.4), (726.0, 450.0, 112.0), (385.6, 371.0, 165.2)
-SPEED_PX_S = 9.0        #: growth ×1.5, to keep the test short
+#: (u px, v px, yaw deg): goals of config/params.yaml's camera (tilt 15°), goal_from_shape of
+#: [[110,-0.4],[150,-0.6]], [[110,-0.4],[115,0.6]], [[115,0.4],[120,0.4]] (mm, rad). What is judged
+#: here — shrink first, the last module first, then the tip on the new goal — does not need long
+#: modules, so the changed and the second goal are compact shapes (an S to the right, a C to the
+#: left, each module ~115 mm: short to grow and short to shrink back); the first goal's module 2
+#: is long enough to be still growing when the goal changes. test_image_acceptance grows long
+#: modules (150-170 mm) at the default speed.
+FIRST, CHANGED, SECOND = (804.8, 346.5, 31.0), (686.5, 346.1, 101.2), (513.6, 333.3, 138.0)
+#: Growth ×1.5 (the bench's "ours" speed) and shrinking at the actuator's speed limit
+#: (arm_simulator's actuator_vmax_mm_s), to keep the test short.
+GROWTH_SPEED_PX_S = 9.0
+SHRINK_V_MAX_MM_S = 12.0
 TIP_TOL_PX, TIP_TOL_DEG = 3.0, 1.0
 
 
@@ -30,7 +39,10 @@ def test_a_changed_goal_and_a_second_goal_shrink_back_then_land_on_the_new_goal(
 
     params = tmp_path / "params_new_goal.yaml"
     doc = yaml.safe_load((ROOT / "config" / "params.yaml").read_text())
-    doc.setdefault("reference_generator", {}).setdefault("ros__parameters", {})["speed_px_s"] = SPEED_PX_S
+    for node, values in {"reference_generator": {"growth_speed_px_s": GROWTH_SPEED_PX_S,
+                                                 "shrink_v_max_mm_s": SHRINK_V_MAX_MM_S},
+                         "servo_controller": {"shrink_v_max_mm_s": SHRINK_V_MAX_MM_S}}.items():
+        doc.setdefault(node, {}).setdefault("ros__parameters", {}).update(values)
     params.write_text(yaml.safe_dump(doc))
     logfile = tmp_path / "launch.log"
     log = open(logfile, "w")
@@ -89,6 +101,8 @@ def test_a_changed_goal_and_a_second_goal_shrink_back_then_land_on_the_new_goal(
                                   and t > t_first for t, r in seen["reference"][-1:]))
         spin_for(3.0)
         assert seen["reference"][-1][1]["phase"] == Reference.PHASE_GROWING, seen["reference"][-1]
+        # The override reached the node (a misspelt parameter name is silently ignored by rclpy).
+        assert seen["reference"][-1][1]["s_dot_ref"] == pytest.approx(GROWTH_SPEED_PX_S), seen["reference"][-1]
         t_changed = send(CHANGED)
         judge(t_changed, CHANGED, "goal changed mid-growth")
         t_second = send(SECOND)
