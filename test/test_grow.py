@@ -109,15 +109,25 @@ def test_jacobian_restarts_on_a_module_change_while_servoing():
 
 # -- a rule changed here changes the closed loop ---------------------------------------------
 
-def _run():
+def _run(max_time_s=90.0):
     sim = ArmSimulator(SimConfig(latency_s=(0.1, 0.1), pixel_noise_px=0.3, seed=4))
     goal = goal_from_shape(sim, [(150.0, 0.5), (150.0, -0.4)])
-    return run_closed_loop(sim, goal, LoopConfig(jacobian_gain_error=0.5, max_time_s=90.0))
+    return run_closed_loop(sim, goal, LoopConfig(jacobian_gain_error=0.5, max_time_s=max_time_s))
+
+
+@pytest.fixture(scope="module")
+def base():
+    """The unchanged run, once for both tests (the loop is deterministic for a seed:
+    test_loop.test_deterministic_for_a_seed)."""
+    return _run()
+
+
+#: How long the run with a broken freeze rule is given: well past the unchanged run's end.
+STUCK_MAX_TIME_S = 60.0
 
 
 @pytest.mark.slow
-def test_a_changed_jacobian_guess_changes_the_loop(monkeypatch):
-    base = _run()
+def test_a_changed_jacobian_guess_changes_the_loop(base, monkeypatch):
     real = grow.JacobianRestart.guess
     monkeypatch.setattr(grow.JacobianRestart, "guess", lambda self, *a: 0.5 * real(self, *a))
     changed = _run()
@@ -129,12 +139,13 @@ def test_a_changed_jacobian_guess_changes_the_loop(monkeypatch):
 
 
 @pytest.mark.slow
-def test_a_changed_freeze_rule_changes_the_loop(monkeypatch):
-    base = _run()
+def test_a_changed_freeze_rule_changes_the_loop(base, monkeypatch):
     assert base.failure is None and len(base.switch_times) == 2
+    # The unchanged run is done (tip aligned) at ~43 s: the broken one gets that plus over 15 s.
+    assert base.done_time is not None and base.done_time < STUCK_MAX_TIME_S - 15.0, base.done_time
     # Never freeze a finished module: the sequencer waits for features of module 2 that never
     # come, so the run cannot finish.
     monkeypatch.setattr(grow.CoastRule, "freeze_due", staticmethod(lambda n_frozen, active: False))
-    stuck = _run()
+    stuck = _run(STUCK_MAX_TIME_S)
     assert stuck.failure is not None and "did not converge" in stuck.failure
     assert len(stuck.switch_times) == 1
