@@ -122,8 +122,8 @@ def base():
     return _run()
 
 
-#: How long the run with a broken freeze rule is given: well past the unchanged run's end.
-STUCK_MAX_TIME_S = 60.0
+#: How much longer than the unchanged run the run with a broken freeze rule is given (s).
+STUCK_MARGIN_S = 15.0
 
 
 @pytest.mark.slow
@@ -141,11 +141,11 @@ def test_a_changed_jacobian_guess_changes_the_loop(base, monkeypatch):
 @pytest.mark.slow
 def test_a_changed_freeze_rule_changes_the_loop(base, monkeypatch):
     assert base.failure is None and len(base.switch_times) == 2
-    # The unchanged run is done (tip aligned) at ~43 s: the broken one gets that plus over 15 s.
-    assert base.done_time is not None and base.done_time < STUCK_MAX_TIME_S - 15.0, base.done_time
+    # The unchanged run is done (tip aligned) well inside its 90 s: the broken one gets its time plus 15 s.
+    assert base.done_time is not None and base.done_time < 90.0 - STUCK_MARGIN_S, base.done_time
     # Never freeze a finished module: the sequencer waits for features of module 2 that never
     # come, so the run cannot finish.
     monkeypatch.setattr(grow.CoastRule, "freeze_due", staticmethod(lambda n_frozen, active: False))
-    stuck = _run(STUCK_MAX_TIME_S)
+    stuck = _run(base.done_time + STUCK_MARGIN_S)
     assert stuck.failure is not None and "did not converge" in stuck.failure
     assert len(stuck.switch_times) == 1
