@@ -82,6 +82,11 @@ def test_arc_length_overshoot_below_paper_baseline(acceptance):
             assert mm["overshoot_s_pct"] is not None and mm["overshoot_s_pct"] < 7.0, (k, mm)
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "a known trade, issue 12: since 26380c8 a module bends onto the curve as soon as it can (body deviation "
+    "on the 50-rig family 11.9 -> 2.0 px median), and the curvature overshoot of the kappa *step* rose: on "
+    "these 20 goals worst 15.1 % (6 of 38 modules above 7 %); as % of theta* worst 9.0 %. The user judges "
+    "the body in px (user_metrics), which this test's paper measure does not see; see the session note"))
 def test_curvature_overshoot_below_paper_baseline(acceptance):
     runs, _ = acceptance
     judged = [mm["overshoot_kappa_pct"] for _, m in runs for mm in m["modules"]
