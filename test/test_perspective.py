@@ -86,6 +86,22 @@ def test_estimator_matches_ground_truth_under_tilt_without_noise():
     assert abs(arc.kappa - truth[1]) * truth[0] < 2e-3
 
 
+@pytest.mark.parametrize("tilt, pan, roll", [(0.0, 0.0, 0.0), (20.0, 0.0, 0.0), (15.0, -12.0, 40.0)])
+def test_shrunk_module_lengths_are_exact_under_perspective(tilt, pan, roll):
+    # The simulator starts fully shrunk: the true image lengths are those of its ground truth.
+    cfg = SimConfig(camera_pose=CameraPose(tilt_deg=tilt, pan_deg=pan, roll_deg=roll), latency_s=(0.0, 0.0))
+    sim = ArmSimulator(cfg)
+    est = ShapeEstimator(2, cfg.base_mount, cfg.ee_mount, cfg.marker_side_mm)
+    sim.step(np.zeros(4), 0.5)
+    for f in sim.poll_frames():
+        base_v, _ = est.observe(f.base_corners_px, f.ee_corners_px)
+    got = est.shrunk_lengths_px(base_v, cfg.geometry.length_min_mm)
+    truth = [float(np.sum(np.hypot(*np.diff(sim.project(a.points(64)), axis=0).T))) for a in sim.ground_truth().arcs_mm]
+    assert got == pytest.approx(truth, abs=0.3)
+    with pytest.raises(InvalidInputError):
+        est.shrunk_lengths_px(base_v, 0.0)
+
+
 def _tilted_marker(heading=0.7):
     cam = PinholeCamera(pose=CameraPose(tilt_deg=15.0))
     return cam, field_for(cam), cam.project(marker_corners((40, 250), heading, SIDE))

@@ -9,8 +9,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from origami_arm_vs.evaluation.user_metrics import (UserMetricConfig, bending_overshoot, body_deviation_px,
-                                                     followable_arc, summarize_user, tip_error, user_metrics)
+                                                     summarize_user, tip_error, user_metrics)
 from origami_arm_vs.model.arc import Arc, Pose, chain
+from origami_arm_vs.model.sweep import followable_arc
 from origami_arm_vs.sim.loop import LoopConfig, RunRecord, run_closed_loop
 from origami_arm_vs.sim.pinhole import CameraPose
 from origami_arm_vs.sim.rig_family import FamilyRanges, draw_rig
@@ -26,17 +27,6 @@ def test_tip_error_is_distance_and_wrapped_heading():
     assert tip_error(Pose(100.0, 100.0, 0.0), Pose(103.0, 104.0, math.radians(2.0))) == pytest.approx((5.0, 2.0))
     err = tip_error(Pose(0.0, 0.0, math.pi - 0.01), Pose(0.0, 0.0, -math.pi + 0.01))[1]
     assert err == pytest.approx(math.degrees(0.02))
-
-
-def test_followable_arc_bends_only_as_far_as_the_tendons_allow_and_stops_at_the_target_length():
-    desired = Arc(Pose(0.0, 0.0, 0.0), 100.0, 0.01)   # θ* = 1 rad
-    a = followable_arc(desired, 50.0, (0.0, 0.2))
-    assert (a.s, a.theta) == pytest.approx((50.0, 0.2))
-    b = followable_arc(desired, 50.0, (-1.0, 1.0))     # free to follow: the desired prefix
-    assert (b.s, b.kappa) == pytest.approx((50.0, 0.01))
-    c = followable_arc(desired, 150.0, (-3.0, 3.0))
-    assert (c.s, c.theta) == pytest.approx((100.0, 1.0))
-    assert followable_arc(desired, 80.0, (0.0, 0.0)).theta == 0.0   # shrunk: straight
 
 
 def test_a_straight_body_is_off_a_curve_it_could_follow_but_not_off_one_it_cannot():

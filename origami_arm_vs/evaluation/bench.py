@@ -48,7 +48,10 @@ import numpy as np
 
 from origami_arm_vs.model.arc import Arc
 from origami_arm_vs.evaluation.baselines import LABELS, SPEED_INDEPENDENT, VARIANTS, variant_config
+from origami_arm_vs.model.limits import ModuleLimits
 from origami_arm_vs.model.obstacles import CircleObstacle
+from origami_arm_vs.model.sweep import sweep_points
+from origami_arm_vs.model.tendon import TendonGeometry
 from origami_arm_vs.sim.loop import LoopConfig, run_closed_loop
 from origami_arm_vs.evaluation.metrics import BODY_RADIUS_PX, collision_metrics, summarize
 from origami_arm_vs.evaluation.user_metrics import judge
@@ -88,15 +91,35 @@ class BenchConfig:
 
 
 # --------------------------------------------------------------------------- obstacles
+def ideal_sweep_px(desired: tuple[Arc, ...], sim: SimConfig, start_modules_px, scales) -> np.ndarray:
+    """The growth sweep (:mod:`origami_arm_vs.model.sweep`) of the *true* arm along ``desired``:
+    each module bends as far as its true tendons allow (true offset, no margin, at the plan's
+    px/mm ``scales`` per module), later modules straight at their true shrunk image length (the
+    polyline length of each module's points in ``start_modules_px``, one (k, 2) px array per
+    module: the shrunk arm after the settle). A controller that tracked its reference exactly
+    would trace these points, (k, 2) px."""
+    parts = [np.asarray(p, dtype=float) for p in start_modules_px]
+    shrunk = [float(np.sum(np.hypot(*np.diff(p, axis=0).T))) for p in parts]
+    g = sim.geometry
+    limits = [ModuleLimits.from_tendon_geometry(TendonGeometry(float(d), g.length_min_mm, g.length_max_mm),
+                                                float(k), 0.0) for d, k in zip(sim.true_offsets_mm, scales)]
+    limits = [replace(lim, s_min=min(lim.s_min, x)) for lim, x in zip(limits, shrunk)]
+    return sweep_points(desired, limits, shrunk)
+
+
 def obstacles_beside_curve(desired: tuple[Arc, ...], start_body_px=None, radius_px: float = OBSTACLE_RADIUS_PX,
-                           gap_px: float = OBSTACLE_GAP_PX, at=OBSTACLE_AT) -> tuple:
+                           gap_px: float = OBSTACLE_GAP_PX, at=OBSTACLE_AT, sweep_px=None) -> tuple:
     """A corridor of discs along the desired shape: for each module, at each fraction ``at`` of its
-    s*, one disc on either side of the arc with its surface ``gap_px`` from the curve. Discs that
-    the shrunk arm at the start (``start_body_px``, (k, 2) px) already touches — within
-    ``BODY_RADIUS_PX + OBSTACLE_START_MARGIN_PX`` — are left out: no controller could avoid them.
-    The placement does not look at any controller's path."""
+    s*, one disc on either side of the arc with its surface ``gap_px`` from the curve. With
+    ``sweep_px`` (the ideal growth sweep, :func:`ideal_sweep_px`) a disc is moved out along its
+    side until its surface is also ``gap_px`` from every body of the ideal growth: the free
+    clearance is then the same for the growing arm, shrunk modules carried at the tip included,
+    as for the final shape. Discs that the shrunk arm at the start (``start_body_px``, (k, 2) px)
+    already touches — within ``BODY_RADIUS_PX + OBSTACLE_START_MARGIN_PX`` — are left out: no
+    controller could avoid them. The placement does not look at any controller's path."""
     out = []
     body = None if start_body_px is None else np.asarray(start_body_px, dtype=float)
+    sweep = None if sweep_px is None else np.asarray(sweep_px, dtype=float)
     for a in desired:
         for frac in at:
             sigma = frac * a.s
@@ -105,6 +128,13 @@ def obstacles_beside_curve(desired: tuple[Arc, ...], start_body_px=None, radius_
             left = np.array([-math.sin(heading), math.cos(heading)])
             for side in (left, -left):
                 c = p + side * (gap_px + radius_px)
+                # Moving out along the normal gains at most 1 px of clearance per px moved: a few
+                # steps of the deficit converge to within rounding.
+                for _ in range(20 if sweep is not None else 0):
+                    short = gap_px + radius_px - float(np.min(np.hypot(*(sweep - c).T)))
+                    if short <= 1e-3:
+                        break
+                    c = c + side * short
                 ob = CircleObstacle((float(c[0]), float(c[1])), float(radius_px))
                 if body is not None and float(np.min(ob.distance(body))) < BODY_RADIUS_PX + OBSTACLE_START_MARGIN_PX:
                     continue
@@ -142,7 +172,9 @@ def run_goal(job: tuple) -> dict:
             ours_record = rec
     if with_obstacles and ours_record is not None and ours_record.desired:
         start_body = np.vstack([np.asarray(m) for m in ours_record.snapshots[0][1]])
-        obstacles = obstacles_beside_curve(ours_record.desired, start_body)
+        sweep = ideal_sweep_px(ours_record.desired, sim_cfg, ours_record.snapshots[0][1],
+                               [ours_record.px_per_mm] * len(ours_record.desired))
+        obstacles = obstacles_beside_curve(ours_record.desired, start_body, sweep_px=sweep)
         out["obstacles"] = {"discs": [[*o.centre, o.radius] for o in obstacles], "runs": {}}
         for variant in ("ours", "direct"):
             rec = run_closed_loop(ArmSimulator(sim_cfg), goal, variant_config(loop_cfg, variant, speeds[0]),

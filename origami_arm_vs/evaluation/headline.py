@@ -19,10 +19,11 @@ Metrics: :func:`origami_arm_vs.evaluation.user_metrics.user_metrics` on every ru
 Corridors: the first ``--corridors`` rigs (default 27) are run a second time by every controller
 at every speed among discs beside the desired curve
 (:func:`origami_arm_vs.evaluation.bench.obstacles_beside_curve`: radius 18 px, surface 16 px from
-the curve, i.e. 11 px of free clearance beyond the 5 px body radius; discs the shrunk arm touches
-are left out), the IK keeping ``OBSTACLE_CLEARANCE_PX`` from them. The discs are placed from the
-plan every controller makes without obstacles (:func:`whole_body.settle_and_plan`), so all three
-meet the same discs.
+the curve and from every body of the true arm's ideal growth, shrunk modules carried at the tip
+included (:func:`~origami_arm_vs.evaluation.bench.ideal_sweep_px`), i.e. 11 px of free clearance
+beyond the 5 px body radius; discs the shrunk arm touches are left out), the IK keeping
+``OBSTACLE_CLEARANCE_PX`` from them. The discs are placed from the plan every controller makes
+without obstacles (:func:`whole_body.settle_and_plan`), so all three meet the same discs.
 
 Writes into ``--out`` (default ``doc/bench``):
 
@@ -69,7 +70,7 @@ import numpy as np
 from origami_arm_vs.control.grow import JacobianRestart
 from origami_arm_vs.evaluation.baselines import variant_config
 from origami_arm_vs.evaluation.bench import OBSTACLE_CLEARANCE_PX, OBSTACLE_GAP_PX, OBSTACLE_RADIUS_PX, \
-    obstacles_beside_curve
+    ideal_sweep_px, obstacles_beside_curve
 from origami_arm_vs.evaluation.metrics import BODY_RADIUS_PX
 from origami_arm_vs.evaluation.report import update_readme
 from origami_arm_vs.evaluation.user_metrics import UserMetricConfig, summarize_user, user_metrics
@@ -110,11 +111,14 @@ def run_controller(controller: str, rig: Rig, speed: float, obstacles=(), cleara
 
 def corridor_for(rig: Rig, loop: LoopConfig | None = None) -> tuple:
     """The discs of ``rig``'s corridor: beside the curve planned without obstacles (every
-    controller's plan), leaving out those the shrunk arm touches. Empty if the IK refused."""
+    controller's plan) and clear of the true arm's ideal growth along it, leaving out those the
+    shrunk arm touches. Empty if the IK refused."""
     setup = settle_and_plan(ArmSimulator(rig.sim), rig.goal, loop or LoopConfig())
     if setup.ik is None:
         return ()
-    return obstacles_beside_curve(setup.ik.best.arcs, setup.start_body_px)
+    modules = np.split(setup.start_body_px, len(setup.ik.best.arcs))   # settle_and_plan: equal points per module
+    sweep = ideal_sweep_px(setup.ik.best.arcs, rig.sim, modules, setup.scales)
+    return obstacles_beside_curve(setup.ik.best.arcs, setup.start_body_px, sweep_px=sweep)
 
 
 def _judge(rec, rig: Rig, controller: str) -> dict:

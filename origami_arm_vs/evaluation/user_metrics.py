@@ -56,6 +56,7 @@ import numpy as np
 from origami_arm_vs.control.tip_align import tip_error
 from origami_arm_vs.evaluation.metrics import BODY_RADIUS_PX, collision_metrics, compute_metrics
 from origami_arm_vs.model.arc import Arc, distance_to_chain, fit_arc
+from origami_arm_vs.model.sweep import followable_arc
 from origami_arm_vs.model.tendon import TendonGeometry
 from origami_arm_vs.sim.loop import RunRecord
 from origami_arm_vs.sim.pinhole import PinholeCamera
@@ -73,16 +74,6 @@ class UserMetricConfig:
     theta_floor_rad: float = 0.1      #: |θ*| below this: bending overshoot % not judged
     body_radius_px: float = BODY_RADIUS_PX
     points_per_module: int = 64       #: true backbone samples per module for the body deviation
-
-
-def followable_arc(desired: Arc, s_px: float, theta_range_rad: tuple[float, float]) -> Arc:
-    """The part of the desired arc a module of image length ``s_px`` can be, given the central
-    angles its tendons allow now (see the module docstring)."""
-    s = min(max(float(s_px), 0.0), desired.s)
-    lo, hi = theta_range_rad
-    # lo > hi: the module is outside its tendon limits (only by rounding); it can only be straight.
-    theta = float(np.clip(desired.kappa * s, lo, hi)) if lo <= hi else 0.0
-    return Arc(desired.base, s, theta / s if s > 0 else 0.0)
 
 
 def body_deviation_px(grown_body_px: np.ndarray, desired: Sequence[Arc], active: int, s_px: float,

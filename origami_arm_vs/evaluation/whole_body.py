@@ -66,7 +66,8 @@ from origami_arm_vs.control.grow import JacobianRestart
 from origami_arm_vs.control.servo import AdaptiveServo, Measurement, ServoConfig
 from origami_arm_vs.control.tip_align import TipStage, pose_mean, tip_error
 from origami_arm_vs.errors import ConfigurationError, OrigamiArmError, UnreachableGoalError
-from origami_arm_vs.evaluation.user_metrics import body_deviation_px, followable_arc
+from origami_arm_vs.evaluation.user_metrics import body_deviation_px
+from origami_arm_vs.model.sweep import followable_arc
 from origami_arm_vs.model.arc import Arc, Pose, distance_to_chain, fit_arc
 from origami_arm_vs.model.planner import plan_shape
 from origami_arm_vs.model.tendon import TendonGeometry
@@ -183,7 +184,8 @@ def settle_and_plan(sim: ArmSimulator, goal: Pose, cfg: LoopConfig, step=None, o
                 start_body_px=np.vstack([sim.project(a.points(48)) for a in gt.arcs_mm]))
     try:
         out.ik, out.scales = plan_shape(base_pose, goal, sc.geometry, [cfg.ik_margin] * n, estimator.plane,
-                                        base_v.pose_at((0.0, 0.0)).position, px_per_mm, obstacles, clearance_px)
+                                        base_v.pose_at((0.0, 0.0)).position, px_per_mm, obstacles, clearance_px,
+                                        shrunk_px=estimator.shrunk_lengths_px(base_v, sc.geometry.length_min_mm))
     except UnreachableGoalError as exc:
         out.refusal = f"unreachable goal ({exc.reason}): {exc}"   # the prefix user_metrics counts
     return out
@@ -362,7 +364,7 @@ def whole_body_deviation(record: RunRecord, sim_cfg: SimConfig, points_per_modul
       the whole true body to a *chain of followable arcs*: module ``m``'s arc starts at the tip of
       module ``m - 1``'s followable arc (module 1's at the desired base), has the module's current
       true image length (capped at ``s*``) and the desired curvature clipped to what its tendons
-      allow at that length (:func:`user_metrics.followable_arc`). It asks whether every module is
+      allow at that length (:func:`origami_arm_vs.model.sweep.followable_arc`). It asks whether every module is
       bent as far towards its target as its length allows, wherever it is — not whether the body
       lies on the drawn curve. A shrunk arm scores 0 here.
     """

@@ -37,7 +37,9 @@ Each sample is kept when both modules are inside their :class:`ModuleLimits` (le
 optionally the tendon model of doc/design.md §2) and, with obstacles, the whole body (points every
 <= ``BODY_SPACING`` px along both arcs) has signed distance >= ``clearance_px`` to every obstacle.
 Between two checked points the body can come at most ``BODY_SPACING / 2`` px closer than checked;
-pad ``clearance_px`` by that if a hard guarantee is needed.
+pad ``clearance_px`` by that if a hard guarantee is needed. Given the modules' shrunk lengths, the
+chosen shape's growth sweep (:mod:`origami_arm_vs.model.sweep`: the bodies of the growth, module 2
+carried shrunk at module 1's tip) must keep the clearance too (doc/design.md §4).
 
 Cost (smaller is better), among the kept, collision-free solutions::
 
@@ -60,7 +62,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
@@ -69,6 +71,7 @@ from origami_arm_vs.model.arc import MAX_ABS_THETA, MIN_CHORD, Arc, Pose, chain,
 from origami_arm_vs.errors import ConfigurationError, UnreachableGoalError
 from origami_arm_vs.model.ik_scan import Bounds, Found, Problem, feasible_samples, scan
 from origami_arm_vs.model.limits import LIMIT_TOL, ModuleLimits
+from origami_arm_vs.model.sweep import sweep_clearance
 
 
 # --------------------------------------------------------------------------------------------
@@ -143,7 +146,8 @@ def _fast_solutions(base: Pose, rows: np.ndarray) -> list[IKSolution]:
 
 
 def solve_ik(base: Pose, goal: Pose, limits: Sequence[ModuleLimits], obstacles: Sequence = (),
-             clearance_px: float = 0.0, samples: int = 721, balance_weight: float = 0.1) -> IKResult:
+             clearance_px: float = 0.0, samples: int = 721, balance_weight: float = 0.1,
+             shrunk_px: Sequence[float] | None = None) -> IKResult:
     """Two-module shapes ``((s1, kappa1), (s2, kappa2))`` whose tip reaches ``goal`` from ``base``.
 
     Among the feasible (inside ``limits``, collision-free) shapes it returns the one of least
@@ -152,6 +156,12 @@ def solve_ik(base: Pose, goal: Pose, limits: Sequence[ModuleLimits], obstacles: 
     ``distance(points) -> signed px`` method (:mod:`origami_arm_vs.model.obstacles`);
     the body keeps ``clearance_px`` from each. ``samples`` is the scan resolution along the
     solution family (the result is refined between samples).
+
+    With ``shrunk_px`` (each module's length when fully shrunk, px) and obstacles, the *growth
+    sweep* must keep ``clearance_px`` as well: every body the arm passes through while it grows
+    one module at a time, later modules shrunk and carried straight at the tip
+    (:mod:`origami_arm_vs.model.sweep`). The cheapest shape whose sweep is clear is returned
+    (checked in order of cost, the optimum first, then up to ``SWEEP_CANDIDATES`` samples).
 
     Raises :class:`UnreachableGoalError` (``reason`` in ``invalid_goal``, ``too_far``,
     ``too_close``, ``bending_limit``, ``blocked_by_obstacle``) and :class:`ConfigurationError` for
@@ -211,7 +221,41 @@ def solve_ik(base: Pose, goal: Pose, limits: Sequence[ModuleLimits], obstacles: 
     rows = feasible_samples(found)
     feasible = _fast_solutions(base, rows[:-1])
     best = _solution(base, rows[-1])
+    if obs and shrunk_px is not None:
+        best = _clear_while_growing(best, feasible, lims, shrunk_px, prob, goal)
     return IKResult(best=best, feasible=tuple(feasible) + (best,))
+
+
+#: How many feasible samples (spread over the cost order) are tried when the optimum's growth sweep
+#: is blocked; bounds the cost of a refusal to about this many sweeps.
+SWEEP_CANDIDATES = 48
+
+
+def _clear_while_growing(best: IKSolution, feasible: list[IKSolution], lims, shrunk_px, prob: Problem,
+                         goal: Pose) -> IKSolution:
+    """The cheapest of ``best`` and ``feasible`` whose growth sweep keeps the clearance."""
+    shrunk = [float(x) for x in shrunk_px]
+    if len(shrunk) != len(lims) or not all(math.isfinite(x) and x > 0 for x in shrunk):
+        raise ConfigurationError(f"shrunk_px must be {len(lims)} lengths > 0 px, got {shrunk_px!r}")
+    # The sweep is the physical growth: a module bends as far as its tendons allow from its true
+    # shrunk length, not from the IK's s_min (which keeps a margin from the tendon limits).
+    phys = [replace(lim, s_min=min(lim.s_min, x)) for lim, x in zip(lims, shrunk)]
+    order = sorted(feasible, key=lambda sol: sol.cost)
+    if len(order) > SWEEP_CANDIDATES:
+        order = [order[int(k)] for k in np.linspace(0, len(order) - 1, SWEEP_CANDIDATES)]
+    least = (-math.inf, -1)
+    for sol in [best] + order:
+        clear, which = sweep_clearance(sol.arcs, phys, shrunk, prob.obstacles)
+        if clear >= prob.clearance:
+            return replace(sol, clearance=min(sol.clearance, clear))
+        if clear > least[0]:
+            least = (clear, which)
+    raise UnreachableGoalError(
+        "blocked_by_obstacle",
+        f"goal ({goal.u:.1f}, {goal.v:.1f}): the final shapes clear the obstacles, but while the arm grows "
+        f"module 2, still shrunk ({shrunk[1]:.0f} px), is carried straight at module 1's tip and the best "
+        f"shape tried passes {least[0]:.1f} px from obstacle {least[1]} (needs {prob.clearance:.1f} px); "
+        "move the goal or the obstacle, or reduce clearance_px")
 
 
 # --------------------------------------------------------------------------------------------

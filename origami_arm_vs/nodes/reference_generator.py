@@ -219,9 +219,11 @@ class ReferenceGeneratorNode(Node):
     def _plan(self, goal: Pose, first: int = 0, start: Pose | None = None):
         start = start or self.estimator.base_pose(self.base_view)
         p_ref = self.base_view.pose_at((0.0, 0.0)).position
+        # Shrunk modules sit on the straight line from the base only before anything has grown.
+        shrunk = self.estimator.shrunk_lengths_px(self.base_view, self.geometry.length_min_mm) if first == 0 else None
         ik, scales = plan_shape(start, goal, self.geometry, self.margins[first:], self.estimator.plane, p_ref,
                                 float(np.mean(self.base_scale)), obstacles=tuple(self.obstacles) + self.drawn_obstacles,
-                                clearance_px=self.clearance)
+                                clearance_px=self.clearance, shrunk_px=shrunk)
         return ik, scales
 
     def on_goal(self, msg: PoseStamped) -> None:

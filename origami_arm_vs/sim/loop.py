@@ -152,8 +152,11 @@ class GrowToShape:
     def plan(self, start: Pose, goal: Pose, base_view, obstacles=(), clearance_px: float = 0.0,
              first: int = 0):
         """Desired shape of modules ``first..n-1`` from ``start`` (:func:`plan_shape`)."""
+        # Shrunk modules sit on the straight line from the base only before anything has grown.
+        shrunk = self.estimator.shrunk_lengths_px(base_view, self.geometry.length_min_mm) if first == 0 else None
         ik, scales = plan_shape(start, goal, self.geometry, self.margins[first:], self.estimator.plane,
-                                base_view.pose_at((0.0, 0.0)).position, self.px_per_mm, obstacles, clearance_px)
+                                base_view.pose_at((0.0, 0.0)).position, self.px_per_mm, obstacles, clearance_px,
+                                shrunk_px=shrunk)
         if not self.module_px_per_mm:
             self.module_px_per_mm = [self.px_per_mm] * self.n
         self.module_px_per_mm[first:] = scales

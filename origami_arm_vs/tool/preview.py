@@ -84,5 +84,6 @@ class GoalPreview:
             scale = float(np.mean(self._scales))
             plane = est.plane
             ik, _ = plan_shape(start, goal, self.geometry, [self.margin] * self.n, plane, p_ref, scale,
-                               obstacles=tuple(obstacles), clearance_px=self.clearance_px)
+                               obstacles=tuple(obstacles), clearance_px=self.clearance_px,
+                               shrunk_px=est.shrunk_lengths_px(view, self.geometry.length_min_mm))
         return ik

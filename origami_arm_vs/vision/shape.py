@@ -169,6 +169,18 @@ class ShapeEstimator:
     def base_pose(self, base: MarkerView) -> Pose:
         return base.pose_at(self.base_mount.offset_mm, self.base_mount.angle_rad)
 
+    def shrunk_lengths_px(self, base: MarkerView, length_mm: float) -> list[float]:
+        """Image lengths (px) of the ``n_modules`` modules of the fully shrunk arm, each
+        ``length_mm`` long and straight on from the base backbone point along its tangent, mapped
+        through the base marker's plane homography: exact under perspective, where one px/mm for
+        the whole arm misjudges them by the foreshortening along the arm (~6 % at 20° of tilt)."""
+        if not (math.isfinite(length_mm) and length_mm > 0):
+            raise InvalidInputError(f"shrunk module length must be > 0 mm, got {length_mm}")
+        x0 = np.asarray(self.base_mount.offset_mm, dtype=float)
+        d = np.array([math.cos(-self.base_mount.angle_rad), math.sin(-self.base_mount.angle_rad)])
+        ends = [base.to_image(x0 + d * (k * length_mm)) for k in range(self.n_modules + 1)]
+        return [float(np.hypot(*(b - a))) for a, b in zip(ends[:-1], ends[1:])]
+
     def active_base(self, base: MarkerView) -> Pose:
         if self.frozen_tips:
             return self.frozen_tips[-1]
