@@ -100,7 +100,11 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
         # The graph is up and calibrated once module 1's features flow (simulated tip click).
         spin_for(40, lambda: bool(seen["features"]))
         assert seen["features"], "no features within 40 s:\n" + logfile.read_text()[-3000:]
-        types = {name: t for name, t in node.get_topic_names_and_types() if name in TYPED_TOPICS}
+        # Discovery is asynchronous: a publisher may be seen a moment after data flowed elsewhere.
+        def typed():
+            return {name: t for name, t in node.get_topic_names_and_types() if name in TYPED_TOPICS}
+        spin_for(10, lambda: len(typed()) == len(TYPED_TOPICS))
+        types = typed()
         assert types == {name: [f"origami_arm_vs_msgs/msg/{t}"] for name, t in TYPED_TOPICS.items()}, types
         listener = _typed_features_listener(logfile.parent)
         try:

@@ -85,8 +85,9 @@ def test_arc_length_overshoot_below_paper_baseline(acceptance):
 @pytest.mark.xfail(strict=True, reason=(
     "a known trade, issue 12: since 26380c8 a module bends onto the curve as soon as it can (body deviation "
     "on the 50-rig family 11.9 -> 2.0 px median), and the curvature overshoot of the kappa *step* rose: on "
-    "these 20 goals worst 15.1 % (6 of 38 modules above 7 %); as % of theta* worst 9.0 %. The user judges "
-    "the body in px (user_metrics), which this test's paper measure does not see; see the session note"))
+    "these 20 goals worst 15.6 % (7 of 38 modules above 7 %; with the old length-scaled kappa gain 15.1 %); "
+    "as % of theta* worst 8.8 %. The user judges the body in px (user_metrics), which this test's paper "
+    "measure does not see; doc/metrics.md, 'Curvature gain while short'"))
 def test_curvature_overshoot_below_paper_baseline(acceptance):
     runs, _ = acceptance
     judged = [mm["overshoot_kappa_pct"] for _, m in runs for mm in m["modules"]

@@ -182,38 +182,14 @@ def test_no_update_before_the_noise_estimate_has_warmed_up():
     assert any(out.updated for _, _, out in trace)
 
 
-def test_kappa_gain_grows_with_the_reference_length():
-    """Only the curvature part of the correction is scaled, by (s_ref / s*)^n; at s* it is the
-    plain eq. 4 gain (the large-error override off: see the next test)."""
-    def v(frac, exponent, e):
-        servo = AdaptiveServo(ServoConfig(require_tendon_state=False, kappa_gain_length_exponent=exponent,
-                                          kappa_full_gain_error_rad=0.0))
+def test_the_kappa_gain_is_the_plain_gain_at_every_length():
+    """A short module is not held back: the same bending error gives the same command at half of
+    s* as at s* (issue 12: a length-scaled gain grew the body straight and bent it late)."""
+    def v(frac, e):
+        servo = AdaptiveServo(ServoConfig(require_tendon_state=False))
         servo.activate(J_TRUE, L, 0.0)
         ref = np.array([frac * L, 0.002])
         return servo.step(0.0, Measurement(0.0, tuple(ref + e)), ref, np.zeros(2), None, 0.1).v
-    kappa_error, s_error = np.array([0.0, -1e-4]), np.array([-2.0, 0.0])  # unsaturated
-    assert np.allclose(v(0.5, 2.0, kappa_error), 0.25 * v(0.5, 0.0, kappa_error), rtol=1e-12, atol=0)
-    assert np.allclose(v(0.5, 2.0, s_error), v(0.5, 0.0, s_error), rtol=1e-12, atol=0)
-    assert np.allclose(v(1.0, 2.0, kappa_error), v(1.0, 0.0, kappa_error), rtol=1e-12, atol=0)
-    with pytest.raises(ConfigurationError):
-        ServoConfig(kappa_gain_length_exponent=-1.0)
-
-
-def test_a_large_bending_error_gets_the_full_kappa_gain_at_any_length():
-    """A straight module on a bent curve bends at the plain gain; near the target (within the
-    noise) the length scaling holds again, proportionally in between."""
-    full = 0.005   # small errors throughout: nothing saturates
-    def v(frac, theta_error, override):
-        servo = AdaptiveServo(ServoConfig(require_tendon_state=False, kappa_gain_length_exponent=4.0,
-                                          kappa_full_gain_error_rad=override))
-        servo.activate(J_TRUE, L, 0.0)
-        ref = np.array([frac * L, 0.002])
-        return servo.step(0.0, Measurement(0.0, (ref[0], ref[1] + theta_error / L)), ref, np.zeros(2), None, 0.1).v
-    plain = v(1.0, -0.01, 0.0)                    # at s*: the plain gain
-    assert np.max(np.abs(plain)) < 8.0            # below v_max
-    assert np.allclose(v(0.5, -0.01, full), plain, rtol=1e-9)           # 2x the override: full gain
-    assert np.allclose(v(0.5, -0.01, 0.0), 0.5 ** 4 * plain, rtol=1e-9)  # without it: (1/2)^4
-    # half the override's error: half the gain (above (1/2)^4), in proportion to the error
-    assert np.allclose(v(0.5, -0.0025, full), 0.5 * v(1.0, -0.0025, 0.0), rtol=1e-9)
-    with pytest.raises(ConfigurationError):
-        ServoConfig(kappa_full_gain_error_rad=-0.1)
+    kappa_error = np.array([0.0, -1e-4])   # unsaturated
+    assert np.max(np.abs(v(1.0, kappa_error))) > 0.1
+    assert np.allclose(v(0.3, kappa_error), v(1.0, kappa_error), rtol=1e-12, atol=0)

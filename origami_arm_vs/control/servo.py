@@ -83,18 +83,11 @@ class ServoConfig:
     limit_margin_mm: float = param(0.5, "mm", "stay this far inside the tendon limits", low=0.0)
     require_tendon_state: bool = True    #: without tendon lengths, stop rather than guess
     predict_latency: bool = True         #: predict the measured features forward to now
-    kappa_gain_length_exponent: float = param(4.0, DIMENSIONLESS, "kappa gain x min(1, s_ref / s*)^this while the "
-                                              "module is short (0 = the plain eq. 4 gain)", low=0.0)
-    #: The length scaling above is against noise, which is small; a large bending error (a module
-    #: that starts straight on a bent curve) gets the full gain whatever the length.
-    kappa_full_gain_error_rad: float = param(0.02, "rad", "a bending error |e_kappa| s* this large gets the full kappa "
-                                             "gain at any length (0 = off)", low=0.0)
 
     def __post_init__(self):
         for name in ("gain", "integral_gain", "integral_limit", "mu", "damping", "v_max_mm_s",
                      "min_update_speed_mm_s", "noise_s_px", "noise_theta_rad", "noise_factor",
-                     "max_measurement_age_s", "max_update_interval_s", "limit_margin_mm", "noise_warmup_frames",
-                     "kappa_gain_length_exponent", "kappa_full_gain_error_rad"):
+                     "max_measurement_age_s", "max_update_interval_s", "limit_margin_mm", "noise_warmup_frames"):
             x = getattr(self, name)
             if not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0):
                 raise ConfigurationError(f"servo parameter {name} must be a finite number >= 0, got {x!r}")
@@ -378,19 +371,12 @@ class AdaptiveServo:
             f_now = f_now + self._J @ self._history.integral(self._x_stamp, t)
         e = f_now - self._to_scaled(f_ref)
 
-        # Curvature is measured through the tip position, whose scatter (~1 px) makes a kappa error
-        # ~ 1/s^2: the shrunk module (~0.4 s*) sees ~6x the noise it sees at full length, and at full
-        # gain it follows that noise (20 random goals: up to 0.03 rad of bending past the target).
-        # The noise-driven wander of kappa goes as sqrt(gain) x noise, so a gain ~ s^4 holds it
-        # constant over the growth; at s* it is the full gain. A bending error beyond
-        # kappa_full_gain_error_rad is not noise: it gets the full gain at any length, or a module
-        # that starts straight would grow straight and bend late, off the curve (issue 12).
-        gain = np.array([cfg.gain, cfg.gain])
-        short = min(1.0, max(0.0, float(f_ref[0] * self._scale[0]))) ** cfg.kappa_gain_length_exponent
-        if cfg.kappa_full_gain_error_rad > 0:
-            short = max(short, min(1.0, abs(float(e[1])) / cfg.kappa_full_gain_error_rad))
-        gain[1] *= short
-        u = -gain * e - cfg.integral_gain * self._integral + self._to_scaled(fdot_ref)
+        # The plain eq. 4 gain at every length. A short module's kappa is noisier (the tip scatter
+        # over a short arc), but scaling its gain down by (s_ref / s*)^4 against that noise left
+        # the body straight while it grew, and with it removed the grown body is as close to its
+        # curve in px (doc/design.md §3: 50 family rigs, body deviation 1.96 / 7.91 px without,
+        # 1.96 / 7.97 px with).
+        u = -cfg.gain * e - cfg.integral_gain * self._integral + self._to_scaled(fdot_ref)
         v = damped_pinv(self._J, self._rho) @ u
         if not (np.all(np.isfinite(v)) and np.all(np.isfinite(e))):
             # Absurd but finite inputs can overflow; never pass a NaN on to the actuators.
