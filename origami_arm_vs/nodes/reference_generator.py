@@ -370,13 +370,18 @@ class ReferenceGeneratorNode(Node):
             self.get_logger().info(f"module {i + 1} keeps its plan: from module {i}'s measured tip the goal is "
                                    f"out of its reach ({exc})")
             return
+        self._apply_replan(t, i, ik, scales)
+        s, k = ik.best.shapes[0]
+        self.get_logger().info(f"module {i + 1} planned again from module {i}'s measured tip "
+                               f"({start.u:.1f}, {start.v:.1f}) px: s*={s:.1f} px kappa*={k:.5f} /px")
+
+    def _apply_replan(self, t: float, i: int, ik, scales) -> None:
+        """Modules ``i..`` follow a new plan: their scales, the desired curve, the reference
+        (restarted from the measured length) and the published shape."""
         self.px_per_mm[i:] = scales
         self.desired = tuple(self.desired[:i]) + ik.best.arcs
         self.seq.retarget(t, ik.best.shapes, self.last_s)
         self._publish_shape(ik)
-        s, k = ik.best.shapes[0]
-        self.get_logger().info(f"module {i + 1} planned again from module {i}'s measured tip "
-                               f"({start.u:.1f}, {start.v:.1f}) px: s*={s:.1f} px kappa*={k:.5f} /px")
 
     def _stall_check(self, t: float, state) -> None:
         self.stalled_for = self.stall.clock(self.stalled_for, state.phase, self.at_limit, self.dt)
@@ -400,10 +405,7 @@ class ReferenceGeneratorNode(Node):
         except UnreachableGoalError as exc:
             self.get_logger().error(f"module {i + 1} stalled and no re-plan reaches the goal: {exc}")
             return
-        self.px_per_mm[i:] = scales
-        self.desired = tuple(self.desired[:i]) + ik.best.arcs
-        self.seq.retarget(t, ik.best.shapes, self.last_s)
-        self._publish_shape(ik)
+        self._apply_replan(t, i, ik, scales)
         self.get_logger().warn(f"module {i + 1} stalled at a tendon limit: re-planned with margin "
                                f"{self.margins[i]:.2f}")
 
