@@ -95,7 +95,8 @@ class Workspace:
         self.build_log = ""
         self.build_s = 0.0
 
-    def build(self, colcon: str) -> None:
+    def start(self, colcon: str) -> None:
+        """Start the build in the background (:meth:`wait` collects it)."""
         env = dict(os.environ, COLCON_HOME=str(self.root / "colcon_home"), PYTHONDONTWRITEBYTECODE="1")
         # Without an apt ROS underlay the venv is one (the wheels' share/, lib/, include/).
         env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
@@ -108,15 +109,25 @@ class Workspace:
         if self.symlink:
             cmd.append("--symlink-install")
         cmd += ["--cmake-args", f"-DPython3_EXECUTABLE={sys.executable}", "-DBUILD_TESTING=OFF"]
-        t0 = time.monotonic()
+        self._t0 = time.monotonic()
+        self._out = open(self.root / "colcon_build.log", "w+")
+        self._proc = subprocess.Popen(cmd, cwd=str(self.root), env=env, stdin=subprocess.DEVNULL, stdout=self._out,
+                                      stderr=subprocess.STDOUT, text=True, start_new_session=True)
+
+    def wait(self) -> None:
         try:
-            res = subprocess.run(cmd, cwd=str(self.root), env=env, stdin=subprocess.DEVNULL, capture_output=True,
-                                 text=True, timeout=BUILD_TIMEOUT_S, start_new_session=True)
-        except subprocess.TimeoutExpired as exc:
-            pytest.fail(f"colcon build took more than {BUILD_TIMEOUT_S} s:\n{_tail(str(exc.stdout or ''))}")
-        self.build_s = time.monotonic() - t0
-        self.build_log = res.stdout + res.stderr
-        assert res.returncode == 0, f"colcon build failed ({res.returncode}):\n{_tail(self.build_log)}"
+            rc = self._proc.wait(timeout=max(1.0, BUILD_TIMEOUT_S - (time.monotonic() - self._t0)))
+        except subprocess.TimeoutExpired:
+            os.killpg(self._proc.pid, signal.SIGKILL)
+            self._proc.wait()
+            rc = None
+        self.build_s = time.monotonic() - self._t0
+        self._out.seek(0)
+        self.build_log = self._out.read()
+        self._out.close()
+        if rc is None:
+            pytest.fail(f"colcon build took more than {BUILD_TIMEOUT_S} s:\n{_tail(self.build_log)}")
+        assert rc == 0, f"colcon build failed ({rc}):\n{_tail(self.build_log)}"
 
     def site_packages(self) -> Path:
         found = sorted((self.prefix / "lib").glob("python3*/site-packages"))
@@ -156,17 +167,28 @@ class Workspace:
         return env
 
 
-@pytest.fixture(scope="module", params=["install", "symlink-install"])
-def workspace(request, tmp_path_factory):
+@pytest.fixture(scope="module")
+def workspaces(tmp_path_factory):
+    """Both builds, run at the same time: much of a colcon build is single-threaded (CMake's
+    configure, the Python steps), so on 2 cores the pair takes little longer than one."""
     colcon = _colcon()
     before = {p.name for p in REPO.iterdir()}
-    ws = Workspace(tmp_path_factory.mktemp(f"colcon_{request.param}"), request.param == "symlink-install")
-    ws.build(colcon)
+    built = {kind: Workspace(tmp_path_factory.mktemp(f"colcon_{kind}"), kind == "symlink-install")
+             for kind in ("install", "symlink-install")}
+    for ws in built.values():
+        ws.start(colcon)
+    for ws in built.values():
+        ws.wait()
     created = sorted({p.name for p in REPO.iterdir()} - before)
     assert not [n for n in created if n in ("build", "install", "log") or n.endswith(".egg-info")], \
         f"colcon build wrote {created} into the source tree"
-    print(f"colcon build ({request.param}): {ws.build_s:.1f} s")
-    return ws
+    print("colcon builds, concurrently: " + ", ".join(f"{k} {ws.build_s:.1f} s" for k, ws in built.items()))
+    return built
+
+
+@pytest.fixture(scope="module", params=["install", "symlink-install"])
+def workspace(request, workspaces):
+    return workspaces[request.param]
 
 
 def test_setup_cfg_puts_scripts_in_lib_package():

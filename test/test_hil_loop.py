@@ -2,11 +2,11 @@
 emulated board → arm_simulator (following the board's tendons/state) → camera → arc_fitter → … —
 grows the arm to a goal, seen from a separate rclpy node. Bounded in time; leaves no process behind."""
 import pathlib
-import shutil
 import time
 
 import numpy as np
 import pytest
+import yaml
 
 
 from rosgraph import Observer, claim_domain, goal_pose, start_launcher, stop_group  # noqa: E402
@@ -15,6 +15,7 @@ pytestmark = pytest.mark.ros
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = claim_domain()
+GROWTH_SPEED_PX_S = 12.0   #: px/s, x2 the default
 
 
 def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_path):
@@ -26,7 +27,11 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
     from origami_arm_vs.nodes.common import RELIABLE_QOS, SENSOR_QOS, decode
 
     params = tmp_path / "hil_params_under_test.yaml"
-    shutil.copy(ROOT / "config" / "params.yaml", params)
+    doc = yaml.safe_load((ROOT / "config" / "params.yaml").read_text())
+    # The board path is under test, not the growth: x2 growth (the bench accepts it on the rig
+    # family) saves ~20 s of the suite.
+    doc.setdefault("reference_generator", {}).setdefault("ros__parameters", {})["growth_speed_px_s"] = GROWTH_SPEED_PX_S
+    params.write_text(yaml.safe_dump(doc))
     logfile = tmp_path / "launch.log"
     log = open(logfile, "w")
     proc = start_launcher("hil", DOMAIN, log, "--params", str(params))
@@ -80,6 +85,8 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
         obs.close()
         stop_group(proc)
         log.close()
+    rates = [r["s_dot_ref"] for _, r in seen["reference"] if r["phase"] == Reference.PHASE_GROWING]
+    assert rates and 1.2 * 6.0 < max(rates) <= GROWTH_SPEED_PX_S * (1 + 1e-9), max(rates)   # the override took effect
     # Grown: both modules' features at their final references (mean of the last frames before
     # growth ended; after it the tip alignment trades features for the tip pose).
     t_hold = next(t for t, r in seen["reference"] if r["phase"] == holding)

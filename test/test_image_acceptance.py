@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+import yaml
 
 import cv2  # noqa: F401  (CI must never skip the vision tests silently)
 
@@ -26,6 +27,12 @@ DOMAIN = claim_domain()
 #: to the right, a C-shape to the left and a C-shape to the right (goal_from_shape of
 #: [[150,-0.5],[170,0.9]], [[150,0.6],[170,0.7]], [[160,-0.4],[150,-0.6]] mm/rad).
 GOALS = {"s_right": (726.0, 450.0, 112.0), "c_left": (385.6, 371.0, 165.2), "c_right": (822.2, 413.9, 31.4)}
+#: Growth speed (px/s) per goal: the README's S-shape at the default (6 px/s), as users run it; the
+#: two C-shapes at x1.5 (the headline bench: 49 of 50 family rigs converged), which saves wall time.
+#: Not x2: there module 2 ends its growth 2.2 % (c_left) long, outside this test's 1 % band, though
+#: the tip then lands within 0.5 px. None: the default.
+GROWTH_SPEED_PX_S = {"s_right": None, "c_left": 9.0, "c_right": 9.0}
+DEFAULT_GROWTH_SPEED_PX_S = 6.0
 HOLD_S = 4.0          #: the servo must hold the aligned tip this long ...
 MEASURE_S = 2.0       #: ... and the ground truth of its last MEASURE_S seconds is judged (and of the
                       #: MEASURE_S before growth ended, for the features)
@@ -43,7 +50,13 @@ def test_image_based_loop_reaches_goal(name, tmp_path):
     domain = DOMAIN                    # the runs are sequential: one private domain serves all three
     log_path = tmp_path / "launch.log"
     log = open(log_path, "w")
-    proc = start_launcher("sim", domain, log, f"--goal={u},{v},{yaw}")
+    args = [f"--goal={u},{v},{yaw}"]
+    speed = GROWTH_SPEED_PX_S[name]
+    if speed is not None:
+        params = tmp_path / "growth_speed.yaml"
+        params.write_text(yaml.safe_dump({"reference_generator": {"ros__parameters": {"growth_speed_px_s": speed}}}))
+        args += ["--params", str(params)]
+    proc = start_launcher("sim", domain, log, *args)
     holding = Reference.PHASE_HOLDING
     obs = Observer(domain, f"image_acceptance_{name}")
     seen = {"markers": [], "reference": [], "truth": [], "desired": [], "state": []}
@@ -78,6 +91,11 @@ def test_image_based_loop_reaches_goal(name, tmp_path):
     text = log_path.read_text()
     assert hold_start() is not None, f"{name}: never held the final shape:\n" + text[-4000:]
     assert "Traceback" not in text, text[-4000:]
+    # The growth ran at the speed meant: the governor may slow it down, never speed it up, and an
+    # override must have taken effect (faster than the default could ever be).
+    rates = [r["s_dot_ref"] for _, r in seen["reference"] if r["phase"] == Reference.PHASE_GROWING]
+    assert rates and max(rates) <= (speed or DEFAULT_GROWTH_SPEED_PX_S) * (1 + 1e-9), (name, max(rates))
+    assert speed is None or max(rates) > 1.2 * DEFAULT_GROWTH_SPEED_PX_S, (name, max(rates))
     detected = np.mean([m["base_detected"] and m["ee_detected"] for m in seen["markers"]])
     assert detected > 0.95, detected
     desired = seen["desired"][-1]
