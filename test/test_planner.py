@@ -57,11 +57,6 @@ def test_an_arc_through_an_obstacle_is_refused():
     assert ik.best.clearance == pytest.approx(7.0, abs=0.1)
 
 
-def _physical(limits, shrunk):
-    import dataclasses
-    return [dataclasses.replace(lim, s_min=min(lim.s_min, x)) for lim, x in zip(limits, shrunk)]
-
-
 def _growth_setup():
     start, goal = Pose(300.0, 400.0, 0.0), Pose(560.0, 520.0, 1.2)
     shrunk = shrunk_lengths_px(start, GEOM, PlaneScale(), start.position, K, 2)
@@ -74,7 +69,7 @@ def test_a_plan_whose_final_shape_is_clear_but_whose_growth_is_not_is_moved_to_o
     start, goal, shrunk, free, limits = _growth_setup()
     assert shrunk == pytest.approx([80.0 * K] * 2)          # no perspective: the tendon minimum at K
     final = np.vstack([a.points(200) for a in free.best.arcs])
-    pts = sweep_points(free.best.arcs, _physical(limits, shrunk), shrunk)
+    pts = sweep_points(free.best.arcs, limits, shrunk)
     # A small disc where the carried module sweeps farthest from the final body, away from the
     # straight shrunk arm at the start (which every plan passes through).
     off_final = np.array([np.min(np.hypot(*(final - p).T)) for p in pts])
@@ -88,7 +83,7 @@ def test_a_plan_whose_final_shape_is_clear_but_whose_growth_is_not_is_moved_to_o
     # ... with them, it moves to a shape whose whole growth keeps the clearance.
     ik, _ = plan_shape(start, goal, GEOM, [0.08, 0.08], PlaneScale(), start.position, K, (disc,), 5.0)
     assert np.ravel(ik.best.shapes) != pytest.approx(np.ravel(free.best.shapes), rel=1e-3)
-    clear, _ = sweep_clearance(ik.best.arcs, _physical(limits, shrunk), shrunk, (disc,))
+    clear, _ = sweep_clearance(ik.best.arcs, limits, shrunk, (disc,))
     assert clear >= 5.0 and ik.best.clearance <= clear
 
 

@@ -103,7 +103,6 @@ def ideal_sweep_px(desired: tuple[Arc, ...], sim: SimConfig, start_modules_px, s
     g = sim.geometry
     limits = [ModuleLimits.from_tendon_geometry(TendonGeometry(float(d), g.length_min_mm, g.length_max_mm),
                                                 float(k), 0.0) for d, k in zip(sim.true_offsets_mm, scales)]
-    limits = [replace(lim, s_min=min(lim.s_min, x)) for lim, x in zip(limits, shrunk)]
     return sweep_points(desired, limits, shrunk)
 
 

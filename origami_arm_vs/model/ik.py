@@ -237,15 +237,12 @@ def _clear_while_growing(best: IKSolution, feasible: list[IKSolution], lims, shr
     shrunk = [float(x) for x in shrunk_px]
     if len(shrunk) != len(lims) or not all(math.isfinite(x) and x > 0 for x in shrunk):
         raise ConfigurationError(f"shrunk_px must be {len(lims)} lengths > 0 px, got {shrunk_px!r}")
-    # The sweep is the physical growth: a module bends as far as its tendons allow from its true
-    # shrunk length, not from the IK's s_min (which keeps a margin from the tendon limits).
-    phys = [replace(lim, s_min=min(lim.s_min, x)) for lim, x in zip(lims, shrunk)]
     order = sorted(feasible, key=lambda sol: sol.cost)
     if len(order) > SWEEP_CANDIDATES:
         order = [order[int(k)] for k in np.linspace(0, len(order) - 1, SWEEP_CANDIDATES)]
     least = (-math.inf, -1)
     for sol in [best] + order:
-        clear, which = sweep_clearance(sol.arcs, phys, shrunk, prob.obstacles)
+        clear, which = sweep_clearance(sol.arcs, lims, shrunk, prob.obstacles)
         if clear >= prob.clearance:
             return replace(sol, clearance=min(sol.clearance, clear))
         if clear > least[0]:

@@ -14,13 +14,13 @@ goal position, and the heading at the goal is what that arc gives (the final tip
 up the rest).
 
 With obstacles, a plan must be clear while the arm grows as well as at the end: the growth sweep of
-:mod:`~origami_arm_vs.model.sweep`, with each module's shrunk length the tendon minimum at its px/mm.
+:mod:`~origami_arm_vs.model.sweep`, from each module's shrunk image length (measured through the base
+marker's homography by the callers that can, else estimated from the plane's scale).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from typing import Sequence
 
 import numpy as np
@@ -104,7 +104,7 @@ def _one_module(start: Pose, goal: Pose, geometry: TendonGeometry, margin: float
                                                              f"{clearance:.1f} px from an obstacle")
         # While it grows from shrunk the module bends only as far as its tendons allow.
         shrunk = shrunk_lengths_px(start, geometry, plane, p_ref, px_per_mm_ref, 1)[0]
-        grow, _ = sweep_clearance((arc,), [replace(limits, s_min=min(limits.s_min, shrunk))], [shrunk], obstacles)
+        grow, _ = sweep_clearance((arc,), [limits], [shrunk], obstacles)
         if grow < clearance_px:
             raise UnreachableGoalError("blocked_by_obstacle", f"the last module's arc to the goal is clear, but "
                                                              f"while it grows it passes {grow:.1f} px from an obstacle")

@@ -16,6 +16,7 @@ limits let it). A controller that tracks its reference perfectly traces exactly 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Sequence
 
 import numpy as np
@@ -53,7 +54,9 @@ def growth_bodies(desired: Sequence[Arc], limits: Sequence[ModuleLimits], shrunk
     ``step_px``; each body is modules ``0..i-1`` at their desired arcs, module ``i`` followable
     at its current length (angle range from ``limits[i].theta_range``), then modules ``i+1..`` straight
     at ``shrunk_px`` along the tangent at the tip before them. A module whose desired length is
-    not longer than its shrunk length is passed at its desired arc.
+    not longer than its shrunk length is passed at its desired arc. The growth is physical: a
+    module bends as far as its tendons allow from its shrunk length on, even where ``limits``
+    keep a margin above it (the IK's ``s_min``).
     """
     n = len(desired)
     if not (len(limits) == n and len(shrunk_px) == n):
@@ -63,6 +66,7 @@ def growth_bodies(desired: Sequence[Arc], limits: Sequence[ModuleLimits], shrunk
         raise ConfigurationError(f"shrunk lengths must be > 0 px, got {list(shrunk_px)}")
     if not (math.isfinite(step_px) and step_px > 0):
         raise ConfigurationError(f"step_px must be > 0, got {step_px}")
+    limits = [replace(lim, s_min=min(lim.s_min, float(x))) for lim, x in zip(limits, shrunk_px)]
     for i in range(n):
         lo, hi = float(shrunk_px[i]), float(desired[i].s)
         k = max(1, int(math.ceil((hi - lo) / step_px))) if hi > lo else 1
