@@ -234,9 +234,7 @@ SWEEP_CANDIDATES = 48
 def _clear_while_growing(best: IKSolution, feasible: list[IKSolution], lims, shrunk_px, prob: Problem,
                          goal: Pose) -> IKSolution:
     """The cheapest of ``best`` and ``feasible`` whose growth sweep keeps the clearance."""
-    shrunk = [float(x) for x in shrunk_px]
-    if len(shrunk) != len(lims) or not all(math.isfinite(x) and x > 0 for x in shrunk):
-        raise ConfigurationError(f"shrunk_px must be {len(lims)} lengths > 0 px, got {shrunk_px!r}")
+    shrunk = [float(x) for x in shrunk_px]   # checked by the sweep (one per module, > 0 px)
     order = sorted(feasible, key=lambda sol: sol.cost)
     if len(order) > SWEEP_CANDIDATES:
         order = [order[int(k)] for k in np.linspace(0, len(order) - 1, SWEEP_CANDIDATES)]
