@@ -224,6 +224,41 @@ def camera_info_msg(fields, stamp_s: float, frame_id: str):
     return msg
 
 
+class Diagnostics:
+    """A node's one status on ``/diagnostics`` (diagnostic_msgs/DiagnosticArray), named
+    ``"<node>: <what>"``: sent at once when it changes (at most every 50 ms) and every second as a
+    heartbeat (:class:`origami_arm_vs.diagnostics.Report`). ``update`` is cheap: call it whenever
+    the condition may have changed."""
+
+    def __init__(self, node, what: str, period_s: float = 1.0):
+        from diagnostic_msgs.msg import DiagnosticArray  # noqa: PLC0415
+
+        from origami_arm_vs.diagnostics import Report  # noqa: PLC0415
+
+        self.node = node
+        self.name = f"{node.get_name()}: {what}"
+        self.report = Report(period_s)
+        self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        node.create_timer(0.1, lambda: self.update(None))
+
+    def update(self, status) -> None:
+        """Set ``status`` (:class:`~origami_arm_vs.diagnostics.Status`; ``None`` keeps the current
+        one) and send it if it is due."""
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: PLC0415
+
+        t = time.monotonic()
+        due = self.report.set(status, t) if status is not None else self.report.due(t)
+        if not due:
+            return
+        st = self.report.mark_sent(t)
+        msg = DiagnosticStatus(level=bytes([st.level]), name=self.name, message=st.message,
+                               hardware_id=self.node.get_name())
+        msg.values = [KeyValue(key=k, value=v) for k, v in st.values]
+        arr = DiagnosticArray(status=[msg])
+        s_to_stamp(now_s(self.node), arr.header.stamp)
+        self.pub.publish(arr)
+
+
 def now_s(node) -> float:
     """ROS time of ``node`` in seconds (float64: sub-µs resolution at epoch times)."""
     return node.get_clock().now().nanoseconds * 1e-9
@@ -379,4 +414,4 @@ def spin(node_factory, args=None) -> int:
 
 __all__ = ["SENSOR_QOS", "RELIABLE_QOS", "LATCHED_QOS", "message_class", "encode", "decode", "decode_or_warn", "mounts",
            "obstacles", "marker_poses_values", "image_msg", "camera_info_msg", "now_s", "stamp_to_s",
-           "s_to_stamp", "declare_parameters", "descriptor", "spin", "Parameter", "marker_frame_problem"]
+           "s_to_stamp", "Diagnostics", "declare_parameters", "descriptor", "spin", "Parameter", "marker_frame_problem"]
