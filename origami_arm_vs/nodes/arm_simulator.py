@@ -24,8 +24,15 @@ Publishes
                        stamp every 0.5 s until arc_fitter answers on ``tip_offset_status``
                        (a one-shot message can be lost before DDS has matched the reader), and
                        clicked afresh if the answer was "no end-effector marker seen yet".
+  ``sim/fault_events`` SimFault, reliable: each fault scheduled from ``sim/fault``, its header stamp
+                       the capture stamp it starts at (the soak's record of what was hidden when).
+  ``/diagnostics``     DiagnosticArray: status "arm_simulator: commands" — WARN once the command
+                       stream has stopped for ``command_timeout_s`` (the motors stop, as a board's
+                       watchdog would stop them), and for 2 s after a malformed command.
 Subscribes (besides the commands or the tendon state)
   ``tip_offset_status`` TipOffsetStatus, reliable + transient local: arc_fitter's answer.
+  ``sim/fault``        SimFault, reliable: a camera fault to inject from the next frame on (sim/faults.py):
+                       an occluded marker, dropped frames, a frozen camera, a jump in the stamps.
 Parameters
   :data:`origami_arm_vs.sim.simulator.SIMULATOR_PARAMETERS` (doc/parameters.md); the simulator's
   defaults are an ideal rig, config/params.yaml makes it an imperfect one.
@@ -36,14 +43,18 @@ Frames
 from __future__ import annotations
 
 import math
+import time
 
+import cv2
 import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from origami_arm_vs_msgs.msg import MarkerPoses, ModuleArcs, TipOffsetStatus
+from origami_arm_vs_msgs.msg import MarkerPoses, ModuleArcs, SimFault, TipOffsetStatus
 from std_msgs.msg import Float64MultiArray
 
+from origami_arm_vs.diagnostics import OK, WARN, Status
+from origami_arm_vs.sim import faults as camera_faults
 from origami_arm_vs.sim.pinhole import CameraPose
 from origami_arm_vs.vision.camera_info import from_intrinsics
 from origami_arm_vs.errors import OrigamiArmError
@@ -51,7 +62,8 @@ from origami_arm_vs.parameters import from_parameters
 from origami_arm_vs.vision.image import from_array
 from origami_arm_vs.sim.render import RenderConfig, render_frame
 from origami_arm_vs.sim.simulator import SIMULATOR_PARAMETERS, ArmSimulator, SimConfig
-from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, camera_info_msg, declare_parameters,
+from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, Diagnostics, camera_info_msg,
+                                         declare_parameters,
                                          obstacles,
                      encode, image_msg,
                      marker_poses_values,
@@ -123,6 +135,14 @@ class ArmSimulatorNode(Node):
         self.click_next = 0.0
         self.click_sends = 0
         self.create_subscription(TipOffsetStatus, "tip_offset_status", self.on_tip_status, LATCHED_QOS)
+        self.faults = camera_faults.CameraFaults()
+        self.last_image = None      # the newest image delivered (a frozen camera repeats it)
+        self.fault_events = self.create_publisher(SimFault, "sim/fault_events", RELIABLE_QOS)
+        self.create_subscription(SimFault, "sim/fault", self.on_fault, RELIABLE_QOS)
+        self.bad_command_at = -1e9
+        self.commanded = False
+        self.diag = Diagnostics(self, "commands")
+        self.create_timer(0.1, self.on_health)
         self.get_logger().info(
             f"simulating {n} modules, camera tilt {cfg.camera_pose.tilt_deg}°, noise {cfg.pixel_noise_px} px, "
             f"latency {cfg.latency_s} s, tendon offset error {cfg.offset_error}")
@@ -133,8 +153,34 @@ class ArmSimulatorNode(Node):
             self.get_logger().warn(
                 f"ignored a tendon command with {v.size} values (need {2 * self.n} finite mm/s)",
                 throttle_duration_sec=2.0)
+            self.bad_command_at = time.monotonic()
             return
-        self.cmd, self.cmd_time = v, now_s(self)
+        self.cmd, self.cmd_time, self.commanded = v, now_s(self), True
+
+    def on_health(self) -> None:
+        age = now_s(self) - self.cmd_time
+        if time.monotonic() - self.bad_command_at < 2.0:
+            self.diag.update(Status(WARN, "malformed tendon commands ignored (within 2 s)"))
+        elif self.commanded and age > self.command_timeout:
+            self.diag.update(Status(WARN, f"no tendon command for {age:.1f} s: motors stopped"))
+        else:
+            self.diag.update(Status(OK, "commands arriving" if self.commanded else "no command yet"))
+
+    def on_fault(self, msg: SimFault) -> None:
+        """Schedule a camera fault from the next frame on and echo it, stamped with its start."""
+        start = self.sim.t
+        try:
+            fault = camera_faults.Fault(int(msg.kind), start, float(msg.duration_s), float(msg.value))
+        except OrigamiArmError as exc:
+            self.get_logger().warn(f"ignored a sim/fault: {exc}")
+            return
+        self.faults.add(fault)
+        self.get_logger().info(f"fault injected: {fault.name} for {fault.duration_s:.2f} s"
+                               + (f", stamps off by {fault.value:+.2f} s" if fault.value else ""))
+        echo = SimFault(kind=msg.kind, duration_s=fault.duration_s, value=fault.value)
+        s_to_stamp(self.t0 + start, echo.header.stamp)
+        echo.header.frame_id = self.frame_id
+        self.fault_events.publish(echo)
 
     def on_tendon_state(self, msg: JointState) -> None:
         names = [f"m{i + 1}_{c}" for i in range(self.n) for c in ("tendon1", "tendons23")]
@@ -173,6 +219,9 @@ class ArmSimulatorNode(Node):
                 self._publish_image(now_s(self))
         else:
             for frame in frames:
+                frame = self.faults.apply(frame)
+                if frame is None:
+                    continue   # dropped
                 self.markers_pub.publish(encode("MarkerPoses", {**marker_values(frame, side, self.t0 + frame.stamp),
                                                                 "frame_id": self.frame_id}))
         if not self.clicked and t >= self.click_delay:
@@ -205,7 +254,28 @@ class ArmSimulatorNode(Node):
             self.get_logger().error(f"arc_fitter refused the simulated tip click (reason {msg.reason})")
 
     def _publish_image(self, stamp: float) -> None:
-        f = from_array(render_frame(self.sim, self.render_cfg, rng=self.image_rng), "bgr8")
+        t, faults = self.sim.t, self.faults
+        if faults.active(camera_faults.DROP_FRAMES, t):
+            return
+        if faults.active(camera_faults.FREEZE_CAMERA, t) and self.last_image is not None:
+            img = self.last_image
+        else:
+            img = render_frame(self.sim, self.render_cfg, rng=self.image_rng)
+            truth = None
+            for kind, key in ((camera_faults.OCCLUDE_BASE, "base_marker_corners_px"),
+                              (camera_faults.OCCLUDE_EE, "ee_marker_corners_px")):
+                if faults.active(kind, t):
+                    truth = truth or self.sim.ground_truth()
+                    corners = getattr(truth, key)
+                    if corners is not None:   # a grey patch over the marker, a margin around it
+                        c = np.asarray(corners, dtype=float)
+                        grown = c.mean(axis=0) + 1.4 * (c - c.mean(axis=0))
+                        cv2.fillConvexPoly(img, np.round(grown).astype(np.int32), (128, 128, 128))
+            self.last_image = img
+        jump = faults.active(camera_faults.STAMP_JUMP, t)
+        stamp = stamp + (jump.value if jump is not None else 0.0)
+        faults.faults = [f for f in faults.faults if f.end_s > t - 1.0]
+        f = from_array(img, "bgr8")
         self.image_pub.publish(image_msg(f, stamp, self.frame_id))
         self.info_pub.publish(camera_info_msg(self.camera_info, stamp, self.frame_id))
 
