@@ -13,6 +13,9 @@ Publishes
   ``tip_offset_status``  TipOffsetStatus, reliable + transient local: the answer to every tip click
                  (accepted with the offset, or refused with a reason), echoing the click's stamp; a
                  repeat of a click (same non-zero stamp and point) gets the same answer, applied once.
+  ``/diagnostics`` DiagnosticArray: status "arc_fitter: markers" — WARN while a marker is not seen,
+                 the camera is frozen, its stamps jumped, frames stopped, or messages were malformed
+                 (vision/frame_check.py); at once on a change, else every second.
 Parameters
   :data:`origami_arm_vs.vision.shape.FITTER_PARAMETERS` (doc/parameters.md).
 Frames
@@ -22,6 +25,7 @@ Frames
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 
 import numpy as np
@@ -34,9 +38,15 @@ from origami_arm_vs.errors import OrigamiArmError
 from origami_arm_vs.messages import problem
 from origami_arm_vs.control.grow import CoastRule
 from origami_arm_vs.control.sequencer import Phase
+from origami_arm_vs.diagnostics import WARN, Status
+from origami_arm_vs.vision.frame_check import FrameCheck
 from origami_arm_vs.vision.shape import FITTER_PARAMETERS, ShapeEstimator, calibrate_tip_offset
-from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, decode_or_warn,
-                                         encode, mounts, marker_frame_problem, now_s, spin, stamp_to_s)
+from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, Diagnostics, declare_parameters,
+                                         decode_or_warn, encode, mounts, marker_frame_problem, now_s, spin,
+                                         stamp_to_s)
+
+#: A malformed message keeps the status at WARN this long (s), so a burst is seen on /diagnostics.
+GARBAGE_SHOWN_S = 2.0
 
 
 class ArcFitterNode(Node):
@@ -56,13 +66,21 @@ class ArcFitterNode(Node):
         self.calib_file = prm["tip_offset_file"]
         self.estimator: ShapeEstimator | None = None
         self.recent_ee: deque = deque(maxlen=self.calib_frames)
-        self.ref_active, self.ref_phase = 0, Phase.IDLE
+        self.ref_active, self.ref_phase = None, Phase.IDLE   # None: no reference seen yet by this process
+        # Started (respawned) while module k > 0 grew: modules 1..k were measured and frozen by an
+        # earlier run and are lost here, so no arc of module k+1 can be fitted. Set to k until the
+        # arm is back to shrunk (reference IDLE, module 1): the goal must be sent again.
+        self.lost_growth: int | None = None
         self.switch_seen_at: float | None = None
         self.last_arc = None
         self.arcs_pub = self.create_publisher(ModuleArcs, "arcs", SENSOR_QOS)
         self.features_pub = self.create_publisher(Features, "features", SENSOR_QOS)
         self.tip_status_pub = self.create_publisher(TipOffsetStatus, "tip_offset_status", LATCHED_QOS)
         self.tip_answered = None  # (click key, the TipOffsetStatus sent): a re-sent click is answered alike
+        self.check = FrameCheck(prm["max_future_stamp_s"], prm["frozen_frames"], prm["frame_timeout_s"])
+        self.garbage_at = -1e9    # when a malformed message last arrived (monotonic s)
+        self.diag = Diagnostics(self, "markers")
+        self.create_timer(0.1, self.on_health)
         self.create_subscription(MarkerPoses, "markers", self.on_markers, SENSOR_QOS)
         self.create_subscription(PointStamped, "tip_click", self.on_click, RELIABLE_QOS)
         self.create_subscription(Reference, "reference", self.on_reference, RELIABLE_QOS)
@@ -80,15 +98,39 @@ class ArcFitterNode(Node):
                     self.get_logger().warn(str(exc))
         return self.estimator
 
+    def on_health(self) -> None:
+        self.check.silence(now_s(self))
+        self._report()
+
+    def _report(self) -> None:
+        if self.lost_growth is not None:
+            self.diag.update(Status(WARN, f"started while module {self.lost_growth + 1} grew: the arcs of the "
+                                          "modules before it are lost; send the goal again (the arm shrinks first)"))
+        elif time.monotonic() - self.garbage_at < GARBAGE_SHOWN_S:
+            self.diag.update(Status(WARN, f"malformed messages ignored (within {GARBAGE_SHOWN_S:g} s)"))
+        else:
+            self.diag.update(self.check.status)
+
+    def _garbage(self) -> None:
+        self.garbage_at = time.monotonic()
+        self._report()
+
     def on_markers(self, msg: MarkerPoses) -> None:
         m = decode_or_warn(self, "MarkerPoses", msg, "markers")
-        if m is None:
-            return
-        if not (m["base_detected"] and m["ee_detected"]):
-            return  # a lost marker is a missing measurement: publish nothing rather than guess
-        problem = marker_frame_problem(m)
+        problem = marker_frame_problem(m) if m is not None else "malformed"
         if problem:
-            self.get_logger().warn(f"ignored a frame: {problem}", throttle_duration_sec=2.0)
+            if m is not None:
+                self.get_logger().warn(f"ignored a frame: {problem}", throttle_duration_sec=2.0)
+            self._garbage()
+            return
+        refused = self.check.judge(m, now_s(self))
+        self._report()
+        if self.lost_growth is not None:
+            return
+        if refused:
+            # A lost marker, a frozen image or a jumped clock is a missing measurement: publish
+            # nothing rather than guess (the servo stops on stale data).
+            self.get_logger().warn(f"frame not used: {refused}", throttle_duration_sec=2.0)
             return
         est = self._estimator(m["marker_side_mm"])
         base_c = np.reshape(m["base_corners"], (4, 2))
@@ -141,7 +183,7 @@ class ArcFitterNode(Node):
                   "accepted": False, "module": 0, "offset_x_mm": 0.0, "offset_y_mm": 0.0, "saved": False}
         reason = "REASON_INVALID_CLICK" if bad_header else self._apply_click(msg, values)
         if bad_header:
-            self.get_logger().error(f"tip click rejected: {bad_header}")
+            self.get_logger().error(f"tip click rejected: {bad_header}", throttle_duration_sec=1.0)
         answer = encode("TipOffsetStatus", {**values, "reason": getattr(TipOffsetStatus, reason)})
         if not bad_header:
             answer.click_stamp.sec, answer.click_stamp.nanosec = stamp.sec, stamp.nanosec  # exact, for pairing
@@ -151,16 +193,17 @@ class ArcFitterNode(Node):
     def _apply_click(self, msg: PointStamped, values: dict) -> str:
         """Set (and save) module 1's tip offset from ``msg``, filling ``values``; the reason constant."""
         if not self.recent_ee or self.estimator is None:
-            self.get_logger().warn("tip click ignored: no end-effector marker seen yet")
+            self.get_logger().warn("tip click ignored: no end-effector marker seen yet", throttle_duration_sec=1.0)
             return "REASON_NO_EE_MARKER"
         if self.estimator.frozen:
-            self.get_logger().warn("tip click ignored: module 1 has already grown (click while fully shrunk)")
+            self.get_logger().warn("tip click ignored: module 1 has already grown (click while fully shrunk)",
+                                   throttle_duration_sec=1.0)
             return "REASON_ALREADY_GROWN"
         ee = self.estimator.ee_view(np.mean(list(self.recent_ee), axis=0))
         try:
             off = calibrate_tip_offset(0, ee, (msg.point.x, msg.point.y))
         except OrigamiArmError as exc:
-            self.get_logger().error(f"tip click rejected: {exc}")
+            self.get_logger().error(f"tip click rejected: {exc}", throttle_duration_sec=1.0)
             return "REASON_INVALID_CLICK"
         self.estimator.set_tip_offset(off)
         values.update(accepted=True, module=off.module, offset_x_mm=off.offset_mm[0], offset_y_mm=off.offset_mm[1])
@@ -179,9 +222,24 @@ class ArcFitterNode(Node):
     def on_reference(self, msg: Reference) -> None:
         r = decode_or_warn(self, "Reference", msg, "reference")
         if r is None:
+            self._garbage()
             return
         phase, active = Phase.of(r["phase"]), int(r["active"])
         est = self.estimator
+        if self.ref_active is None and active > 0 and phase != Phase.IDLE:
+            self.lost_growth = active
+            self.get_logger().error(f"started while module {active + 1} grows: the arcs of modules 1..{active} were "
+                                    "measured by an earlier run and are lost; nothing is fitted until the arm is "
+                                    "shrunk for a new goal (send the goal again)")
+        if self.lost_growth is not None:
+            if phase == Phase.IDLE and active <= 0:
+                self.lost_growth = None
+                if est is not None:
+                    est.reset()
+                self.get_logger().info("the arm is shrunk: fitting again from module 1")
+            self.ref_active, self.ref_phase = active, phase
+            self._report()
+            return
         if phase == Phase.SWITCHING and self.switch_seen_at is None and est is not None and active == len(est.frozen):
             self.switch_seen_at = r["stamp"]
         if phase == Phase.IDLE and est is not None and est.frozen and active <= 0:

@@ -33,6 +33,7 @@ from origami_arm_vs.errors import CalibrationError, InvalidInputError
 from origami_arm_vs.parameters import DIMENSIONLESS, MOUNTS, N_MODULES, NOT_A_NUMBER, Param
 from origami_arm_vs.vision.marker import MarkerMount
 from origami_arm_vs.vision.perspective import MarkerView, MetricField, PlaneScale, checked_corners
+from origami_arm_vs.vision.frame_check import FRAME_CHECK_PARAMETERS
 
 
 @dataclass(frozen=True)
@@ -224,4 +225,5 @@ FITTER_PARAMETERS: tuple[Param, ...] = (
     Param("tip_offset_file", "", NOT_A_NUMBER, "YAML file the tip-offset calibration is saved to on a click and "
           "reloaded from at start ('' = keep it in memory only; on a rig e.g. "
           "~/.ros/origami_arm_vs/tip_offset.yaml)"),
+    *FRAME_CHECK_PARAMETERS,
 )
