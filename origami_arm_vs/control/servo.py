@@ -106,6 +106,10 @@ class ServoConfig:
             raise ConfigurationError("tendon limits leave no room inside the margin")
 
 
+#: A measurement stamped this far (s) ahead of the control step's time is refused: a camera clock
+#: jumped (arc_fitter refuses such frames too, vision/frame_check.py; this guards any other source).
+FUTURE_STAMP_S = 0.2
+
 #: servo_controller's parameters: :class:`ServoConfig`'s, the tip alignment's (``tip_align_*``;
 #: its tendon limits are the servo's), then the node's own.
 SERVO_NODE_PARAMETERS: tuple[Param, ...] = (
@@ -117,6 +121,9 @@ SERVO_NODE_PARAMETERS: tuple[Param, ...] = (
     Param("initial_jacobian_gain", 1.0, DIMENSIONLESS, "scale of the initial Jacobian guess (experiments)", low=0.0),
     TENDON_STATE_TIMEOUT,
     parameter(params_of(ShrinkRule), "shrink_v_max_mm_s"),
+    # reference_generator sends one every control step: silence means it is gone, and growing
+    # on towards the last s_ref it sent would be moving with no one planning.
+    Param("max_reference_age_s", 0.5, "s", "no reference received for this long: command zero", gt=0.0),
 )
 
 
@@ -343,6 +350,10 @@ class AdaptiveServo:
             raise InvalidInputError("reference features must be finite")
 
         updated = False
+        if measurement is not None and measurement.stamp > t + FUTURE_STAMP_S:
+            # From the future: the camera clock jumped. Taken, it would pass for fresh until the
+            # clock caught up, and every true frame after it would look old: not a measurement.
+            measurement = None
         if measurement is not None and measurement.stamp > self._last_stamp:
             if not measurement.valid:
                 return self._stop(t, "invalid", f_ref)

@@ -245,11 +245,13 @@ class ReferenceGeneratorNode(Node):
             self.margins = [self.margin] * self.n
             ik, scales = self._plan(goal)
         except UnreachableGoalError as exc:
-            self.get_logger().error(f"goal rejected ({exc.reason}): {exc}; the previous goal stays")
+            # Throttled: a flood of bad goals must not drown the log (goal_status answers each one).
+            self.get_logger().error(f"goal rejected ({exc.reason}): {exc}; the previous goal stays",
+                                    throttle_duration_sec=1.0)
             self._status(False, REASONS[exc.reason], tuple(x if math.isfinite(x) else 0.0 for x in raw))
             return
         except OrigamiArmError as exc:
-            self.get_logger().error(f"goal rejected: {exc}; the previous goal stays")
+            self.get_logger().error(f"goal rejected: {exc}; the previous goal stays", throttle_duration_sec=1.0)
             self._status(False, "REASON_INVALID_GOAL", tuple(x if math.isfinite(x) else 0.0 for x in raw))
             return
         self.goal, self.px_per_mm, self.replans = goal, scales, [0] * self.n

@@ -5,7 +5,8 @@ Subscribes
   ``features``        Features, sensor-data: measured [s, kappa] of the active module and the
                       end-effector pose, stamped with the frames' capture time (latency is
                       compensated from that stamp).
-  ``reference``       Reference, reliable: f*, fdot*, active module, phase.
+  ``reference``       Reference, reliable: f*, fdot*, active module, phase; none for
+                      ``max_reference_age_s`` (the generator is gone) → command zero.
   ``desired_shape``   DesiredShape, reliable + transient local: the goal pose, s*, kappa* and the
                       image scale per module (length scale and initial Jacobian guess).
   ``tendons/state``   sensor_msgs/JointState: tendon lengths (mm), for the limit clip.
@@ -18,6 +19,9 @@ Publishes
                         channels retract in tendon space (control/shrink.py).
   ``controller_state``  ControllerState, reliable: error, J, saturation, status, both stamps, and
                         the measured tip error against the goal.
+  ``/diagnostics``      DiagnosticArray: status "servo_controller: command" — WARN while the command is
+                        held at zero for want of data (stale or invalid measurement, no tendon state),
+                        after STOP, or for 2 s after a malformed message; at once on a change.
 Services (std_srvs/Trigger)
   ``stop``: zero the command at once and keep it zero until ``resume``; ``resume``.
 Parameters
@@ -28,6 +32,8 @@ Frames
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 from rclpy.duration import Duration
@@ -45,13 +51,22 @@ from origami_arm_vs.control.shrink import ShrinkRule
 from origami_arm_vs.control.tip_align import TipAlignConfig, TipStage, pose_mean, tip_error
 from origami_arm_vs.model.arc import Pose
 from origami_arm_vs.parameters import from_parameters
-from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, decode_or_warn,
-                                         encode, now_s, spin, tendon_lengths)
+from origami_arm_vs.diagnostics import OK, WARN, Status
+from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, Diagnostics, declare_parameters,
+                                         decode_or_warn, encode, now_s, spin, tendon_lengths)
 
 STATUS = {"ok": "STATUS_OK", "stale": "STATUS_STALE", "invalid": "STATUS_INVALID",
           "no_tendon_state": "STATUS_NO_TENDON_STATE", "inactive": "STATUS_INACTIVE", "hold": "STATUS_HOLD",
           "switching": "STATUS_SWITCHING", "stopped": "STATUS_STOPPED", "aligning": "STATUS_ALIGNING",
-          "shrinking": "STATUS_SHRINKING"}
+          "shrinking": "STATUS_SHRINKING", "no_reference": "STATUS_STALE"}
+#: Statuses in which the command is zero for want of data or by STOP: WARN on /diagnostics.
+WARN_TEXT = {"stale": "command zero: no fresh measurement",
+             "invalid": "command zero: unusable measurement or reference",
+             "no_tendon_state": "command zero: no tendon state",
+             "no_reference": "command zero: no reference (is reference_generator running?)",
+             "stopped": "command zero: stopped (STOP or shutdown)"}
+#: A malformed message keeps the status at WARN this long (s), so a burst is seen on /diagnostics.
+GARBAGE_SHOWN_S = 2.0
 
 
 class ServoControllerNode(Node):
@@ -69,6 +84,8 @@ class ServoControllerNode(Node):
         self.offset_mm = prm["tendon_offset_mm"]
         self.j0_gain = prm["initial_jacobian_gain"]
         self.state_timeout = prm["tendon_state_timeout_s"]
+        self.max_ref_age = prm["max_reference_age_s"]
+        self.ref_time = -1e9      # when the newest reference arrived (ROS time, s)
         self.restart = JacobianRestart(self.offset_mm, self.j0_gain)
         self.servo = AdaptiveServo(self.cfg)
         self.tip = TipStage(tip_cfg, prm["n_modules"])
@@ -92,19 +109,31 @@ class ServoControllerNode(Node):
         self.create_subscription(JointState, "tendons/state", self.on_tendons, RELIABLE_QOS)
         self.create_service(Trigger, "stop", self.on_stop)
         self.create_service(Trigger, "resume", self.on_resume)
+        self.garbage_at = -1e9
+        self.features_at = None   # when features last arrived (ROS time, s)
+        self.diag = Diagnostics(self, "command")
         self.timer = self.create_timer(self.dt, self.on_tick)
 
+    def _decode(self, name: str, msg):
+        out = decode_or_warn(self, name, msg)
+        if out is None:
+            self.garbage_at = time.monotonic()
+        return out
+
     def on_features(self, msg) -> None:
-        f = decode_or_warn(self, "Features", msg)
+        f = self._decode("Features", msg)
         if f is not None:
+            self.features_at = now_s(self)
             ee = Pose(f["ee_u"], f["ee_v"], f["ee_psi"]) if f["ee_valid"] else None
             self.features.append((int(f["active"]), Measurement(f["stamp"], (f["s"], f["kappa"])), ee))
 
     def on_reference(self, msg) -> None:
-        self.ref = decode_or_warn(self, "Reference", msg) or self.ref
+        ref = self._decode("Reference", msg)
+        if ref is not None:
+            self.ref, self.ref_time = ref, now_s(self)
 
     def on_shape(self, msg) -> None:
-        s = decode_or_warn(self, "DesiredShape", msg)
+        s = self._decode("DesiredShape", msg)
         if s is None:
             return
         arrays = ("base_u", "base_v", "base_psi", "s_star", "kappa_star", "px_per_mm")
@@ -124,7 +153,9 @@ class ServoControllerNode(Node):
 
     def on_tendons(self, msg: JointState) -> None:
         lengths = tendon_lengths(self, msg, self.n)
-        if lengths is not None:
+        if lengths is None:
+            self.garbage_at = time.monotonic()
+        else:
             self.lengths, self.lengths_time = lengths, now_s(self)
 
     def on_stop(self, _req, res):
@@ -162,6 +193,18 @@ class ServoControllerNode(Node):
             "status": getattr(ControllerState, STATUS.get(status, "STATUS_HOLD")),
             "tip_valid": tip is not None, "tip_error_px": tip[0] if tip else 0.0,
             "tip_error_deg": tip[1] if tip else 0.0}))
+        quiet = None if self.features_at is None else t - self.features_at
+        if status in WARN_TEXT:
+            self.diag.update(Status(WARN, WARN_TEXT[status], (("status", status),)))
+        elif self.shape is not None and quiet is not None and quiet > self.cfg.max_measurement_age_s:
+            # Holding or switching needs no measurement, but a feature stream that stopped is a
+            # fault all the same (is arc_fitter running?): say so before it matters.
+            self.diag.update(Status(WARN, f"no features for {quiet:.1f} s (is arc_fitter running?)",
+                                    (("status", status),)))
+        elif time.monotonic() - self.garbage_at < GARBAGE_SHOWN_S:
+            self.diag.update(Status(WARN, f"malformed messages ignored (within {GARBAGE_SHOWN_S:g} s)"))
+        else:
+            self.diag.update(Status(OK, status, (("status", status),)))
 
     def _tip_error(self, t: float) -> tuple[float, float] | None:
         """Newest measured end-effector pose against the goal (px, deg), if recent enough."""
@@ -180,6 +223,11 @@ class ServoControllerNode(Node):
         if self.stopped or ref is None or self.shape is None:
             self._publish(np.zeros(2 * self.n), None, t, "stopped" if self.stopped else "inactive")
             return
+        if t - self.ref_time > self.max_ref_age:
+            self.get_logger().warn(f"command zeroed: no reference for {t - self.ref_time:.1f} s",
+                                   throttle_duration_sec=2.0)
+            self._publish(np.zeros(2 * self.n), None, t, "no_reference", active=int(ref["active"]))
+            return
         phase, i = Phase.of(ref["phase"]), int(ref["active"])
         meas = Measurement.mean([m for k, m, _ in feats if k == i])
         if phase == Phase.SHRINKING:
@@ -190,6 +238,7 @@ class ServoControllerNode(Node):
                 J0 = self.restart.guess(self.shape["px_per_mm"][i], meas.f[0], self.shape["kappa_star"][i])
                 if self.active >= 0:
                     self.tip.remember(self.active, self.servo.jacobian)  # what module `active` learned
+                self._guess_unlearned(i)
                 self.servo.activate(J0, self.shape["s_star"][i], t)  # reset at the switch (§III-D)
             except OrigamiArmError as exc:
                 self.get_logger().error(f"cannot start servoing module {i + 1}: {exc}", throttle_duration_sec=2.0)
@@ -222,6 +271,17 @@ class ServoControllerNode(Node):
         cmd = np.zeros(2 * self.n)
         cmd[2 * i:2 * i + 2] = out.v
         self._publish(cmd, out, t, out.status, meas.stamp if meas is not None else 0.0, i)
+
+    def _guess_unlearned(self, i: int) -> None:
+        """Modules before ``i`` whose Jacobian this process never learned (it started after they
+        grew: a respawn) get their initial guess at the desired shape, so the tip alignment can
+        still start; it adapts from there."""
+        s = self.shape
+        for k in range(min(i, s["n_modules"])):
+            if self.tip.module_jacobians[k] is None:
+                self.tip.remember(k, self.restart.guess(s["px_per_mm"][k], s["s_star"][k], s["kappa_star"][k]))
+                self.get_logger().warn(f"module {k + 1} grew before this servo started: the tip alignment will "
+                                       "start from its initial Jacobian guess")
 
     def _shrink(self, t: float, i: int) -> None:
         """Retract module ``i`` to shrunk in tendon space (the reference generator says which);
