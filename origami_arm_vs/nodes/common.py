@@ -300,6 +300,10 @@ def declare_parameters(node, table) -> dict:
 WAKE_S = 0.1
 
 
+#: spin()'s debug line once the node is constructed and its executor about to take callbacks.
+SPINNING_LINE = "up: spinning"
+
+
 class _Shutdown:
     """One shutdown request, however it comes: Ctrl-C, SIGTERM, SIGHUP or the launcher's death.
 
@@ -353,6 +357,9 @@ def spin(node_factory, args=None) -> int:
         shutdown.executor = executor
         if watch_parent(shutdown.request):
             node.get_logger().debug("started by the launcher: stops when the launcher dies")
+        # The moment a node is up (constructed, executor ready): with --log-level <name>:=debug a
+        # test or a user sees it without waiting for DDS discovery (test_node_shutdown signals then).
+        node.get_logger().debug(SPINNING_LINE)
         while rclpy.ok() and not shutdown.requested:
             executor.spin_once(timeout_sec=WAKE_S)
         stop = getattr(node, "stop_outputs", None)
