@@ -302,3 +302,46 @@ def test_a_signal_to_the_launcher_stops_the_children(sig, code):
     assert rc == code
     assert "stopping all nodes" in out
     assert wait_for(lambda: not any(alive(p) for p in pids), 2.0)
+
+
+def test_a_ctrl_c_while_starting_leaves_no_child_untracked(tmp_path):
+    """One SIGINT to a launcher at a random moment of start() (30 children): every child it started
+    is stopped. The handler used to raise KeyboardInterrupt wherever the main thread was; inside
+    subprocess.Popen, after the fork, that child was never tracked and so never stopped (16 of 30
+    tries left one). Each child's command line carries a marker, so an untracked one is found in /proc."""
+    import random
+
+    rng = random.Random(0)
+    for attempt in range(8):   # the old handler left a child in about 1 try of 2
+        marker = f"untracked-probe-{os.getpid()}-{attempt}"
+        launcher = textwrap.dedent(f"""
+            import sys
+            from origami_arm_vs.runtime.supervisor import NodeSpec, Supervisor
+            child = ('/bin/sh', '-c', 'sleep 20; :', {marker!r})
+            sup = Supervisor([NodeSpec(f'n{{i}}', child) for i in range(30)], stop_timeout_s=2.0, kill_timeout_s=1.0)
+            print('READY', flush=True)
+            sys.exit(sup.run(timeout_s=20))
+        """)
+        proc = subprocess.Popen([PY, "-c", launcher], stdout=subprocess.PIPE, text=True, cwd=ROOT,
+                                env={**os.environ, "PYTHONPATH": str(ROOT)})
+        try:
+            assert proc.stdout.readline().strip() == "READY"
+            time.sleep(rng.uniform(0.0, 0.03))        # start() of 30 children takes longer than this
+            proc.send_signal(signal.SIGINT)
+            rc = proc.wait(timeout=10)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(timeout=5)
+        left = [int(d.name) for d in pathlib.Path("/proc").iterdir()
+                if d.name.isdigit() and alive(int(d.name)) and _cmdline_has(d, marker)]
+        for pid in left:
+            os.kill(pid, signal.SIGKILL)
+        assert rc == 130 and not left, f"attempt {attempt}: exit {rc}, {len(left)} child(ren) left running"
+
+
+def _cmdline_has(proc_dir, text):
+    try:
+        return text.encode() in (proc_dir / "cmdline").read_bytes()
+    except OSError:
+        return False

@@ -77,10 +77,6 @@ class NodeSpec:
             raise ValueError(f"node {self.name}: max_respawns must be >= 0")
 
 
-class _Terminated(BaseException):
-    """SIGTERM reached the supervisor during :meth:`Supervisor.run`."""
-
-
 # Child states.
 _IDLE, _RUNNING, _RESPAWN_WAIT, _DONE, _DEAD = "idle", "running", "respawn-wait", "done", "dead"
 
@@ -156,7 +152,14 @@ class Supervisor:
         self._started = False
         self._stopping = False
         self._stopped: Optional[dict] = None
-        self._escalate = threading.Event()
+        #: The first stop signal :meth:`run` got (its handler only records it), else None.
+        self._requested: Optional[int] = None
+        #: Signals that came while stopping, one per hurry (appended by the signal handlers, consumed
+        #: by _wait_groups). A list and a count, not an Event: a handler runs in the main thread
+        #: between two bytecodes, and Event.set() there would deadlock on the Event's own lock
+        #: whenever the signal came while the main thread was inside Event.clear() or wait().
+        self._hurry: list[int] = []
+        self._hurry_used = 0
         #: (name, pid) of every process ever started, in order (respawns included).
         self.history: list[tuple[str, int]] = []
 
@@ -167,7 +170,8 @@ class Supervisor:
 
     # ----------------------------------------------------------------- lifecycle
     def start(self) -> None:
-        """Start every child. If one cannot be started, stop the others and re-raise."""
+        """Start every child. If one cannot be started, stop the others and re-raise. Under
+        :meth:`run`, a stop signal that comes meanwhile ends the starting (run then stops the rest)."""
         if self._started:
             raise RuntimeError("Supervisor.start() called twice")
         self._started = True
@@ -175,6 +179,8 @@ class Supervisor:
             os.makedirs(self.log_dir, exist_ok=True)
         try:
             for child in self._children.values():
+                if self._requested is not None:
+                    break
                 self._spawn(child)
         except BaseException:
             self.stop()
@@ -275,7 +281,6 @@ class Supervisor:
         """Wait (bounded) until no live process is left in ``pgids``; reap our children
         meanwhile. Returns the groups still alive."""
         deadline = time.monotonic() + timeout_s
-        self._escalate.clear()
         while True:
             for child in self._children.values():
                 if child.proc is not None and child.returncode is None:
@@ -283,12 +288,18 @@ class Supervisor:
                     if rc is not None:
                         child.returncode = rc
             alive = _live_group_members(pgids)
-            if not alive or time.monotonic() >= deadline or self._escalate.is_set():
+            if not alive or time.monotonic() >= deadline:
+                return alive
+            # A signal since the last hurry skips the rest of this wait. Counted, never cleared:
+            # clearing a flag at the start of each wait dropped a Ctrl-C that came between two
+            # steps (while the previous signal was being sent), and the user waited it out.
+            if len(self._hurry) > self._hurry_used:
+                self._hurry_used += 1
                 return alive
             time.sleep(_WAIT_STEP_S)
 
     def _on_signal_while_stopping(self, signum, frame):
-        self._escalate.set()
+        self._hurry.append(signum)   # list.append: one step, safe in a handler
 
     def stop(self) -> dict[str, int]:
         """Tear everything down (SIGINT → SIGTERM → SIGKILL to each process group, each step
@@ -361,12 +372,15 @@ class Supervisor:
 
         The rest are stopped in every case (``finally``)."""
         def on_signal(signum, frame):
-            if self._stopping:          # already tearing down: hurry the teardown up
-                self._escalate.set()
-            elif signum == signal.SIGTERM:
-                raise _Terminated()
+            # Only record it; the loop below (and start(), between two children) looks. Raising
+            # KeyboardInterrupt here, as this did, let it land anywhere in the main thread: inside
+            # subprocess.Popen after the fork, that child was started but never tracked, so stop()
+            # never stopped it (16 of 30 Ctrl-Cs during a start() of 30 children left one
+            # running); between the try's return and the finally's first line, stop() was skipped.
+            if self._stopping or self._requested is not None:
+                self._hurry.append(signum)       # already ending: hurry the teardown up
             else:
-                raise KeyboardInterrupt()
+                self._requested = signum
 
         handlers = {}
         if threading.current_thread() is threading.main_thread():
@@ -381,6 +395,13 @@ class Supervisor:
             if not self._started:
                 self.start()
             while True:
+                if self._requested is not None:
+                    name = signal.Signals(self._requested).name
+                    if self._requested == signal.SIGTERM:
+                        self.note(f"terminated ({name}); stopping all nodes")
+                        return EXIT_SIGTERM
+                    self.note(f"interrupted ({name}); stopping all nodes")
+                    return EXIT_SIGINT
                 for name, rc, outcome in self._poll():
                     child = self._children[name]
                     if outcome == _RESPAWN_WAIT:
@@ -407,12 +428,9 @@ class Supervisor:
                     self.note(f"timeout: {timeout_s:g} s elapsed; stopping all nodes")
                     return EXIT_TIMEOUT
                 time.sleep(POLL_PERIOD_S)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt:   # not from the handlers above (e.g. run() outside the main thread)
             self.note("interrupted (SIGINT); stopping all nodes")
             return EXIT_SIGINT
-        except _Terminated:
-            self.note("terminated (SIGTERM); stopping all nodes")
-            return EXIT_SIGTERM
         finally:
             self._stopping = True   # from here on a signal only hurries the teardown
             try:
