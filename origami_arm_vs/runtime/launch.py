@@ -22,10 +22,39 @@ imported only in them: importing this module, and every other launcher option, n
 
 from __future__ import annotations
 
+import signal
+import sys
+
+#: The stop signals the launcher handles (as Supervisor.run does: a closed terminal counts as Ctrl-C).
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+#: Stop signals that came before the supervisor's own handlers took over, in order; Supervisor.run
+#: acts on them as on its own (appended by _note_signal).
+_early_signals: list[int] = []
+
+
+def _note_signal(signum, frame):
+    # Record, never raise: Python's default KeyboardInterrupt, raised during the imports, once landed
+    # in importlib's module-lock weakref callback, where it was printed ("Exception ignored in")
+    # and dropped, and the launch went on as if no Ctrl-C had come (issue 13: one Ctrl-C did nothing).
+    _early_signals.append(signum)   # list.append: one step, safe in a handler
+
+
+def _install_note_signal() -> dict:
+    """:func:`_note_signal` for the stop signals (main thread only); the handlers it replaced."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {sig: signal.signal(sig, _note_signal) for sig in _STOP_SIGNALS}
+
+
+if __name__ == "__main__":
+    # First thing, before the imports below (the launcher's first ~0.1 s): see _note_signal.
+    _install_note_signal()
+
 import argparse
 import math
 import os
-import sys
 import time
 from pathlib import Path
 from typing import Optional, Sequence
@@ -135,6 +164,15 @@ def _helper(args) -> int:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    previous = _install_note_signal()   # the console script comes here first
+    try:
+        return _main(argv)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _main(argv: Optional[Sequence[str]]) -> int:
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (2)
@@ -142,6 +180,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.timeout is not None and not args.timeout > 0:
         return _error(f"--timeout must be > 0, got {args.timeout}")
     if args.send_goal is not None or args.watch:
+        # The helpers handle signals as they always did (Python's and rclpy's defaults).
+        for sig in _install_note_signal():
+            signal.signal(sig, signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL)
+        if _early_signals:
+            return 143 if _early_signals[0] == signal.SIGTERM else 130
         return _helper(args)
 
     try:
@@ -212,7 +255,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return 0
         return None
     try:
-        return sup.run(until=converged if args.until_converged else None, timeout_s=timeout)
+        return sup.run(until=converged if args.until_converged else None, timeout_s=timeout,
+                       early_signals=_early_signals)
     finally:
         if hil_dir is not None:
             import shutil

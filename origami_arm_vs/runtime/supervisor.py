@@ -34,7 +34,7 @@ import sys
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Optional, TextIO
+from typing import Callable, Iterable, Optional, Sequence, TextIO
 
 from origami_arm_vs.runtime.lifeline import child_env
 from origami_arm_vs.runtime.line_log import LineLog
@@ -360,7 +360,7 @@ class Supervisor:
 
     # ----------------------------------------------------------------- main loop
     def run(self, until: Optional[Callable[[], Optional[int]]] = None,
-            timeout_s: Optional[float] = None) -> int:
+            timeout_s: Optional[float] = None, early_signals: Sequence[int] = ()) -> int:
         """Start (if needed) and supervise until something ends the launch:
 
         - a required child dies (exits and is not respawned; for a oneshot, exits non-zero):
@@ -370,13 +370,17 @@ class Supervisor:
         - SIGINT / KeyboardInterrupt / SIGHUP: 130; SIGTERM: 143;
         - every child has ended without any of the above: 0.
 
-        The rest are stopped in every case (``finally``)."""
+        The rest are stopped in every case (``finally``). ``early_signals``: stop signals the caller's
+        own handler recorded before this one took over (read once this one is installed, so none
+        falls between the two); the first counts as if it had come here."""
         def on_signal(signum, frame):
             # Only record it; the loop below (and start(), between two children) looks. Raising
             # KeyboardInterrupt here, as this did, let it land anywhere in the main thread: inside
             # subprocess.Popen after the fork, that child was started but never tracked, so stop()
             # never stopped it (16 of 30 Ctrl-Cs during a start() of 30 children left one
-            # running); between the try's return and the finally's first line, stop() was skipped.
+            # running); between the try's return and the finally's first line, stop() was skipped;
+            # in a __del__ or weakref callback running in the main thread, Python prints it
+            # ("Exception ignored in") and drops it: a Ctrl-C lost.
             if self._stopping or self._requested is not None:
                 self._hurry.append(signum)       # already ending: hurry the teardown up
             else:
@@ -390,6 +394,8 @@ class Supervisor:
                     handlers[sig] = signal.signal(sig, on_signal)
                 except (ValueError, OSError):
                     pass
+        if early_signals and self._requested is None:
+            self._requested = early_signals[0]
         t0 = time.monotonic()
         try:
             if not self._started:
