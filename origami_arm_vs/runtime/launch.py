@@ -55,6 +55,7 @@ if __name__ == "__main__":
 import argparse
 import math
 import os
+import threading
 import time
 from pathlib import Path
 from typing import Optional, Sequence
@@ -181,8 +182,9 @@ def _main(argv: Optional[Sequence[str]]) -> int:
         return _error(f"--timeout must be > 0, got {args.timeout}")
     if args.send_goal is not None or args.watch:
         # The helpers handle signals as they always did (Python's and rclpy's defaults).
-        for sig in _install_note_signal():
-            signal.signal(sig, signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL)
+        if threading.current_thread() is threading.main_thread():
+            for sig in _STOP_SIGNALS:
+                signal.signal(sig, signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL)
         if _early_signals:
             return 143 if _early_signals[0] == signal.SIGTERM else 130
         return _helper(args)
@@ -245,7 +247,6 @@ def _main(argv: Optional[Sequence[str]]) -> int:
         url = tool_url(params)
         sup.note(f"reference tool: {url} (open it in a browser: click = goal, drag = heading)")
         if args.open_tool and url.startswith("http"):
-            import threading
             import webbrowser
             threading.Timer(3.0, lambda: webbrowser.open(url)).start()  # best effort; no browser is fine
 

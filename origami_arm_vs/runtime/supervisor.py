@@ -396,6 +396,7 @@ class Supervisor:
                     pass
         if early_signals and self._requested is None:
             self._requested = early_signals[0]
+            self._hurry.extend(early_signals[1:])   # a second early Ctrl-C hurries the stop, as later
         t0 = time.monotonic()
         try:
             if not self._started:
