@@ -124,6 +124,10 @@ SERVO_NODE_PARAMETERS: tuple[Param, ...] = (
     # reference_generator sends one every control step: silence means it is gone, and growing
     # on towards the last s_ref it sent would be moving with no one planning.
     Param("max_reference_age_s", 0.5, "s", "no reference received for this long: command zero", gt=0.0),
+    # Reported before the command stops, so a dead upstream node shows within a second even on a
+    # loaded machine (the soak saw 1.0 s once with the 0.5 s ages alone).
+    Param("input_timeout_s", 0.3, "s", "no features or no reference for this long: WARN on /diagnostics "
+          "(the command stops at max_measurement_age_s / max_reference_age_s)", gt=0.0),
 )
 
 

@@ -85,6 +85,7 @@ class ServoControllerNode(Node):
         self.j0_gain = prm["initial_jacobian_gain"]
         self.state_timeout = prm["tendon_state_timeout_s"]
         self.max_ref_age = prm["max_reference_age_s"]
+        self.input_timeout = prm["input_timeout_s"]
         self.ref_time = -1e9      # when the newest reference arrived (ROS time, s)
         self.restart = JacobianRestart(self.offset_mm, self.j0_gain)
         self.servo = AdaptiveServo(self.cfg)
@@ -196,11 +197,14 @@ class ServoControllerNode(Node):
         quiet = None if self.features_at is None else t - self.features_at
         if status in WARN_TEXT:
             self.diag.update(Status(WARN, WARN_TEXT[status], (("status", status),)))
-        elif self.shape is not None and quiet is not None and quiet > self.cfg.max_measurement_age_s:
+        elif self.shape is not None and quiet is not None and quiet > self.input_timeout:
             # Holding or switching needs no measurement, but a feature stream that stopped is a
             # fault all the same (is arc_fitter running?): say so before it matters.
             self.diag.update(Status(WARN, f"no features for {quiet:.1f} s (is arc_fitter running?)",
                                     (("status", status),)))
+        elif self.ref is not None and t - self.ref_time > self.input_timeout:
+            self.diag.update(Status(WARN, f"no reference for {t - self.ref_time:.1f} s "
+                                          "(is reference_generator running?)", (("status", status),)))
         elif time.monotonic() - self.garbage_at < GARBAGE_SHOWN_S:
             self.diag.update(Status(WARN, f"malformed messages ignored (within {GARBAGE_SHOWN_S:g} s)"))
         else:

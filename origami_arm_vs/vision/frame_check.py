@@ -18,7 +18,11 @@ from origami_arm_vs.parameters import DIMENSIONLESS, Param
 FRAME_CHECK_PARAMETERS = (
     Param("max_future_stamp_s", 0.2, "s", "a frame stamped further ahead of this node's clock is refused "
           "(the camera clock jumped)", low=0.0),
-    Param("frozen_frames", 5, DIMENSIONLESS, "this many consecutive frames with bit-identical marker corners "
+    # 2: an exact repeat is never a new measurement. Sensor noise never repeats 16 sub-pixel
+    # corners to the bit; a frozen driver or one that re-sends a frame under a new stamp does, and
+    # a servo that took the repeats would learn "the tendons moved, the shape did not" (soak: a
+    # Jacobian update from the 4 repeats that frozen_frames = 5 let through).
+    Param("frozen_frames", 2, DIMENSIONLESS, "this many consecutive frames with bit-identical marker corners "
           "= a frozen camera: refused (0 = off, for a noise-free simulator at rest)", low=0),
     Param("frame_timeout_s", 0.3, "s", "no marker frame for this long is reported", gt=0.0),
 )
@@ -29,7 +33,7 @@ class FrameCheck:
     """Judges each decoded MarkerPoses (:func:`judge`) and the silence between them (:func:`silence`)."""
 
     max_future_stamp_s: float = 0.2
-    frozen_frames: int = 5
+    frozen_frames: int = 2
     frame_timeout_s: float = 0.3
 
     def __post_init__(self):
