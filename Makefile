@@ -13,7 +13,7 @@ GOAL ?= 726,450,112
 # DDS must stay on loopback and off other people's domains (doc/design.md §6).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: demo scenario test test-fast stress lint venv clean bench bench-scenario
+.PHONY: demo scenario test test-fast stress soak lint venv clean bench bench-scenario
 
 venv: $(MSGS_STAMP)
 
@@ -70,6 +70,13 @@ stress: $(STAMP)
 	@for i in $$(seq 1 $(N)); do echo "== stress run $$i of $(N)"; \
 	  $(BIN)/python -m pytest -q -m ros || { echo "stress: run $$i of $(N) failed"; exit 1; }; done; \
 	  echo "stress: $(N) of $(N) runs passed"
+
+# The fault soak (issue 13): three sim graphs side by side for about 9.5 min of wall time, random goals,
+# faults while the arm grows (occlusions, dropped and frozen frames, stamp jumps, killed nodes,
+# garbage on every input) -> doc/soak/report.md and soak.json; exit 0 only if every invariant held.
+SOAK_ARGS ?=
+soak: $(MSGS_STAMP)
+	$(BIN)/python -m origami_arm_vs.evaluation.soak_run --out doc/soak $(SOAK_ARGS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

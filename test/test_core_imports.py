@@ -9,7 +9,7 @@ FORBIDDEN = ("rclpy", "std_msgs", "sensor_msgs", "geometry_msgs", "diagnostic_ms
              "builtin_interfaces", "rosidl_runtime_py", "launch", "launch_ros", "origami_arm_vs_msgs")
 # Node adapters and the launcher are the shell; everything else is core.
 SHELL_DIRS = {"nodes"}
-SHELL_FILES = {"launch.py", "graph_bench.py"}
+SHELL_FILES = {"launch.py", "graph_bench.py", "soak_run.py"}
 
 
 def core_modules():
