@@ -7,7 +7,9 @@ check is a plain function of recorded samples, so a test can feed it a violation
 counted (test/test_soak.py).
 
 Times: ``wall`` = the soak's monotonic clock (s), ``stamp`` = ROS time (s, capture stamps for
-measurements). A graph's simulated time is its wall time: the simulator runs in real time.
+measurements); a fault's injection and the /diagnostics statuses are compared on the system clock
+(ROS time here), the status by its own header stamp. A graph's simulated time is its wall time:
+the simulator runs in real time.
 """
 
 from __future__ import annotations
@@ -110,7 +112,8 @@ def jacobian_updates_in(controller_states: Iterable[dict], windows: Sequence[tup
 def shown_on_diagnostics(fault_wall_s: float, nodes: Sequence[str], diagnostics: Sequence[tuple[float, str, int]],
                          within_s: float = SHOWN_WITHIN_S) -> float | None:
     """Delay (s) until one of ``nodes`` reported WARN or worse after ``fault_wall_s``, if within
-    ``within_s``; ``diagnostics`` = ``(wall s, status name, level)``, status names ``"<node>: …"``."""
+    ``within_s``; ``diagnostics`` = ``(stamp s, status name, level)``, status names ``"<node>: …"``,
+    stamped by the sender on the same clock as ``fault_wall_s``."""
     for wall, name, level in diagnostics:
         if fault_wall_s <= wall <= fault_wall_s + within_s and level >= 1 and name.split(":")[0] in nodes:
             return wall - fault_wall_s

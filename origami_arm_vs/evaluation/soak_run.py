@@ -18,8 +18,8 @@ the goal), or 90 s after its last fault; still not reached after that, or 15 s a
 it is *not recovered*. No fault is injected in the last 75 s. Every fault
 takes the outcome of the goal it hit.
 
-Recorded, with the monitor's monotonic clock: every tendons/command, the simulator's true
-tendons/state, every ControllerState, /diagnostics, sim/fault_events. The invariants are
+Recorded: every tendons/command, the simulator's true tendons/state, every ControllerState,
+/diagnostics (by each status's header stamp: when the node said it), sim/fault_events. The invariants are
 evaluation/soak.py's functions of those. Writes ``<out>/soak.json`` and ``<out>/report.md``; exit 0
 only when the soak passes (every invariant 0, every fault recovered from, ≥ 50 faults).
 """
@@ -132,7 +132,10 @@ class Monitor:
 
         def on_diag(m):
             for s in m.status:
-                self.diags.append((now(), s.name, s.level[0] if isinstance(s.level, bytes) else int(s.level)))
+                # Judged by the status's own stamp (the sender's clock, the same system clock as
+                # the injection's): when the node said it, not when this busy monitor got to it.
+                self.diags.append((stamp_to_s(m.header.stamp), s.name,
+                                   s.level[0] if isinstance(s.level, bytes) else int(s.level)))
                 if "send the goal again" in s.message:
                     self.asked_again_at = now()
         n.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
@@ -424,8 +427,8 @@ def _one_goal(mon, goal, rng, kinds, res, kills_so_far, graph, garbage, overlay_
 
 
 def _inject(mon: Monitor, f: soak.PlannedFault, overlay_file: Path, garbage: subprocess.Popen) -> float:
-    """Inject ``f``; returns the monitor's wall time of the injection."""
-    t = time.monotonic()
+    """Inject ``f``; returns the system time (s, the clock of ROS stamps here) of the injection."""
+    t = time.time()
     if f.kind in soak.CAMERA_FAULTS:
         mon.camera_fault(f)
     elif f.kind == "kill_node":
@@ -435,7 +438,7 @@ def _inject(mon: Monitor, f: soak.PlannedFault, overlay_file: Path, garbage: sub
         garbage.stdin.write(f"{f.duration_s}\n")
         garbage.stdin.flush()
         garbage.stdout.readline()      # "go": the burst starts now
-        t = time.monotonic()
+        t = time.time()
     return t
 
 
