@@ -23,10 +23,13 @@ arm_simulator:
     offset_error: [0.2, -0.2]
     seed: 1
 
-# On a rig, keep the tip-offset click across restarts, e.g.:
+# On a rig, keep the tip-offset click across restarts, and refuse a frozen camera (any exact repeat
+# of the marker corners: a real camera's noise never repeats them; the noise-free simulated camera
+# does while the arm rests, so it is off here), e.g.:
 # arc_fitter:
 #   ros__parameters:
 #     tip_offset_file: ~/.ros/origami_arm_vs/tip_offset.yaml
+#     frozen_frames: 2
 # and give the tendon board a stable name (udev rule, /dev/serial/by-id/...):
 # tendon_driver:
 #   ros__parameters:

@@ -19,7 +19,7 @@ def test_faults_are_refused_reported_and_recovered_from(tmp_path):
 
     log = open(tmp_path / "nodes.log", "w")
     procs = [start_node("arm_simulator", {"render_images": False}, tmp_path, log, DOMAIN),
-             start_node("arc_fitter", {}, tmp_path, log, DOMAIN)]
+             start_node("arc_fitter", {"frozen_frames": 2}, tmp_path, log, DOMAIN)]
     obs = Observer(DOMAIN, "camera_faults_probe")
     features, diags, events = [], [], []
     obs.node.create_subscription(Features, "features", lambda m: features.append(

@@ -251,7 +251,9 @@ def run_graph(graph: int, domain: int, run_s: float, seed: int, out: Path) -> di
     # The plant is integrated at 50 Hz (the servo runs at 10 Hz): four graphs on two cores.
     overlay = {"arm_simulator": {"ros__parameters": {"render_images": False, "seed": seed,
                                                      "camera_rate_hz": CAMERA_HZ, "step_rate_hz": 50.0}},
-               "arc_fitter": {"ros__parameters": {"tip_offset_file": str(work / "tip_offset.yaml")}}}
+               # The frozen-camera check as on a real camera (the marker noise never repeats).
+               "arc_fitter": {"ros__parameters": {"tip_offset_file": str(work / "tip_offset.yaml"),
+                                                  "frozen_frames": 2}}}
     overlay_file = work / f"soak_graph{graph}.yaml"
     overlay_file.write_text(yaml.safe_dump(overlay))
     for k, v in overlay.items():

@@ -18,12 +18,14 @@ from origami_arm_vs.parameters import DIMENSIONLESS, Param
 FRAME_CHECK_PARAMETERS = (
     Param("max_future_stamp_s", 0.2, "s", "a frame stamped further ahead of this node's clock is refused "
           "(the camera clock jumped)", low=0.0),
-    # 2: an exact repeat is never a new measurement. Sensor noise never repeats 16 sub-pixel
-    # corners to the bit; a frozen driver or one that re-sends a frame under a new stamp does, and
-    # a servo that took the repeats would learn "the tendons moved, the shape did not" (soak: a
-    # Jacobian update from the 4 repeats that frozen_frames = 5 let through).
-    Param("frozen_frames", 2, DIMENSIONLESS, "this many consecutive frames with bit-identical marker corners "
-          "= a frozen camera: refused (0 = off, for a noise-free simulator at rest)", low=0),
+    # An exact repeat is never a new measurement: sensor noise never repeats 16 sub-pixel corners
+    # to the bit, a frozen driver or one that re-sends a frame under a new stamp does, and a servo
+    # that took the repeats would learn "the tendons moved, the shape did not" (the soak saw a
+    # Jacobian update from the 4 repeats that 5 let through). Off by default only because the
+    # simulator's noise-free rendered camera repeats frames exactly while the arm rests: set 2 on a
+    # rig (config/params.yaml says so) and in the soak.
+    Param("frozen_frames", 0, DIMENSIONLESS, "this many consecutive frames with bit-identical marker corners "
+          "= a frozen camera: refused (0 = off; 2 on a real camera: any exact repeat)", low=0),
     Param("frame_timeout_s", 0.3, "s", "no marker frame for this long is reported", gt=0.0),
 )
 
@@ -33,7 +35,7 @@ class FrameCheck:
     """Judges each decoded MarkerPoses (:func:`judge`) and the silence between them (:func:`silence`)."""
 
     max_future_stamp_s: float = 0.2
-    frozen_frames: int = 2
+    frozen_frames: int = 0
     frame_timeout_s: float = 0.3
 
     def __post_init__(self):
