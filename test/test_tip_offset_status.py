@@ -149,9 +149,13 @@ def test_every_tip_click_is_answered_with_the_right_reason(tmp_path):
             if probe.features:
                 break
         assert probe.features, f"no features after the accepted click:\n{probe.log()}"
-        probe.ref_pub.publish(encode("Reference", {"stamp": probe.obs.now(), "active": 1, "s_ref": 100.0,
-                                                   "kappa_ref": 0.0, "s_dot_ref": 0.0, "kappa_dot_ref": 0.0,
-                                                   "phase": 1, "n_modules": 2}))
+        # As the generator does: module 1 active (it publishes from its start), then module 2. A fitter
+        # whose first reference already names module 2 joined mid-growth and freezes nothing.
+        for active in (0, 1):
+            probe.ref_pub.publish(encode("Reference", {"stamp": probe.obs.now(), "active": active, "s_ref": 100.0,
+                                                       "kappa_ref": 0.0, "s_dot_ref": 0.0, "kappa_dot_ref": 0.0,
+                                                       "phase": 1, "n_modules": 2}))
+            send_frames(3)
         probe.until("module 1 frozen", lambda: "module 1 frozen" in probe.log())
         late = probe.click(*tip)
         (a,) = probe.send_click(late)
