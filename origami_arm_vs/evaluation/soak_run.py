@@ -1,10 +1,11 @@
 """``make soak``: the fault soak on the sim graph — random goals, faults while the arm grows, invariants.
 
 Each graph is the sim profile started by the launcher as a user starts it (one process per node,
-Fast DDS on loopback, its own ROS_DOMAIN_ID), with ``--respawn`` for the nodes a fault kills, and
-the simulator's direct marker poses from a 15 Hz camera (``render_images: false``: four graphs fit
-on two cores; the image path's tracker is covered by the image acceptance tests). Graphs run side
-by side, one worker process each; a graph's simulated time is its wall time.
+Fast DDS on loopback — UDP only, see :data:`UDP_PROFILE` — its own ROS_DOMAIN_ID), with
+``--respawn`` for the nodes a fault kills, and the simulator's direct marker poses from a 15 Hz
+camera (``render_images: false``: four graphs fit on two cores; the image path's tracker is covered
+by the image acceptance tests). Graphs run side by side, one worker process each; a graph's
+simulated time is its wall time.
 
 A worker sends random goals the true arm can reach (evaluation/scenario.random_reachable_goals),
 one after another, each from where the last left the arm. While a goal grows it injects up to
@@ -55,6 +56,9 @@ CAMERA_HZ = 15.0
 LAST_FAULT_BEFORE_END_S, END_GRACE_S = 75.0, 15.0
 GARBAGE_COMMAND = (math.nan, 1e300, -math.inf)   #: 3 values: no servo sends that many (it sends 2N)
 FAULT_TIMES_S = (5.0, 15.0, 25.0, 35.0, 45.0, 55.0)      # into a goal (jittered ±2 s), while it grows
+#: No images in these graphs, and nodes killed with SIGKILL: UDP on loopback only, no shared memory
+#: (a respawned node once came back deaf on a stale shared-memory port; config/fastdds_localhost_udp.xml).
+UDP_PROFILE_KEY, UDP_PROFILE = "FASTRTPS_DEFAULT_PROFILES_FILE", ROOT / "config" / "fastdds_localhost_udp.xml"
 
 
 def _sim_config(params: dict):
@@ -265,6 +269,8 @@ def run_graph(graph: int, domain: int, run_s: float, seed: int, out: Path) -> di
     lo, hi = sim_cfg.geometry.length_min_mm, sim_cfg.geometry.length_max_mm
     goals = random_reachable_goals(sim_cfg, 60, seed)
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain))
+    env[UDP_PROFILE_KEY] = str(UDP_PROFILE)
+    os.environ[UDP_PROFILE_KEY] = str(UDP_PROFILE)     # the monitor below: before its participant exists
     log = open(out / f"graph{graph}_launch.log", "w")
     launcher = subprocess.Popen(
         [sys.executable, "-m", "origami_arm_vs.runtime.launch", "--profile", "sim", "--params", str(overlay_file),
