@@ -31,12 +31,12 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from origami_arm_vs.diagnostics import ERROR, OK, STALE, WARN  # re-exported: the link's levels
 from origami_arm_vs.driver import wire
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
 from origami_arm_vs.driver.channels import ChannelMap
 from origami_arm_vs.parameters import NOT_A_NUMBER, Param, param, params_of
 
-OK, WARN, ERROR, STALE = 0, 1, 2, 3   # diagnostic levels (as diagnostic_msgs/DiagnosticStatus)
 
 
 @dataclass(frozen=True)
@@ -408,7 +408,8 @@ class TendonLink:
         if self.state == "handshake":
             return WARN, f"handshake with {self.cfg.port} (HELLO {self._hello_tries})", vals
         if age > self.cfg.telemetry_timeout_s:
-            return ERROR, f"no telemetry for {age:.2f} s", vals
+            # The age is in the values: a message that changed every call would be re-sent every time.
+            return ERROR, f"no telemetry for more than {self.cfg.telemetry_timeout_s:g} s", vals
         if t is not None and t.faults & wire.FAULT_WATCHDOG:
             return WARN, "board watchdog tripped: motors stopped until the next command", vals
         if self.stopped:

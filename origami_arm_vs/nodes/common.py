@@ -230,13 +230,14 @@ class Diagnostics:
     heartbeat (:class:`origami_arm_vs.diagnostics.Report`). ``update`` is cheap: call it whenever
     the condition may have changed."""
 
-    def __init__(self, node, what: str, period_s: float = 1.0):
+    def __init__(self, node, what: str, period_s: float = 1.0, hardware_id: str = ""):
         from diagnostic_msgs.msg import DiagnosticArray  # noqa: PLC0415
 
         from origami_arm_vs.diagnostics import Report  # noqa: PLC0415
 
         self.node = node
         self.name = f"{node.get_name()}: {what}"
+        self.hardware_id = hardware_id or node.get_name()
         self.report = Report(period_s)
         self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
         node.create_timer(0.1, lambda: self.update(None))
@@ -252,7 +253,7 @@ class Diagnostics:
             return
         st = self.report.mark_sent(t)
         msg = DiagnosticStatus(level=bytes([st.level]), name=self.name, message=st.message,
-                               hardware_id=self.node.get_name())
+                               hardware_id=self.hardware_id)
         msg.values = [KeyValue(key=k, value=v) for k, v in st.values]
         arr = DiagnosticArray(status=[msg])
         s_to_stamp(now_s(self.node), arr.header.stamp)

@@ -16,8 +16,10 @@ Publishes
                        time by the least-delayed recent frame).
   ``/diagnostics``     diagnostic_msgs/DiagnosticArray: one status "tendon_driver: board link"
                        (hardware_id = serial_port) — connection, last telemetry age, telemetry rate,
-                       faults, CRC error count, refusals, command round-trip time; at
-                       ``diagnostics_rate_hz`` and at once on every connection change.
+                       faults, CRC error count, refusals, command round-trip time; checked at
+                       ``diagnostics_rate_hz`` and on every connection change, sent at once when
+                       the level or message changes (at most every 50 ms), else once a period
+                       (nodes/common.Diagnostics, as every node).
 Services (std_srvs/Trigger)
   ``~/stop``           brake now and ignore commands until ``~/resume`` (whatever the controller
                        keeps publishing); ``~/resume``.
@@ -31,7 +33,6 @@ from __future__ import annotations
 
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -40,7 +41,8 @@ from std_srvs.srv import Trigger
 from origami_arm_vs.errors import OrigamiArmError
 from origami_arm_vs.driver.serial_link import DRIVER_PARAMETERS, ERROR, WARN, LinkConfig, TendonLink
 from origami_arm_vs.driver.channels import ChannelMap
-from origami_arm_vs.nodes.common import RELIABLE_QOS, declare_parameters, now_s, s_to_stamp, spin
+from origami_arm_vs.diagnostics import Status
+from origami_arm_vs.nodes.common import RELIABLE_QOS, Diagnostics, declare_parameters, now_s, s_to_stamp, spin
 from origami_arm_vs.parameters import from_parameters
 
 
@@ -67,12 +69,13 @@ class TendonDriverNode(Node):
         self._published = -1
         self._state = None
         self.state_pub = self.create_publisher(JointState, "tendons/state", RELIABLE_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        # Sent at once when the level or message changes, else every 1/diagnostics_rate_hz s.
+        self.diag = Diagnostics(self, "board link", period_s=1.0 / diag_rate, hardware_id=cfg.port)
         self.create_subscription(Float64MultiArray, "tendons/command", self.on_command, RELIABLE_QOS)
         self.create_service(Trigger, "~/stop", self.on_stop)
         self.create_service(Trigger, "~/resume", self.on_resume)
         self.create_timer(1.0 / poll_rate, self.on_poll)
-        self.create_timer(1.0 / diag_rate, self.publish_diagnostics)
+        self.create_timer(1.0 / diag_rate, self.publish_diagnostics)   # fresh values (ages, rates) each period
         self.get_logger().info(f"tendon board on {cfg.port} at {cfg.baud} baud; telemetry every "
                                f"{cfg.telemetry_period_ms} ms; "
                                f"limits {list(channels.min_mm)}..{list(channels.max_mm)} mm")
@@ -109,12 +112,7 @@ class TendonDriverNode(Node):
 
     def publish_diagnostics(self) -> None:
         level, message, values = self.link.diagnostics(time.monotonic())
-        st = DiagnosticStatus(level=bytes([level]), name="tendon_driver: board link", message=message,
-                              hardware_id=self.link.cfg.port)
-        st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        arr = DiagnosticArray(status=[st])
-        s_to_stamp(now_s(self), arr.header.stamp)
-        self.diag_pub.publish(arr)
+        self.diag.update(Status(level, message, tuple(values.items())))
 
     def on_stop(self, _req, res):
         self._log(self.link.stop(time.monotonic()))
