@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from origami_arm_vs.control import grow
-from origami_arm_vs.control.grow import SERVOING, CoastRule, JacobianRestart, StallRule
+from origami_arm_vs.control.grow import SERVOING, CoastRule, JacobianRestart, LostGrowthRule, StallRule
 from origami_arm_vs.control.sequencer import Phase
 from origami_arm_vs.model.tendon import nominal_jacobian
 from origami_arm_vs.sim.loop import LoopConfig, run_closed_loop
@@ -23,7 +23,7 @@ PKG = pathlib.Path(__file__).resolve().parents[1] / "origami_arm_vs"
 USERS = {
     "sim/loop.py": ({"CoastRule", "StallRule", "JacobianRestart"},
                     {"coasting", "freeze_due", "clock", "expired", "may_replan", "widened", "due", "guess"}),
-    "nodes/arc_fitter.py": ({"CoastRule"}, {"coasting", "freeze_due"}),
+    "nodes/arc_fitter.py": ({"CoastRule", "LostGrowthRule"}, {"coasting", "freeze_due", "lost_at_start", "cleared"}),
     "nodes/reference_generator.py": ({"StallRule"}, {"clock", "expired", "may_replan", "widened"}),
     "nodes/servo_controller.py": ({"JacobianRestart"}, {"due", "guess"}),
 }
@@ -79,6 +79,15 @@ def test_coast_window_is_half_open_and_needs_a_stop():
     assert rule.coasting(10.0, 10.0) and rule.coasting(10.0, 10.399)
     assert not rule.coasting(10.0, 10.4) and not rule.coasting(None, 10.0)
     assert CoastRule.freeze_due(0, 1) and not CoastRule.freeze_due(1, 1) and not CoastRule.freeze_due(0, 0)
+
+
+def test_a_fitter_started_while_a_later_module_grows_fits_nothing_until_the_arm_is_shrunk():
+    lost, cleared = LostGrowthRule.lost_at_start, LostGrowthRule.cleared
+    assert lost(True, Phase.GROWING, 1) and lost(True, Phase.SWITCHING, 1) and lost(True, Phase.SHRINKING, 1)
+    assert not lost(True, Phase.GROWING, 0)        # module 1 grows: nothing measured was lost
+    assert not lost(True, Phase.IDLE, 1)
+    assert not lost(False, Phase.GROWING, 1)       # not the first reference: this fitter saw it all
+    assert cleared(Phase.IDLE, 0) and not cleared(Phase.SHRINKING, 0) and not cleared(Phase.IDLE, 1)
 
 
 def test_stall_clock_runs_only_while_settling_at_a_limit():

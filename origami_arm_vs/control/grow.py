@@ -13,6 +13,9 @@ Three rules decide how module-by-module growth reacts to what the arm does, besi
   of times, and otherwise the goal is out of reach.
 - **Jacobian restart** (:class:`JacobianRestart`): when a module starts being servoed, its Jacobian
   estimate restarts from the nominal model's guess (paper §III-D).
+- **lost growth** (:class:`LostGrowthRule`): a fitter that starts (a respawn after a crash) while
+  module k > 0 grows never measured modules 1..k, so it has no base for module k + 1 and must fit
+  nothing until the arm is shrunk for a new goal.
 
 :func:`origami_arm_vs.sim.loop.run_closed_loop` and the nodes ``arc_fitter``,
 ``reference_generator`` and ``servo_controller`` hold their own state (timers, counters, the
@@ -48,6 +51,22 @@ class CoastRule:
     def freeze_due(n_frozen: int, active: int) -> bool:
         """Whether the module before ``active`` is finished but not yet frozen (``n_frozen`` frozen)."""
         return active == n_frozen + 1
+
+
+class LostGrowthRule:
+    """Whether a fitter that has just started may fit at all (see the module docstring)."""
+
+    @staticmethod
+    def lost_at_start(first_reference: bool, phase: Phase, active: int) -> bool:
+        """True when the first reference a fitter hears (``first_reference``) shows module
+        ``active`` (0-based) > 0 under way: the arcs of modules 0..active-1 were measured and
+        frozen by an earlier run and are gone."""
+        return first_reference and active > 0 and phase != Phase.IDLE
+
+    @staticmethod
+    def cleared(phase: Phase, active: int) -> bool:
+        """True once the arm is back to shrunk (IDLE, module 0): fitting may start again from module 0."""
+        return phase == Phase.IDLE and active <= 0
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ from origami_arm_vs_msgs.msg import Features, MarkerPoses, ModuleArcs, Reference
 from origami_arm_vs.vision.tip_offset import load_tip_offsets, save_tip_offsets
 from origami_arm_vs.errors import OrigamiArmError
 from origami_arm_vs.messages import problem
-from origami_arm_vs.control.grow import CoastRule
+from origami_arm_vs.control.grow import CoastRule, LostGrowthRule
 from origami_arm_vs.control.sequencer import Phase
 from origami_arm_vs.diagnostics import WARN, Status
 from origami_arm_vs.vision.frame_check import FrameCheck
@@ -226,13 +226,13 @@ class ArcFitterNode(Node):
             return
         phase, active = Phase.of(r["phase"]), int(r["active"])
         est = self.estimator
-        if self.ref_active is None and active > 0 and phase != Phase.IDLE:
+        if LostGrowthRule.lost_at_start(self.ref_active is None, phase, active):
             self.lost_growth = active
             self.get_logger().error(f"started while module {active + 1} grows: the arcs of modules 1..{active} were "
                                     "measured by an earlier run and are lost; nothing is fitted until the arm is "
                                     "shrunk for a new goal (send the goal again)")
         if self.lost_growth is not None:
-            if phase == Phase.IDLE and active <= 0:
+            if LostGrowthRule.cleared(phase, active):
                 self.lost_growth = None
                 if est is not None:
                     est.reset()
