@@ -248,3 +248,52 @@ class Observer:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.shutdown(context=self.ctx)
+
+
+PHASE_SETTLING, PHASE_HOLDING, STATUS_HOLD = 2, 4, 5   # Reference.PHASE_*, ControllerState.STATUS_HOLD
+
+
+def growth_end(reference: list):
+    """Monotonic time of the first reference in phase HOLDING (growth done), or None.
+    ``reference``: [(t, decoded Reference)]."""
+    return next((t for t, r in reference if r["phase"] == PHASE_HOLDING), None)
+
+
+def hold_start(reference: list, state: list):
+    """Monotonic time the servo first held (the tip alignment done) after growth ended, or None.
+    ``state``: [(t, decoded ControllerState)]."""
+    g = growth_end(reference)
+    return next((t for t, c in state if g is not None and t > g and c["status"] == STATUS_HOLD), None)
+
+
+def judge_on_truth(seen: dict, goal_uv: tuple, measure_s: float = 2.0) -> dict:
+    """What the user judges, from the simulator's ground truth (``sim/ground_truth`` ModuleArcs) of a
+    run that reached the hold: the shape each module grew to — module 1 over the ``measure_s``
+    before growth ended, module 2 from when its reference stood still (SETTLING) to the end of
+    growth: ``e_s_percent`` (|s − s*| / s*, %) and ``e_kappa_s_rad`` (|κ − κ*|·s*) — and the true
+    tip's mean distance (px) from the goal over the last ``measure_s`` of holding. ``seen`` holds
+    "reference", "truth", "state" as [(t, decoded)] and "desired" as [decoded DesiredShape]."""
+    from origami_arm_vs.model.arc import Arc, Pose
+
+    ref, truth, desired = seen["reference"], seen["truth"], seen["desired"][-1]
+    t_grown, t_hold = growth_end(ref), hold_start(ref, seen["state"])
+    end = max(t for t, _ in truth)
+    window = [tr for t, tr in truth if t > end - measure_s and t > t_hold]
+    t_settle = next(t for t, r in ref if r["active"] == 1 and r["phase"] == PHASE_SETTLING)
+    grown = [[tr for t, tr in truth if t_grown - measure_s < t < t_grown],
+             [tr for t, tr in truth if t_settle < t < t_grown]]
+    # Sample counts, not tolerances: the ground truth comes at the simulator's state rate, which a
+    # loaded machine lowers (CI: 9 in 2 s).
+    assert len(window) >= 5 and min(map(len, grown)) >= 5, (len(window), [len(g) for g in grown])
+    rows = {}
+    for i in range(2):
+        s_star, k_star = desired["s_star"][i], desired["kappa_star"][i]
+        s = sum(tr["s"][i] for tr in grown[i]) / len(grown[i])
+        k = sum(tr["kappa"][i] for tr in grown[i]) / len(grown[i])
+        rows[f"module{i + 1}"] = {"e_s_percent": 100.0 * abs(s - s_star) / s_star,
+                                  "e_kappa_s_rad": abs(k - k_star) * s_star}
+    # The true tip: the end of the last true image arc (its position is the imaged backbone point).
+    tips = [Arc(Pose(tr["base_u"][-1], tr["base_v"][-1], tr["base_psi"][-1]), tr["s"][-1], tr["kappa"][-1]).tip()
+            for tr in window]
+    rows["tip_error_px"] = sum(math.hypot(p.u - goal_uv[0], p.v - goal_uv[1]) for p in tips) / len(tips)
+    return rows

@@ -1,8 +1,9 @@
 """The node graph as a lab runs it: the launcher's sim profile (separate processes, real Fast DDS,
 private domain, LOCALHOST discovery), a goal from a separate rclpy node, convergence checked from
-that node. The package's topics are typed ``origami_arm_vs_msgs/msg/*`` in the graph, and a plain
-rclpy process of the venv (no path or library variables set) receives the features by field
-name. Bounded in time; leaves no process behind."""
+that node — the shape grown and the true tip judged on the simulator's ground truth. The package's
+topics are typed ``origami_arm_vs_msgs/msg/*`` in the graph, and a plain rclpy process of the venv
+(no path or library variables set) receives the features by field name. Bounded in time; leaves no
+process behind."""
 import os
 import pathlib
 import shutil
@@ -14,12 +15,16 @@ import numpy as np
 import pytest
 
 
-from rosgraph import Observer, claim_domain, goal_pose, start_launcher, stop_and_check_gone  # noqa: E402
+from rosgraph import Observer, claim_domain, goal_pose, judge_on_truth, start_launcher, stop_and_check_gone  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = claim_domain()
+#: (u px, v px, yaw deg): the README's S-shape to the right (goal_from_shape of [[150,-0.5],[170,0.9]]
+#: mm/rad on the camera of config/params.yaml), grown at the default speed, rendered images, as users
+#: run `make demo`.
+README_GOAL = (726.0, 450.0, 112.0)
 #: What the running graph must advertise, with the types of origami_arm_vs_msgs.
 TYPED_TOPICS = {"/features": "Features", "/reference": "Reference", "/desired_shape": "DesiredShape",
                 "/controller_state": "ControllerState", "/markers": "MarkerPoses", "/arcs": "ModuleArcs"}
@@ -68,16 +73,25 @@ def launched(tmp_path):
 
 def test_sim_profile_grows_both_modules_to_the_goal(launched):
     from geometry_msgs.msg import PoseStamped
-    from origami_arm_vs_msgs.msg import ControllerState, Features, GoalStatus, Reference
+    from origami_arm_vs_msgs.msg import ControllerState, DesiredShape, Features, GoalStatus, MarkerPoses, ModuleArcs
+    from origami_arm_vs_msgs.msg import Reference
     from std_msgs.msg import Float64MultiArray
 
-    from origami_arm_vs.nodes.common import RELIABLE_QOS, SENSOR_QOS, decode
+    from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, decode
 
     proc, logfile = launched
     holding = Reference.PHASE_HOLDING
     obs = Observer(DOMAIN, "integration_observer")
     node = obs.node
-    seen = {"features": [], "reference": [], "command": [], "status": [], "state": []}
+    seen = {"features": [], "reference": [], "command": [], "status": [], "state": [], "truth": [], "desired": [],
+            "markers": []}
+    # What the user judges comes from the simulator's ground truth (rosgraph.judge_on_truth).
+    node.create_subscription(ModuleArcs, "sim/ground_truth",
+                             lambda m: seen["truth"].append((time.monotonic(), decode("ModuleArcs", m))), RELIABLE_QOS)
+    node.create_subscription(DesiredShape, "desired_shape", lambda m: seen["desired"].append(decode("DesiredShape", m)),
+                             LATCHED_QOS)
+    node.create_subscription(MarkerPoses, "markers", lambda m: seen["markers"].append(decode("MarkerPoses", m)),
+                             SENSOR_QOS)
     node.create_subscription(ControllerState, "controller_state",
                              lambda m: seen["state"].append((time.monotonic(), decode("ControllerState", m))),
                              RELIABLE_QOS)
@@ -118,7 +132,7 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
         rows = [line.split() for line in out.splitlines()]
         assert len(rows) >= 3 and all(r[1] == "camera_color_optical_frame" and r[2] == "0" and float(r[3]) > 0
                                       and int(r[5]) >= 1 for r in rows), out
-        goal = goal_pose(726.0, 450.0, 110.0)
+        goal = goal_pose(*README_GOAL)
         obs.send_until_accepted(goal_pub, goal, seen["status"], 10, alive=proc, log=logfile)
         assert seen["status"] and seen["status"][-1]["accepted"] == 1, seen["status"]
 
@@ -174,6 +188,15 @@ def test_sim_profile_grows_both_modules_to_the_goal(launched):
         f = np.mean(np.array(by_module[i][-10:]), axis=0)
         assert abs(f[0] - s_star) / s_star < 0.01, (i, f, s_star)
         assert abs(f[1] - k_star) * s_star < 0.02, (i, f, k_star)
+    # The shape grown and the tip, on the simulator's ground truth; every frame's markers found.
+    rows = judge_on_truth(seen, README_GOAL[:2])
+    detected = np.mean([m["base_detected"] and m["ee_detected"] for m in seen["markers"]])
+    print(f"\nREADME_GOAL on the ground truth: {rows}; markers found in {100 * detected:.1f} % of the frames")
+    for i in (1, 2):
+        r = rows[f"module{i}"]
+        assert r["e_s_percent"] < 1.0 and r["e_kappa_s_rad"] < 0.02, rows
+    assert rows["tip_error_px"] <= 3.0, rows
+    assert detected > 0.95, detected
     # The command goes to zero: over the last 2 s of holding, tiny (dead band ±0.2 mm/s).
     t_end = seen["command"][-1][0]
     last = np.array([c for t, c in seen["command"] if t > t_end - 2.0])

@@ -1,10 +1,10 @@
 """Vision issue acceptance: the launcher's ``sim`` profile — arm_simulator rendering 1280x720 camera
 images, marker_tracker finding the ArUco markers with OpenCV, arc_fitter, reference_generator,
-servo_controller as separate processes on a private domain (LOCALHOST) — grows the arm to three
-different goals. A separate rclpy node checks, against the simulator's ground truth, what the user
-judges — the true tip within 3 px of the goal once the tip alignment is done, the measured heading
-within 1° — and the shape the growth reached before that alignment with the core issue's bounds:
-|e_s| < 1 % of s* and |e_kappa|·s* < 0.02 rad, both modules."""
+servo_controller as separate processes on a private domain (LOCALHOST) — grows the arm to two
+different goals (and test_graph_integration to a third). A separate rclpy node checks, against the
+simulator's ground truth, what the user judges — the true tip within 3 px of the goal once the tip
+alignment is done, the measured heading within 1° — and the shape the growth reached before that
+alignment with the core issue's bounds: |e_s| < 1 % of s* and |e_kappa|·s* < 0.02 rad, both modules."""
 import json
 import math
 import pathlib
@@ -16,22 +16,22 @@ import yaml
 
 import cv2  # noqa: F401  (CI must never skip the vision tests silently)
 
-from rosgraph import Observer, claim_domain, start_launcher, stop_group  # noqa: E402
+from rosgraph import Observer, claim_domain, growth_end, hold_start, judge_on_truth, start_launcher, stop_group  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = claim_domain()
 
-#: (u px, v px, yaw deg) goals of the camera in config/params.yaml (tilt 15°): the README's S-shape
-#: to the right, a C-shape to the left and a C-shape to the right (goal_from_shape of
-#: [[150,-0.5],[170,0.9]], [[150,0.6],[170,0.7]], [[160,-0.4],[150,-0.6]] mm/rad).
-GOALS = {"s_right": (726.0, 450.0, 112.0), "c_left": (385.6, 371.0, 165.2), "c_right": (822.2, 413.9, 31.4)}
-#: Growth speed (px/s) per goal: the README's S-shape at the default (6 px/s), as users run it; the
-#: two C-shapes at x1.5 (the headline bench: 49 of 50 family rigs converged), which saves wall time.
-#: Not x2: there module 2 ends its growth 2.2 % (c_left) long, outside this test's 1 % band, though
-#: the tip then lands within 0.5 px. None: the default.
-GROWTH_SPEED_PX_S = {"s_right": None, "c_left": 9.0, "c_right": 9.0}
+#: (u px, v px, yaw deg) goals of the camera in config/params.yaml (tilt 15°): a C-shape to the left
+#: and a C-shape to the right (goal_from_shape of [[150,0.6],[170,0.7]], [[160,-0.4],[150,-0.6]]
+#: mm/rad). The README's S-shape to the right at the default growth speed, as users run it, is
+#: test_graph_integration's goal, judged there on the same ground truth (judge_on_truth).
+GOALS = {"c_left": (385.6, 371.0, 165.2), "c_right": (822.2, 413.9, 31.4)}
+#: Growth speed (px/s) per goal: x1.5 (the headline bench: 49 of 50 family rigs converged), which
+#: saves wall time. Not x2: there module 2 ends its growth 2.2 % (c_left) long, outside this test's
+#: 1 % band, though the tip then lands within 0.5 px. None: the default.
+GROWTH_SPEED_PX_S = {"c_left": 9.0, "c_right": 9.0}
 DEFAULT_GROWTH_SPEED_PX_S = 6.0
 HOLD_S = 4.0          #: the servo must hold the aligned tip this long ...
 MEASURE_S = 2.0       #: ... and the ground truth of its last MEASURE_S seconds is judged (and of the
@@ -43,11 +43,10 @@ RUN_TIMEOUT_S = 200.0
 def test_image_based_loop_reaches_goal(name, tmp_path):
     from origami_arm_vs_msgs.msg import ControllerState, DesiredShape, MarkerPoses, ModuleArcs, Reference
 
-    from origami_arm_vs.model.arc import Arc, Pose
     from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, decode
 
     u, v, yaw = GOALS[name]
-    domain = DOMAIN                    # the runs are sequential: one private domain serves all three
+    domain = DOMAIN                    # the runs are sequential: one private domain serves all
     log_path = tmp_path / "launch.log"
     log = open(log_path, "w")
     args = [f"--goal={u},{v},{yaw}"]
@@ -57,7 +56,6 @@ def test_image_based_loop_reaches_goal(name, tmp_path):
         params.write_text(yaml.safe_dump({"reference_generator": {"ros__parameters": {"growth_speed_px_s": speed}}}))
         args += ["--params", str(params)]
     proc = start_launcher("sim", domain, log, *args)
-    holding = Reference.PHASE_HOLDING
     obs = Observer(domain, f"image_acceptance_{name}")
     seen = {"markers": [], "reference": [], "truth": [], "desired": [], "state": []}
     sub = obs.node.create_subscription
@@ -70,26 +68,20 @@ def test_image_based_loop_reaches_goal(name, tmp_path):
     sub(ControllerState, "controller_state",
         lambda m: seen["state"].append((time.monotonic(), decode("ControllerState", m))), RELIABLE_QOS)
 
-    def growth_end():
-        ts = [t for t, r in seen["reference"] if r["phase"] == holding]
-        return ts[0] if ts else None
-
-    def hold_start():
+    def held():
         # The tip alignment is done: the servo holds in phase HOLDING.
-        g = growth_end()
-        ts = [t for t, c in seen["state"] if g is not None and t > g and c["status"] == ControllerState.STATUS_HOLD]
-        return ts[0] if ts else None
+        return hold_start(seen["reference"], seen["state"])
 
     t0 = time.monotonic()
     try:
-        obs.spin_for(RUN_TIMEOUT_S, lambda: hold_start() is not None and time.monotonic() - hold_start() > HOLD_S,
+        obs.spin_for(RUN_TIMEOUT_S, lambda: held() is not None and time.monotonic() - held() > HOLD_S,
                      alive=proc, log=log_path)
     finally:
         obs.close()
         stop_group(proc)
         log.close()
     text = log_path.read_text()
-    assert hold_start() is not None, f"{name}: never held the final shape:\n" + text[-4000:]
+    assert held() is not None, f"{name}: never held the final shape:\n" + text[-4000:]
     assert "Traceback" not in text, text[-4000:]
     # The growth ran at the speed meant: the governor may slow it down, never speed it up, and an
     # override must have taken effect (faster than the default could ever be).
@@ -100,32 +92,13 @@ def test_image_based_loop_reaches_goal(name, tmp_path):
     assert detected > 0.95, detected
     desired = seen["desired"][-1]
     assert math.hypot(desired["goal_u"] - u, desired["goal_v"] - v) < 1e-6
+    rows = judge_on_truth(seen, (u, v), MEASURE_S)
     end = max(t for t, _ in seen["truth"])
-    window = [tr for t, tr in seen["truth"] if t > end - MEASURE_S and t > hold_start()]
-    # Module 2 from the moment its reference stood still (SETTLING) to the end of growth; module 1,
-    # frozen long before, over the MEASURE_S before the end of growth.
-    t_settle = next(t for t, r in seen["reference"] if r["active"] == 1 and r["phase"] == 2)
-    grown = [[tr for t, tr in seen["truth"] if growth_end() - MEASURE_S < t < growth_end()],
-             [tr for t, tr in seen["truth"] if t_settle < t < growth_end()]]
-    # Sample counts, not tolerances: the ground truth comes at the simulator's state rate, which a
-    # loaded machine lowers (CI: 9 in 2 s).
-    assert len(window) >= 5 and min(map(len, grown)) >= 5, (len(window), [len(g) for g in grown])
-    rows = {}
-    for i in range(2):
-        s_star, k_star = desired["s_star"][i], desired["kappa_star"][i]
-        s = np.mean([tr["s"][i] for tr in grown[i]])
-        k = np.mean([tr["kappa"][i] for tr in grown[i]])
-        rows[f"module{i + 1}"] = {"e_s_percent": 100.0 * abs(s - s_star) / s_star,
-                                  "e_kappa_s_rad": abs(k - k_star) * s_star}
-    # The true tip: the end of the last true image arc (its position is the imaged backbone point).
-    tips = [Arc(Pose(tr["base_u"][-1], tr["base_v"][-1], tr["base_psi"][-1]), tr["s"][-1], tr["kappa"][-1]).tip()
-            for tr in window]
-    rows["tip_error_px"] = float(np.mean([math.hypot(p.u - u, p.v - v) for p in tips]))
     heads = [c["tip_error_deg"] for t, c in seen["state"] if t > end - MEASURE_S and c["tip_valid"]]
     rows["measured_heading_error_deg"] = float(np.mean(heads)) if heads else None
     rows["markers_detected"] = float(detected)
-    rows["time_to_grown_s"] = growth_end() - t0
-    rows["time_to_aligned_s"] = hold_start() - t0
+    rows["time_to_grown_s"] = growth_end(seen["reference"]) - t0
+    rows["time_to_aligned_s"] = held() - t0
     print(f"\nIMAGE_ACCEPTANCE {name} {json.dumps(rows)}")
     for i in (1, 2):
         r = rows[f"module{i}"]
