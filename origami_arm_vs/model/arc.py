@@ -31,7 +31,13 @@ MAX_ABS_THETA = 2.0 * math.pi - 1e-6
 
 
 def sinc(x):
-    """Unnormalised sinc, ``sin(x)/x`` with ``sinc(0) = 1`` (numpy's ``np.sinc`` is ``sin(pi x)/(pi x)``)."""
+    """Unnormalised sinc, ``sin(x)/x`` with ``sinc(0) = 1`` (numpy's ``np.sinc`` is ``sin(pi x)/(pi x)``).
+
+    A float (or int) gives a float, an array an array."""
+    if isinstance(x, (float, int)) and math.isfinite(x):
+        # math, not numpy, for a scalar: the closed loop calls this ~10^5 times per run and np.sinc's
+        # per-call overhead was most of the time of every arc evaluation.
+        return math.sin(x) / x if x != 0.0 else 1.0
     return np.sinc(np.asarray(x, dtype=float) / math.pi)
 
 
@@ -42,7 +48,11 @@ def rotation(psi: float) -> np.ndarray:
 
 
 def wrap_angle(a):
-    """Wrap an angle (rad) to (-pi, pi]."""
+    """Wrap an angle (rad) to (-pi, pi]. A float (or int) gives a float, an array an array."""
+    if isinstance(a, (float, int)):
+        # Python's float % is numpy's mod for one value (floored, sign of the divisor), without the call overhead.
+        w = (a + math.pi) % (2.0 * math.pi) - math.pi
+        return math.pi if w == -math.pi else w
     w = np.mod(np.asarray(a, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
     w = np.where(w == -math.pi, math.pi, w)
     return float(w) if np.ndim(w) == 0 else w
@@ -82,8 +92,16 @@ class Pose:
         return rotation(self.psi).T @ (np.asarray(xy, dtype=float) - self.position)
 
 
+def _displacement_xy(sigma: float, kappa: float) -> tuple[float, float]:
+    """:func:`local_displacement` of one arc length, in plain floats (per-frame scalar path)."""
+    t = kappa * sigma
+    return sigma * sinc(t), sigma * math.sin(0.5 * t) * sinc(0.5 * t)
+
+
 def local_displacement(sigma, kappa: float) -> np.ndarray:
     """Displacement of the point at arc length ``sigma`` in the base frame, shape (..., 2)."""
+    if isinstance(sigma, (float, int)):
+        return np.array(_displacement_xy(float(sigma), float(kappa)))
     sigma = np.asarray(sigma, dtype=float)
     t = kappa * sigma
     return np.stack([sigma * sinc(t), sigma * np.sin(0.5 * t) * sinc(0.5 * t)], axis=-1)
@@ -107,8 +125,16 @@ class Arc:
         """Central angle (rad), ``kappa * s``."""
         return self.kappa * self.s
 
+    def point_xy(self, sigma: float) -> tuple[float, float]:
+        """The point at one arc length ``sigma`` as two floats: :meth:`point` without numpy."""
+        dx, dy = _displacement_xy(float(sigma), self.kappa)
+        c, s = math.cos(self.base.psi), math.sin(self.base.psi)
+        return self.base.u + (dx * c - dy * s), self.base.v + (dx * s + dy * c)
+
     def point(self, sigma) -> np.ndarray:
         """Point(s) at arc length ``sigma`` (scalar or array), shape (..., 2)."""
+        if isinstance(sigma, (float, int)):
+            return np.array(self.point_xy(sigma))
         d = local_displacement(sigma, self.kappa)
         return self.base.position + d @ rotation(self.base.psi).T
 
@@ -118,8 +144,8 @@ class Arc:
 
     def tip(self) -> Pose:
         """Tip pose: the base pose of the next module in a chain."""
-        p = self.point(self.s)
-        return Pose(float(p[0]), float(p[1]), self.base.psi + self.theta)
+        u, v = self.point_xy(self.s)
+        return Pose(u, v, self.base.psi + self.theta)
 
     def features(self) -> np.ndarray:
         """The servo features ``f = [s, kappa]`` (paper §III-B)."""
@@ -139,20 +165,22 @@ def fit_arc(base: Pose, tip_xy) -> Arc:
     tip = np.asarray(tip_xy, dtype=float).reshape(-1)
     if tip.shape != (2,):
         raise InvalidInputError(f"tip must be a 2-vector (u, v), got shape {tip.shape}")
-    _require_finite("tip", *tip)
-    c = tip - base.position
-    l1 = math.hypot(c[0], c[1])
+    # Plain floats from here: this runs on every frame, on 2-vectors.
+    tu, tv = tip.tolist()
+    _require_finite("tip", tu, tv)
+    cu, cv = tu - base.u, tv - base.v
+    l1 = math.hypot(cu, cv)
     if l1 < MIN_CHORD:
         raise DegenerateGeometryError(
-            f"arc tip {tuple(tip)} coincides with its base {tuple(base.position)}: "
+            f"arc tip {(tu, tv)} coincides with its base {(base.u, base.v)}: "
             "no arc is defined (is a marker pose stale or the tip offset zero?)")
-    t = base.tangent
-    alpha = math.atan2(t[0] * c[1] - t[1] * c[0], t[0] * c[0] + t[1] * c[1])
+    t0, t1 = math.cos(base.psi), math.sin(base.psi)
+    alpha = math.atan2(t0 * cv - t1 * cu, t0 * cu + t1 * cv)
     if abs(2.0 * alpha) > MAX_ABS_THETA:
         raise DegenerateGeometryError(
             "arc tip lies straight behind the base tangent: the arc would be a full circle")
     kappa = 2.0 * math.sin(alpha) / l1
-    s = l1 / float(sinc(alpha))
+    s = l1 / sinc(alpha)
     return Arc(base, s, kappa)
 
 
