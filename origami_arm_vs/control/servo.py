@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
+from origami_arm_vs.control.history import CommandHistory
 from origami_arm_vs.control.jacobian import broyden_update, damped_pinv, project_to_bounds
 from origami_arm_vs.control.shrink import ShrinkRule
 from origami_arm_vs.control.tip_align import TipAlignConfig
@@ -170,27 +171,13 @@ class ServoOutput:
     at_limit: np.ndarray = field(default_factory=lambda: np.zeros(2, dtype=bool))  #: clipped at a tendon limit
 
 
-@dataclass
-class _History:
-    """Piecewise-constant commands applied from given times (s); used to pair Δf with v."""
-
-    items: deque = field(default_factory=lambda: deque(maxlen=512))
-
-    def push(self, t: float, v: np.ndarray) -> None:
-        self.items.append((t, np.array(v, dtype=float)))
+class _History(CommandHistory):
+    """Piecewise-constant commands of the active module's two channels (mm/s) applied from given
+    times (s); used to pair Δf with v (:class:`~origami_arm_vs.control.history.CommandHistory`)."""
 
     def integral(self, t0: float, t1: float) -> np.ndarray:
         """∫ v dt over [t0, t1] (mm)."""
-        total = np.zeros(2)
-        if t1 <= t0:
-            return total
-        items = list(self.items)
-        for k, (ts, v) in enumerate(items):
-            te = items[k + 1][0] if k + 1 < len(items) else math.inf
-            a, b = max(ts, t0), min(te, t1)
-            if b > a:
-                total += v * (b - a)
-        return total
+        return super().integral(t0, t1, 2)
 
 
 class AdaptiveServo:

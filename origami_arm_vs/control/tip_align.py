@@ -36,6 +36,7 @@ from typing import Sequence
 
 import numpy as np
 
+from origami_arm_vs.control.history import CommandHistory
 from origami_arm_vs.control.jacobian import broyden_update, damped_pinv, project_to_bounds
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
 from origami_arm_vs.model.arc import Pose, chain, wrap_angle
@@ -172,7 +173,8 @@ class TipAligner:
         self._x: np.ndarray | None = None
         self._stamp = -math.inf
         self._pair: tuple[float, np.ndarray] | None = None
-        self._history: list[tuple[float, np.ndarray]] = [(t, np.zeros(J0_px.shape[1]))]
+        self._history = CommandHistory(max_items=512, keep_items=256)
+        self._history.push(t, np.zeros(J0_px.shape[1]))
         self._errors: deque = deque(maxlen=int(self.config.window))
         self._integral_e = np.zeros(3)
         self._t0 = t
@@ -182,7 +184,7 @@ class TipAligner:
         """A control period with a zero command (missing tendon state): recorded as applied, so
         the next Jacobian update pairs the pose change with what really happened."""
         if self.active:
-            self._history.append((t, np.zeros(self._J.shape[1])))
+            self._history.push(t, np.zeros(self._J.shape[1]))
 
     def fresh(self, t: float) -> bool:
         """Whether a measured pose newer than ``max_measurement_age_s`` is in hand at ``t`` (s):
@@ -190,13 +192,7 @@ class TipAligner:
         return self._x is not None and t - self._stamp <= self.config.max_measurement_age_s
 
     def _integral(self, t0: float, t1: float) -> np.ndarray:
-        total = np.zeros(self._J.shape[1])
-        for k, (ts, v) in enumerate(self._history):
-            te = self._history[k + 1][0] if k + 1 < len(self._history) else math.inf
-            a, b = max(ts, t0), min(te, t1)
-            if b > a:
-                total += v * (b - a)
-        return total
+        return self._history.integral(t0, t1, self._J.shape[1])
 
     def _error(self, x: np.ndarray) -> np.ndarray:
         e = x - self._goal
@@ -232,7 +228,7 @@ class TipAligner:
         if not self.done and t - self._t0 >= cfg.max_time_s:
             self.done = True
         if not self.fresh(t):
-            self._history.append((t, np.zeros(self._J.shape[1])))
+            self._history.push(t, np.zeros(self._J.shape[1]))
             return np.zeros(self._J.shape[1]), np.zeros(3)
         e = self._error(self._x + self._J @ self._integral(self._stamp, t))
         u = -cfg.gain * e - cfg.integral_gain * self._integral_e
@@ -261,9 +257,7 @@ class TipAligner:
             # Against the actuators' dead band; never wound up while saturated or blind, nor on an
             # approach fast enough to get there without it.
             self._integral_e = np.clip(self._integral_e + e * dt_s, -cfg.integral_limit, cfg.integral_limit)
-        self._history.append((t, v))
-        if len(self._history) > 512:
-            self._history = self._history[-256:]
+        self._history.push(t, v)
         return v, e / self._scale
 
     def _learn(self, stamp: float, x: np.ndarray) -> None:
