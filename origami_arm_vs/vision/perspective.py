@@ -30,6 +30,11 @@ ridge term), which is the locally-affine model — never worse than the similari
 
 Units: image px; marker frames mm, origin at the marker centre, x = corner 0 → corner 1,
 y = corner 0 → corner 3 (:mod:`origami_arm_vs.vision.marker`).
+
+Implementation: every frame fits two views of four corners, so the fits are closed forms in plain
+floats (2×2 normal equations, the 2-D Procrustes angle, the 2×2 matrix square root) rather than
+``lstsq``/``svd``/``solve`` on tiny arrays, whose per-call overhead was a third of the one-process
+closed loop's time. They agree with the general solvers to round-off.
 """
 
 from __future__ import annotations
@@ -41,7 +46,6 @@ import numpy as np
 
 from origami_arm_vs.model.arc import Pose
 from origami_arm_vs.errors import DegenerateGeometryError, InvalidInputError
-from origami_arm_vs.vision.marker import marker_corners
 
 
 #: Corner coordinates beyond this (px) belong to no camera image: rejected before they can poison
@@ -51,18 +55,20 @@ MAX_CORNER_PX = 1e6
 
 def checked_corners(corners) -> np.ndarray:
     q = np.asarray(corners, dtype=float)
-    if q.shape != (4, 2) or not np.all(np.isfinite(q)):
+    if q.shape != (4, 2) or not np.isfinite(q).all():
         raise InvalidInputError("marker corners must be a finite (4, 2) array")
-    if np.max(np.abs(q)) > MAX_CORNER_PX:
+    if np.abs(q).max() > MAX_CORNER_PX:
         raise InvalidInputError(f"marker corners beyond ±{MAX_CORNER_PX:g} px are not from a camera image")
     return q
 
 
 def quad_area(corners) -> float:
     """Signed area (px²) of a quad, positive for ArUco corner order in an unmirrored image."""
-    q = np.asarray(corners, dtype=float)
-    x, y = q[:, 0], q[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    pts = np.asarray(corners, dtype=float).tolist()
+    twice = 0.0
+    for (xa, ya), (xb, yb) in zip(pts, pts[1:] + pts[:1]):  # shoelace
+        twice += xa * yb - xb * ya
+    return 0.5 * twice
 
 
 class PlaneScale:
@@ -80,12 +86,13 @@ class PlaneScale:
         if not (math.isfinite(spread_px) and spread_px > 0):
             raise InvalidInputError(f"spread_px must be > 0, got {spread_px}")
         self.spread_px = spread_px
+        # Running sums in plain floats (two a frame): n, Σp, Σp pᵀ (xx, xy, yy), Σy, Σp y.
         self._n = 0.0
-        self._sp = np.zeros(2)
-        self._spp = np.zeros((2, 2))
+        self._sx = self._sy_p = 0.0
+        self._sxx = self._sxy = self._syy = 0.0
         self._sy = 0.0
-        self._spy = np.zeros(2)
-        self._coef: tuple[float, np.ndarray] | None = None
+        self._sxw = self._syw = 0.0
+        self._coef: tuple[float, float, float] | None = None   # (a, bx, by)
 
     @property
     def samples(self) -> int:
@@ -100,44 +107,64 @@ class PlaneScale:
         if not area > 0:
             raise DegenerateGeometryError("marker quad has no positive area")
         y = (area / (side_mm * side_mm)) ** (1.0 / 3.0)
-        p = _diagonal_centre(q)
+        px, py = _diagonal_centre(q)
         if self._n >= self.min_samples_for_outliers:
             # A mis-detected marker (wrong size, wrong plane) would skew the fit for good: the
             # sums never forget. Real perspective changes w smoothly, so a sample far off the
             # current fit is dropped.
-            predicted = float(self(p))
+            predicted = self.w_at(px, py)
             if not abs(y - predicted) <= self.outlier_fraction * abs(predicted):
                 raise DegenerateGeometryError(
                     f"marker scale sample {y:.4g} is {abs(y / predicted - 1):.0%} off the plane fit: not used")
-        return p, y
+        return np.array([px, py]), y
 
-    def add_sample(self, p: np.ndarray, y: float) -> None:
+    def add_sample(self, p, y: float) -> None:
+        px, py = float(p[0]), float(p[1])
         self._n += 1.0
-        self._sp += p
-        self._spp += np.outer(p, p)
+        self._sx += px
+        self._sy_p += py
+        self._sxx += px * px
+        self._sxy += px * py
+        self._syy += py * py
         self._sy += y
-        self._spy += p * y
+        self._sxw += px * y
+        self._syw += py * y
         self._coef = None
 
     def add(self, corners, side_mm: float) -> None:
         """Add one marker observation (4 corners, px) of a marker of side ``side_mm``."""
         self.add_sample(*self.sample(corners, side_mm))
 
+    def _fit(self) -> tuple[float, float, float]:
+        """``(a, bx, by)``, cached until the next sample: the ridged normal equations, solved as 2×2."""
+        if self._coef is None:
+            n = self._n
+            if n == 0:
+                self._coef = (1.0, 0.0, 0.0)
+            else:
+                mx, my, mw = self._sx / n, self._sy_p / n, self._sy / n
+                ridge = n * self.spread_px ** 2
+                # The products grouped as numpy's n * outer(mean, mean) groups them.
+                s00 = self._sxx - n * (mx * mx) + ridge
+                s01 = s10 = self._sxy - n * (mx * my)
+                s11 = self._syy - n * (my * my) + ridge
+                r0, r1 = self._sxw - n * mx * mw, self._syw - n * my * mw
+                det = s00 * s11 - s01 * s10
+                if det == 0.0 or not math.isfinite(det):
+                    raise DegenerateGeometryError("the plane scale fit is singular (marker samples out of range)")
+                bx, by = (r0 * s11 - s01 * r1) / det, (s00 * r1 - s10 * r0) / det
+                self._coef = (mw - (bx * mx + by * my), bx, by)
+        return self._coef
+
     def coefficients(self) -> tuple[float, np.ndarray]:
         """``(a, b)`` with ``w(p) = a + b·p`` (arbitrary overall scale); ``(1, 0)`` without samples."""
-        if self._coef is None:
-            if self._n == 0:
-                self._coef = (1.0, np.zeros(2))
-            else:
-                mp, my = self._sp / self._n, self._sy / self._n
-                S = self._spp - self._n * np.outer(mp, mp) + self._n * self.spread_px ** 2 * np.eye(2)
-                try:
-                    b = np.linalg.solve(S, self._spy - self._n * mp * my)
-                except np.linalg.LinAlgError:
-                    raise DegenerateGeometryError("the plane scale fit is singular "
-                                                  "(marker samples out of range)") from None
-                self._coef = (float(my - b @ mp), b)
-        return self._coef
+        a, bx, by = self._fit()
+        return a, np.array([bx, by])
+
+    def w_at(self, u: float, v: float) -> float:
+        """``w`` at one image point (px)."""
+        a, bx, by = self._fit()
+        return a + (u * bx + v * by)
 
     def __call__(self, p) -> np.ndarray:
         a, b = self.coefficients()
@@ -186,8 +213,9 @@ class MetricField:
             self._ref = p.copy()
         phi = np.array([1.0, *(p - self._ref)])
         y = np.array([G[0, 0], G[0, 1], G[1, 1]])
-        self._A = self.forget * self._A + np.outer(phi, phi)
-        self._B = self.forget * self._B + np.outer(phi, y)
+        # Broadcast products, not np.outer: the same numbers without its per-call overhead.
+        self._A = self.forget * self._A + phi[:, None] * phi[None, :]
+        self._B = self.forget * self._B + phi[:, None] * y[None, :]
         self._n = self.forget * self._n + 1.0
 
     def __call__(self, p) -> np.ndarray:
@@ -195,53 +223,123 @@ class MetricField:
             raise DegenerateGeometryError("no marker shape has been seen yet")
         p = np.asarray(p, dtype=float).reshape(2)
         A = self._A + self._n * self.spread_px ** 2 * np.diag([0.0, 1.0, 1.0])
-        coef = np.linalg.solve(A, self._B)
-        g11, g12, g22 = np.array([1.0, *(p - self._ref)]) @ coef
+        # G(p) = phiᵀ A⁻¹ B = zᵀ B with A z = phi (A is symmetric): one 3-vector solve, by Cramer's
+        # rule in floats (a frame's only 3×3 system; np.linalg.solve's overhead was most of its cost).
+        phi = (1.0, float(p[0] - self._ref[0]), float(p[1] - self._ref[1]))
+        z = _solve3(A.tolist(), phi)
+        g11, g12, g22 = (z[0] * b0 + z[1] * b1 + z[2] * b2 for b0, b1, b2 in zip(*self._B.tolist()))
         return np.array([[g11, g12], [g12, g22]])
 
 
-def _diagonal_centre(q: np.ndarray) -> np.ndarray:
-    d1, d2 = q[2] - q[0], q[3] - q[1]
-    den = d1[0] * d2[1] - d1[1] * d2[0]
+def _solve3(A: list, r: tuple) -> tuple[float, float, float]:
+    """``x`` with ``A x = r`` for a 3×3 ``A`` (nested lists), by Cramer's rule."""
+    (a, b, c), (d, e, f), (g, h, i) = A
+    c0, c1, c2 = e * i - f * h, f * g - d * i, d * h - e * g   # cofactors of the first row
+    det = a * c0 + b * c1 + c * c2
+    if det == 0.0 or not math.isfinite(det):
+        raise DegenerateGeometryError("the marker shape fit is singular")
+    r0, r1, r2 = r
+    x0 = (r0 * c0 + b * (f * r2 - r1 * i) + c * (r1 * h - e * r2)) / det
+    x1 = (a * (r1 * i - f * r2) + r0 * c1 + c * (d * r2 - r1 * g)) / det
+    x2 = (a * (e * r2 - r1 * h) + b * (r1 * g - d * r2) + r0 * c2) / det
+    return x0, x1, x2
+
+
+def _diagonal_centre(q: np.ndarray) -> tuple[float, float]:
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = q.tolist()
+    d1x, d1y, d2x, d2y = x2 - x0, y2 - y0, x3 - x1, y3 - y1
+    den = d1x * d2y - d1y * d2x
     if abs(den) < 1e-12:
         raise DegenerateGeometryError("marker quad diagonals are parallel")
-    w = q[1] - q[0]
-    s = (w[0] * d2[1] - w[1] * d2[0]) / den
-    return q[0] + s * d1
+    wx, wy = x1 - x0, y1 - y0
+    s = (wx * d2y - wy * d2x) / den
+    return x0 + s * d1x, y0 + s * d1y
 
 
-def _free_fit(q: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(M, m0)`` of ``Y_i = M p_i + m0`` by least squares over the corners (8 equations, 6 unknowns)."""
-    A = np.zeros((8, 6))
-    A[0::2, 0:2] = q
-    A[0::2, 4] = 1.0
-    A[1::2, 2:4] = q
-    A[1::2, 5] = 1.0
-    try:
-        sol, *_ = np.linalg.lstsq(A, Y.reshape(-1), rcond=None)
-    except np.linalg.LinAlgError:
-        raise DegenerateGeometryError("marker corners do not define a plane map") from None
-    return sol[:4].reshape(2, 2), sol[4:]
+#: A plane map ``(m00, m01, m10, m11, c0, c1)``: ``w X = M p + m0`` (see module doc), in floats.
+PlaneMap = tuple[float, float, float, float, float, float]
 
 
-def _rigid_fit(q: np.ndarray, Y: np.ndarray, metric, handed: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(M, m0)`` with ``M = R G`` for the given metric ``G``: only ``R`` (orthogonal, ``det R =
-    handed``) and ``m0`` are fitted — a Procrustes problem from ``G p_i`` to ``Y_i``."""
+def _free_fit(q: list, Y: list) -> PlaneMap:
+    """``(M, m0)`` of ``Y_i = M p_i + m0`` by least squares over the four corners (8 equations, 6
+    unknowns): the two rows of ``M`` share the design ``[p, 1]``, so they are the 2×2 centred normal
+    equations ``M = (Σ Yc pcᵀ)(Σ pc pcᵀ)⁻¹``, ``m0 = Ȳ - M p̄``."""
+    n = len(q)
+    px = sum(p[0] for p in q) / n
+    py = sum(p[1] for p in q) / n
+    yx = sum(y[0] for y in Y) / n
+    yy = sum(y[1] for y in Y) / n
+    sxx = sxy = syy = 0.0
+    ax = ay = bx = by = 0.0   # Σ Ycx pc, Σ Ycy pc
+    for (qx, qy), (wx, wy) in zip(q, Y):
+        dx, dy, ex, ey = qx - px, qy - py, wx - yx, wy - yy
+        sxx += dx * dx
+        sxy += dx * dy
+        syy += dy * dy
+        ax += ex * dx
+        ay += ex * dy
+        bx += ey * dx
+        by += ey * dy
+    det = sxx * syy - sxy * sxy
+    if not det > 1e-12 * (sxx + syy) ** 2:
+        raise DegenerateGeometryError("marker corners do not define a plane map")
+    m00, m01 = (ax * syy - ay * sxy) / det, (ay * sxx - ax * sxy) / det
+    m10, m11 = (bx * syy - by * sxy) / det, (by * sxx - bx * sxy) / det
+    return m00, m01, m10, m11, yx - (m00 * px + m01 * py), yy - (m10 * px + m11 * py)
+
+
+def _checked_metric(metric) -> tuple[float, float, float, float]:
     G = np.asarray(metric, dtype=float)
-    if G.shape != (2, 2) or not np.all(np.isfinite(G)) or not np.allclose(G, G.T) or np.linalg.det(G) <= 0:
+    if G.shape != (2, 2) or not np.isfinite(G).all():
         raise InvalidInputError("marker metric must be a finite, symmetric, positive definite 2x2 array")
-    P = q @ G.T
-    pm, ym = P.mean(axis=0), Y.mean(axis=0)
-    U, _, Vt = np.linalg.svd((P - pm).T @ (Y - ym))
-    d = handed * np.sign(np.linalg.det(Vt.T @ U.T))
-    R = Vt.T @ np.diag([1.0, d]) @ U.T
-    return R @ G, ym - R @ pm
+    (g00, g01), (g10, g11) = G.tolist()
+    # np.allclose(G, G.T)'s test (rtol 1e-5, atol 1e-8), both ways round.
+    symmetric = abs(g01 - g10) <= 1e-8 + 1e-5 * abs(g10) and abs(g10 - g01) <= 1e-8 + 1e-5 * abs(g01)
+    if not symmetric or not g00 * g11 - g01 * g10 > 0:
+        raise InvalidInputError("marker metric must be a finite, symmetric, positive definite 2x2 array")
+    return g00, g01, g10, g11
 
 
-def _symmetric_metric(M: np.ndarray) -> np.ndarray:
-    """``G`` of the polar decomposition ``M = R G`` (``R`` orthogonal, ``G`` symmetric positive)."""
-    _, sv, Vt = np.linalg.svd(M)
-    return (Vt.T * sv) @ Vt
+def _rigid_fit(q: list, Y: list, metric, handed: float) -> PlaneMap:
+    """``(M, m0)`` with ``M = R G`` for the given metric ``G``: only ``R`` (orthogonal, ``det R =
+    handed``) and ``m0`` are fitted — a Procrustes problem from ``G p_i`` to ``Y_i``.
+
+    In 2-D its optimum has a closed form: with ``H = Σ (G p_i - mean)(Y_i - mean)ᵀ``, a rotation by
+    ``atan2(H01 - H10, H00 + H11)`` or, mirrored, the reflection ``[[c, s], [s, -c]]`` at
+    ``atan2(H01 + H10, H00 - H11)`` maximises ``tr(R H)`` (what the SVD solution does)."""
+    g00, g01, g10, g11 = _checked_metric(metric)
+    P = [(g00 * x + g01 * y, g10 * x + g11 * y) for x, y in q]
+    n = len(P)
+    pmx, pmy = sum(p[0] for p in P) / n, sum(p[1] for p in P) / n
+    ymx, ymy = sum(y[0] for y in Y) / n, sum(y[1] for y in Y) / n
+    h00 = h01 = h10 = h11 = 0.0
+    for (px, py), (yx, yy) in zip(P, Y):
+        dx, dy, ex, ey = px - pmx, py - pmy, yx - ymx, yy - ymy
+        h00 += dx * ex
+        h01 += dx * ey
+        h10 += dy * ex
+        h11 += dy * ey
+    if handed > 0:
+        th = math.atan2(h01 - h10, h00 + h11)
+        c, s = math.cos(th), math.sin(th)
+        r00, r01, r10, r11 = c, -s, s, c
+    else:
+        th = math.atan2(h01 + h10, h00 - h11)
+        c, s = math.cos(th), math.sin(th)
+        r00, r01, r10, r11 = c, s, s, -c
+    m00, m01 = r00 * g00 + r01 * g10, r00 * g01 + r01 * g11
+    m10, m11 = r10 * g00 + r11 * g10, r10 * g01 + r11 * g11
+    return m00, m01, m10, m11, ymx - (r00 * pmx + r01 * pmy), ymy - (r10 * pmx + r11 * pmy)
+
+
+def _symmetric_metric(m: PlaneMap) -> np.ndarray:
+    """``G`` of the polar decomposition ``M = R G`` (``R`` orthogonal, ``G`` symmetric positive):
+    ``G = sqrt(MᵀM)``, for 2×2 in closed form ``(MᵀM + |det M| I) / sqrt(tr MᵀM + 2 |det M|)``."""
+    m00, m01, m10, m11 = m[:4]
+    a00, a01, a11 = m00 * m00 + m10 * m10, m00 * m01 + m10 * m11, m01 * m01 + m11 * m11
+    d = abs(m00 * m11 - m01 * m10)
+    k = 1.0 / math.sqrt(a00 + a11 + 2.0 * d)
+    return np.array([[(a00 + d) * k, a01 * k], [a01 * k, (a11 + d) * k]])
 
 
 class MarkerView:
@@ -264,52 +362,72 @@ class MarkerView:
             raise InvalidInputError(f"marker side must be > 0 mm, got {side_mm}")
         self.corners = q
         self.side_mm = float(side_mm)
-        self._a, self._b = (scale or PlaneScale()).coefficients()
-        X = marker_corners((0.0, 0.0), 0.0, self.side_mm)
-        w = self._a + q @ self._b
-        self._Y = X * w[:, None]
-        self._M, self._m0 = _free_fit(q, self._Y)
-        if abs(np.linalg.det(self._M)) < 1e-12 * max(1.0, float(np.max(np.abs(self._M)))) ** 2:
+        self._a, self._bx, self._by = scale._fit() if scale is not None else (1.0, 0.0, 0.0)
+        self._q = q.tolist()
+        # The marker's own corners (mm, ArUco order: x = corner 0 → 1, y = corner 0 → 3), each
+        # scaled by w at its image corner.
+        h = 0.5 * self.side_mm
+        self._Y = [(X * w, Y * w) for (X, Y), w in zip(((-h, -h), (h, -h), (h, h), (-h, h)),
+                                                       (self._a + (u * self._bx + v * self._by) for u, v in self._q))]
+        self._map = _free_fit(self._q, self._Y)
+        m00, m01, m10, m11 = self._map[:4]
+        if abs(m00 * m11 - m01 * m10) < 1e-12 * max(1.0, abs(m00), abs(m01), abs(m10), abs(m11)) ** 2:
             raise DegenerateGeometryError("marker corners do not define a plane map")
         if metric is not None:
-            self._M, self._m0 = self._rigid(metric)
+            self._map = self._rigid(metric)
 
-    def _rigid(self, metric) -> tuple[np.ndarray, np.ndarray]:
-        handed = 1.0 if np.linalg.det(self._M) > 0 else -1.0  # a mirrored image stays mirrored
-        return _rigid_fit(self.corners, self._Y, metric, handed)
+    def _rigid(self, metric) -> PlaneMap:
+        m00, m01, m10, m11 = self._map[:4]
+        handed = 1.0 if m00 * m11 - m01 * m10 > 0 else -1.0  # a mirrored image stays mirrored
+        return _rigid_fit(self._q, self._Y, metric, handed)
 
     def with_metric(self, metric) -> "MarkerView":
         """This view with the map's shape ``metric``: only rotation and position refitted to the
         corners, without a second free fit (what ``MarkerView(..., metric=metric)`` gives)."""
         view = copy.copy(self)
-        view._M, view._m0 = self._rigid(metric)
+        view._map = self._rigid(metric)
         return view
+
+    @property
+    def centre_px(self) -> np.ndarray:
+        """Mean of the four corners (px)."""
+        q = self._q
+        return np.array([(((q[0][0] + q[1][0]) + q[2][0]) + q[3][0]) / 4.0,
+                         (((q[0][1] + q[1][1]) + q[2][1]) + q[3][1]) / 4.0])
 
     @property
     def metric(self) -> np.ndarray:
         """The local shape of the map: ``G`` of ``M = R G`` (symmetric positive; units of ``w``·mm/px)."""
-        return _symmetric_metric(self._M)
+        return _symmetric_metric(self._map)
 
     def to_marker(self, p) -> np.ndarray:
         """Image point (px) → marker frame (mm)."""
-        p = np.asarray(p, dtype=float)
-        return (self._M @ p + self._m0) / (self._a + self._b @ p)
+        u, v = np.asarray(p, dtype=float).reshape(2).tolist()
+        m00, m01, m10, m11, c0, c1 = self._map
+        w = self._a + (self._bx * u + self._by * v)
+        return np.array([(m00 * u + m01 * v + c0) / w, (m10 * u + m11 * v + c1) / w])
+
+    def _to_image_xy(self, X0: float, X1: float) -> tuple[float, float]:
+        # (X bᵀ - M) p = m0 - X a: a 2×2 system, by Cramer's rule.
+        m00, m01, m10, m11, c0, c1 = self._map
+        a00, a01 = X0 * self._bx - m00, X0 * self._by - m01
+        a10, a11 = X1 * self._bx - m10, X1 * self._by - m11
+        r0, r1 = c0 - X0 * self._a, c1 - X1 * self._a
+        det = a00 * a11 - a01 * a10
+        if det == 0.0:
+            raise DegenerateGeometryError(f"marker-frame point {(X0, X1)} maps to infinity")
+        return (r0 * a11 - a01 * r1) / det, (a00 * r1 - a10 * r0) / det
 
     def to_image(self, X) -> np.ndarray:
         """Marker-frame point (mm) → image (px)."""
-        X = np.asarray(X, dtype=float).reshape(2)
-        A = np.outer(X, self._b) - self._M
-        try:
-            return np.linalg.solve(A, self._m0 - X * self._a)
-        except np.linalg.LinAlgError:
-            raise DegenerateGeometryError(f"marker-frame point {X} maps to infinity") from None
+        X0, X1 = np.asarray(X, dtype=float).reshape(2).tolist()
+        return np.array(self._to_image_xy(X0, X1))
 
     def pose_at(self, offset_mm, angle_rad: float = 0.0) -> Pose:
         """Image pose of the marker-frame point ``offset_mm`` with a tangent at ``-angle_rad`` from
         the marker x-axis (the :class:`~origami_arm_vs.vision.marker.MarkerMount` convention)."""
-        X = np.asarray(offset_mm, dtype=float).reshape(2)
-        d = np.array([math.cos(-angle_rad), math.sin(-angle_rad)])
-        p0 = self.to_image(X)
-        p1 = self.to_image(X + d)
-        t = p1 - p0
-        return Pose(float(p0[0]), float(p0[1]), math.atan2(t[1], t[0]))
+        X0, X1 = np.asarray(offset_mm, dtype=float).reshape(2).tolist()
+        dx, dy = math.cos(-angle_rad), math.sin(-angle_rad)
+        u0, v0 = self._to_image_xy(X0, X1)
+        u1, v1 = self._to_image_xy(X0 + dx, X1 + dy)
+        return Pose(u0, v0, math.atan2(v1 - v0, u1 - u0))

@@ -121,7 +121,7 @@ class ShapeEstimator:
             # Noise of the fit is left in every tip as a slowly varying error; on 80 random goals
             # a 100-frame memory gave lower steady-state and overshoot errors than 30 frames or
             # none (test/test_loop.py's set and 60 more).
-            self._metric.add(free.corners.mean(axis=0), free.metric)
+            self._metric.add(free.centre_px, free.metric)
         return base_view, self.ee_view(ee_corners, free)
 
     def ee_view(self, ee_corners, free: MarkerView | None = None) -> MarkerView:
@@ -130,7 +130,7 @@ class ShapeEstimator:
         free = free or MarkerView(ee_corners, self.marker_side_mm, self.plane)
         if self._metric is None or self._metric.samples < min(5.0, self.metric_average_frames):
             return free
-        return free.with_metric(self._metric(free.corners.mean(axis=0)))
+        return free.with_metric(self._metric(free.centre_px))
 
     def set_tip_offset(self, offset: TipOffset) -> None:
         self.tip_offsets[offset.module] = offset
