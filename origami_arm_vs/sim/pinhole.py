@@ -112,16 +112,15 @@ def _rot_z(a: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _as_points3(points_mm) -> np.ndarray:
+def _as_points(points_mm) -> np.ndarray:
+    """(n, 2) or (n, 3) finite points (mm); a single point becomes (1, 2|3)."""
     p = np.asarray(points_mm, dtype=float)
     if p.ndim == 1:
         p = p[None, :]
     if p.ndim != 2 or p.shape[1] not in (2, 3):
         raise InvalidInputError(f"points must have shape (n, 2) or (n, 3) (mm), got {np.shape(points_mm)}")
-    if not np.all(np.isfinite(p)):
+    if not np.isfinite(p).all():
         raise InvalidInputError("points to project must be finite")
-    if p.shape[1] == 2:
-        p = np.hstack([p, np.zeros((p.shape[0], 1))])
     return p
 
 
@@ -138,7 +137,10 @@ class PinholeCamera:
         self._R = r_cw.T
         self._t = -self._R @ centre
         self._centre = centre
-        for a in (self._R, self._t, self._centre):
+        # Points on the plane z = 0 need only R's first two columns: no column of zeros to stack
+        # onto every call's points (the simulator projects a few points thousands of times a run).
+        self._RT_rows = {2: self._R.T[:2].copy(), 3: self._R.T.copy()}
+        for a in (self._R, self._t, self._centre, *self._RT_rows.values()):
             a.setflags(write=False)
         self._dist = np.array(intrinsics.dist)
         self._distorted = bool(np.any(self._dist != 0.0))
@@ -159,10 +161,10 @@ class PinholeCamera:
         return self._centre
 
     def _normalised(self, points_mm):
-        p = _as_points3(points_mm)
-        xc = p @ self._R.T + self._t
+        p = _as_points(points_mm)
+        xc = p @ self._RT_rows[p.shape[1]] + self._t
         z = xc[:, 2]
-        if np.any(z <= MIN_DEPTH_MM):
+        if (z <= MIN_DEPTH_MM).any():
             bad = p[np.argmin(z)]
             raise InvalidInputError(
                 f"point {tuple(bad)} (mm) is behind the camera or on its image plane: cannot project it")
@@ -185,7 +187,10 @@ class PinholeCamera:
         if self._distorted:
             a, b = self._distort(a, b)
         k = self.intrinsics
-        return np.stack([k.fx * a + k.cx, k.fy * b + k.cy], axis=-1)
+        out = np.empty((a.shape[0], 2))
+        out[:, 0] = k.fx * a + k.cx
+        out[:, 1] = k.fy * b + k.cy
+        return out
 
     def jacobian(self, points_mm) -> np.ndarray:
         """``∂(u, v)/∂(x, y[, z])`` (px/mm) at each point, shape (n, 2, 2) for planar input, (n, 2, 3) for 3-D.
