@@ -32,6 +32,7 @@ so changing the noise or drop settings does not shift the other draws of a seede
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -51,6 +52,9 @@ from origami_arm_vs.sim.render import RenderConfig
 BODY_SPACING_MM = 2.0
 # Times closer than this (s) count as equal (capture schedule vs accumulated step times).
 _TIME_EPS = 1e-9
+#: A plant step whose channels all stay this far (mm) from the stops is integrated in closed form;
+#: far above the rounding of a length (~1e-14 mm), so the grid could not have found a stop there.
+STOP_CLEARANCE_MM = 1e-9
 
 
 @dataclass(frozen=True)
@@ -181,12 +185,20 @@ class GroundTruth:
     stamp: float
     tendon_lengths_mm: np.ndarray
     arcs_mm: tuple[Arc, ...]
-    body_px: np.ndarray
     module_tips_px: np.ndarray
     module_bases_pose_px: tuple[Pose, ...]
     features_px: np.ndarray
     base_marker_corners_px: np.ndarray = field(default=None)
     ee_marker_corners_px: np.ndarray = field(default=None)
+    camera: Optional[PinholeCamera] = field(default=None, repr=False)  #: projects :attr:`body_px`
+
+    @functools.cached_property
+    def body_px(self) -> np.ndarray:
+        """Backbone points ``BODY_SPACING_MM`` apart along the whole arm, projected (k, 2) px.
+
+        Computed on first use: the closed loop reads the ground truth every control cycle but not
+        the body, which was a third of the cost of :meth:`ArmSimulator.ground_truth`."""
+        return self.camera.project(chain_points(self.arcs_mm, BODY_SPACING_MM))
 
 
 class ArmSimulator:
@@ -213,7 +225,14 @@ class ArmSimulator:
         self._next_capture = 0
         w, h = config.intrinsics.width, config.intrinsics.height
         # Pixel centres are integer coordinates, so the image covers [-0.5, size - 0.5).
-        self._image_box = (-0.5, -0.5, w - 0.5, h - 0.5)
+        self._box_lo, self._box_hi = np.array([-0.5, -0.5]), np.array([w - 0.5, h - 0.5])
+        # The base never moves: its marker's world corners are a constant of the rig.
+        mb = config.base_mount.marker_pose_world(self._base_pose)
+        self._base_corners_mm = marker_corners(mb.position, mb.psi, config.marker_side_mm)
+        # The shape and the true marker corners are functions of the tendon lengths alone, and the
+        # same lengths are asked for several times (a capture and the ground truth at a control
+        # tick, every frame of an arm at rest): kept for the last lengths seen.
+        self._shape_of: tuple[bytes, tuple[Arc, ...], np.ndarray] | None = None
         self._capture()
 
     # ----------------------------------------------------------------------------------- time
@@ -290,6 +309,8 @@ class ArmSimulator:
             return
         m = max(1, int(math.ceil(duration / self.config.physics_dt_s - 1e-9)))
         h = duration / m
+        if self._advance_clear_of_stops(vt, m * h):
+            return
         tau = self.config.actuator_tau_s
         lo, hi = self._lo, self._hi
         L, V = self._L, self._V
@@ -321,6 +342,42 @@ class ArmSimulator:
         V = np.where(((L >= hi) & (V > 0)) | ((L <= lo) & (V < 0)), 0.0, V)
         self._L, self._V = L, V
 
+    def _advance_clear_of_stops(self, vt: np.ndarray, duration: float) -> bool:
+        """:meth:`_advance` in closed form at its last substep, when no channel can reach a stop
+        during ``duration`` s (the usual case); ``False``, state untouched, when one might.
+
+        Why: the substep grid is only needed to find the substep at which a channel hits a stop;
+        evaluating it cost more than the rest of the plant. Under a first-order lag the velocity
+        changes sign at most once, so a channel's length over the call lies between its values at
+        the start, at the end and at that one extremum. If all of them keep ``STOP_CLEARANCE_MM``
+        from both stops, no substep can reach one, and the last substep of the grid is the same
+        formula evaluated here. Channels pinned at a stop stay there (velocity 0), as on the grid.
+        """
+        tau = self.config.actuator_tau_s
+        lo, hi = self._lo + STOP_CLEARANCE_MM, self._hi - STOP_CLEARANCE_MM
+        lengths, velocities = [], []
+        for L, V, target in zip(self._L.tolist(), self._V.tolist(), vt.tolist()):
+            if (L >= self._hi and target >= 0 and V >= 0) or (L <= self._lo and target <= 0 and V <= 0):
+                lengths.append(L)
+                velocities.append(0.0)
+                continue
+            if tau > 0.0:
+                L_end = L + target * duration - (V - target) * tau * math.expm1(-duration / tau)
+                V_end = target + (V - target) * math.exp(-duration / tau)
+                extremes = [L, L_end]
+                if V * target < 0.0:
+                    t_turn = tau * math.log1p(-V / target)  # where the velocity is 0 (inf: never)
+                    if 0.0 < t_turn < duration:
+                        extremes.append(L + target * t_turn - (V - target) * tau * math.expm1(-t_turn / tau))
+            else:
+                L_end, V_end, extremes = L + target * duration, target, [L, L + target * duration]
+            if min(extremes) < lo or max(extremes) > hi:
+                return False
+            lengths.append(L_end)
+            velocities.append(V_end)
+        self._L, self._V = np.array(lengths), np.array(velocities)
+        return True
+
     # ---------------------------------------------------------------------------------- state
     def tendon_lengths(self) -> np.ndarray:
         """True tendon lengths (n_modules, 2), mm."""
@@ -330,17 +387,24 @@ class ArmSimulator:
         """True actuator velocities (n_modules, 2), mm/s."""
         return self._V.reshape(-1, 2).copy()
 
+    def _shape(self) -> tuple[tuple[Arc, ...], np.ndarray]:
+        """The true arcs (mm) and the noise-free marker corners (2, 4, 2) px for the current lengths."""
+        key = self._L.tobytes()
+        if self._shape_of is None or self._shape_of[0] != key:
+            L = self._L.reshape(-1, 2).tolist()
+            arcs = chain(self._base_pose, [shape_from_lengths(l1, l23, d) for (l1, l23), d in zip(L, self._offsets)])
+            corners = self.camera.project(self._marker_corners_world(arcs)).reshape(2, 4, 2)
+            corners.setflags(write=False)
+            self._shape_of = (key, arcs, corners)
+        return self._shape_of[1], self._shape_of[2]
+
     def _arcs(self) -> tuple[Arc, ...]:
-        L = self._L.reshape(-1, 2)
-        shapes = [shape_from_lengths(L[i, 0], L[i, 1], self._offsets[i]) for i in range(L.shape[0])]
-        return chain(self._base_pose, shapes)
+        return self._shape()[0]
 
     def _marker_corners_world(self, arcs) -> np.ndarray:
         cfg = self.config
-        mb = cfg.base_mount.marker_pose_world(self._base_pose)
         me = cfg.ee_mount.marker_pose_world(arcs[-1].tip())
-        side = cfg.marker_side_mm
-        return np.vstack([marker_corners(mb.position, mb.psi, side), marker_corners(me.position, me.psi, side)])
+        return np.vstack([self._base_corners_mm, marker_corners(me.position, me.psi, cfg.marker_side_mm)])
 
     def project(self, points_mm) -> np.ndarray:
         """World points (mm) to pixels with the simulated camera."""
@@ -354,27 +418,26 @@ class ArmSimulator:
 
     def ground_truth(self) -> GroundTruth:
         """The true state now (see :class:`GroundTruth`)."""
-        arcs = self._arcs()
-        bases = np.array([a.base.position for a in arcs])
-        tangents = np.array([a.base.tangent for a in arcs])
-        tips = np.array([a.point(a.s) for a in arcs])
+        arcs, corners = self._shape()
+        bases = np.array([(a.base.u, a.base.v) for a in arcs])
+        tangents = np.array([(math.cos(a.base.psi), math.sin(a.base.psi)) for a in arcs])
+        tips = np.array([a.point_xy(a.s) for a in arcs])
         base_px = self.camera.project(bases)
         tangent_px = np.einsum("nij,nj->ni", self.camera.jacobian(bases), tangents)
         base_poses = tuple(Pose(float(p[0]), float(p[1]), math.atan2(d[1], d[0]))
                            for p, d in zip(base_px, tangent_px))
         tips_px = self.camera.project(tips)
         features = np.array([fit_arc(b, tp).features() for b, tp in zip(base_poses, tips_px)])
-        corners = self.camera.project(self._marker_corners_world(arcs)).reshape(2, 4, 2)
         return GroundTruth(
             stamp=self._t,
             tendon_lengths_mm=self.tendon_lengths(),
             arcs_mm=arcs,
-            body_px=self.camera.project(chain_points(arcs, BODY_SPACING_MM)),
             module_tips_px=tips_px,
             module_bases_pose_px=base_poses,
             features_px=features,
-            base_marker_corners_px=corners[0],
-            ee_marker_corners_px=corners[1],
+            base_marker_corners_px=corners[0].copy(),
+            ee_marker_corners_px=corners[1].copy(),
+            camera=self.camera,
         )
 
     # --------------------------------------------------------------------------------- camera
@@ -382,16 +445,16 @@ class ArmSimulator:
         cfg = self.config
         stamp = self._next_capture / cfg.camera_rate_hz
         self._next_capture += 1
-        true_px = self.camera.project(self._marker_corners_world(self._arcs())).reshape(2, 4, 2)
+        true_px = self._shape()[1]
         latency = self._rng.uniform(cfg.latency_s[0], cfg.latency_s[1])
-        dropped = self._rng.random(2) < cfg.drop_probability
+        dropped = (self._rng.random(2) < cfg.drop_probability).tolist()
         measured = true_px + cfg.pixel_noise_px * self._rng.standard_normal((2, 4, 2))
-        x0, y0, x1, y1 = self._image_box
-        u, v = measured[..., 0], measured[..., 1]
-        seen = np.all((u >= x0) & (u < x1) & (v >= y0) & (v < y1), axis=1) & ~dropped
+        inside = ((measured >= self._box_lo) & (measured < self._box_hi)).all(axis=(1, 2)).tolist()
         poses: list[Optional[MarkerPose]] = [None, None]
         corners: list[Optional[np.ndarray]] = [None, None]
-        for i in np.flatnonzero(seen):
+        for i in (0, 1):
+            if dropped[i] or not inside[i]:
+                continue
             q = measured[i]
             try:
                 poses[i] = pose_from_corners(q, cfg.marker_side_mm)
