@@ -39,7 +39,6 @@ closed loop's time. They agree with the general solvers to round-off.
 
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np
@@ -55,9 +54,10 @@ MAX_CORNER_PX = 1e6
 
 def checked_corners(corners) -> np.ndarray:
     q = np.asarray(corners, dtype=float)
-    if q.shape != (4, 2) or not np.isfinite(q).all():
+    values = q.ravel().tolist()  # eight numbers: checked in Python, below numpy's per-call cost
+    if q.shape != (4, 2) or not all(map(math.isfinite, values)):
         raise InvalidInputError("marker corners must be a finite (4, 2) array")
-    if np.abs(q).max() > MAX_CORNER_PX:
+    if max(map(abs, values)) > MAX_CORNER_PX:
         raise InvalidInputError(f"marker corners beyond ±{MAX_CORNER_PX:g} px are not from a camera image")
     return q
 
@@ -197,9 +197,11 @@ class MetricField:
             raise InvalidInputError(f"spread_px must be > 0, got {spread_px}")
         self.forget = 1.0 - 1.0 / memory_frames
         self.spread_px = float(spread_px)
-        self._ref: np.ndarray | None = None
-        self._A = np.zeros((3, 3))
-        self._B = np.zeros((3, 3))   # columns: g11, g12, g22
+        self._ref: tuple[float, float] | None = None
+        # Forgetting sums in floats (one frame each): A = Σ φ φᵀ (3×3) and B = Σ φ yᵀ (columns
+        # g11, g12, g22), φ = [1, p - p_ref], as row-major lists.
+        self._A = [0.0] * 9
+        self._B = [0.0] * 9
         self._n = 0.0
 
     @property
@@ -208,26 +210,30 @@ class MetricField:
         return self._n
 
     def add(self, p, G) -> None:
-        p = np.asarray(p, dtype=float).reshape(2)
+        px, py = np.asarray(p, dtype=float).reshape(2).tolist()
+        (g11, g12), (_, g22) = np.asarray(G, dtype=float).tolist()
         if self._ref is None:
-            self._ref = p.copy()
-        phi = np.array([1.0, *(p - self._ref)])
-        y = np.array([G[0, 0], G[0, 1], G[1, 1]])
-        # Broadcast products, not np.outer: the same numbers without its per-call overhead.
-        self._A = self.forget * self._A + phi[:, None] * phi[None, :]
-        self._B = self.forget * self._B + phi[:, None] * y[None, :]
-        self._n = self.forget * self._n + 1.0
+            self._ref = (px, py)
+        phi = (1.0, px - self._ref[0], py - self._ref[1])
+        y = (g11, g12, g22)
+        f = self.forget
+        self._A = [f * a + phi[k // 3] * phi[k % 3] for k, a in enumerate(self._A)]
+        self._B = [f * b + phi[k // 3] * y[k % 3] for k, b in enumerate(self._B)]
+        self._n = f * self._n + 1.0
 
     def __call__(self, p) -> np.ndarray:
         if self._ref is None:
             raise DegenerateGeometryError("no marker shape has been seen yet")
-        p = np.asarray(p, dtype=float).reshape(2)
-        A = self._A + self._n * self.spread_px ** 2 * np.diag([0.0, 1.0, 1.0])
-        # G(p) = phiᵀ A⁻¹ B = zᵀ B with A z = phi (A is symmetric): one 3-vector solve, by Cramer's
-        # rule in floats (a frame's only 3×3 system; np.linalg.solve's overhead was most of its cost).
-        phi = (1.0, float(p[0] - self._ref[0]), float(p[1] - self._ref[1]))
-        z = _solve3(A.tolist(), phi)
-        g11, g12, g22 = (z[0] * b0 + z[1] * b1 + z[2] * b2 for b0, b1, b2 in zip(*self._B.tolist()))
+        px, py = np.asarray(p, dtype=float).reshape(2).tolist()
+        ridge = self._n * self.spread_px ** 2
+        A = list(self._A)
+        A[4] += ridge
+        A[8] += ridge
+        # G(p) = φᵀ A⁻¹ B = zᵀ B with A z = φ (A is symmetric): one 3-vector solve, by Cramer's rule
+        # in floats (a frame's only 3×3 system; np.linalg.solve's overhead was most of its cost).
+        z0, z1, z2 = _solve3((A[0:3], A[3:6], A[6:9]), (1.0, px - self._ref[0], py - self._ref[1]))
+        B = self._B
+        g11, g12, g22 = (z0 * B[j] + z1 * B[3 + j] + z2 * B[6 + j] for j in range(3))
         return np.array([[g11, g12], [g12, g22]])
 
 
@@ -290,7 +296,7 @@ def _free_fit(q: list, Y: list) -> PlaneMap:
 
 def _checked_metric(metric) -> tuple[float, float, float, float]:
     G = np.asarray(metric, dtype=float)
-    if G.shape != (2, 2) or not np.isfinite(G).all():
+    if G.shape != (2, 2) or not all(map(math.isfinite, G.ravel().tolist())):
         raise InvalidInputError("marker metric must be a finite, symmetric, positive definite 2x2 array")
     (g00, g01), (g10, g11) = G.tolist()
     # np.allclose(G, G.T)'s test (rtol 1e-5, atol 1e-8), both ways round.
@@ -384,7 +390,8 @@ class MarkerView:
     def with_metric(self, metric) -> "MarkerView":
         """This view with the map's shape ``metric``: only rotation and position refitted to the
         corners, without a second free fit (what ``MarkerView(..., metric=metric)`` gives)."""
-        view = copy.copy(self)
+        view = object.__new__(MarkerView)   # a shallow copy, without copy.copy's generic machinery
+        view.__dict__.update(self.__dict__)
         view._map = self._rigid(metric)
         return view
 

@@ -91,7 +91,7 @@ class ShapeEstimator:
             raise InvalidInputError(f"metric_average_frames must be an int >= 0, got {metric_average_frames!r}")
         self.metric_average_frames = metric_average_frames
         self._metric = MetricField(metric_average_frames) if metric_average_frames else None
-        self._base_sum: np.ndarray | None = None
+        self._base_sum: list[float] | None = None   # base corners summed, row-major (px)
         self._base_n = 0
         self.tip_offsets = {o.module: o for o in tip_offsets}
         self.frozen: list[Arc] = []
@@ -109,13 +109,17 @@ class ShapeEstimator:
         # Validate both before any state changes: a bad frame must not poison the averages.
         base, ee_corners = checked_corners(base_corners), checked_corners(ee_corners)
         samples = (self.plane.sample(base, self.marker_side_mm), self.plane.sample(ee_corners, self.marker_side_mm))
-        if self._base_sum is None or np.max(np.abs(base - self._base_sum / self._base_n)) > self.base_jump_px:
-            self._base_sum, self._base_n = np.zeros((4, 2)), 0
-        self._base_sum = self._base_sum + base
+        # The running sum of the base corners in floats (eight numbers a frame).
+        corners = base.ravel().tolist()
+        n = self._base_n
+        if self._base_sum is None or max(abs(q - s / n) for q, s in zip(corners, self._base_sum)) > self.base_jump_px:
+            self._base_sum, self._base_n = [0.0] * 8, 0
+        self._base_sum = [s + q for s, q in zip(self._base_sum, corners)]
         self._base_n += 1
         for sample in samples:
             self.plane.add_sample(*sample)
-        base_view = MarkerView(self._base_sum / self._base_n, self.marker_side_mm, self.plane)
+        mean = [s / self._base_n for s in self._base_sum]
+        base_view = MarkerView(np.array(mean).reshape(4, 2), self.marker_side_mm, self.plane)
         free = MarkerView(ee_corners, self.marker_side_mm, self.plane)
         if self._metric is not None:
             # Noise of the fit is left in every tip as a slowly varying error; on 80 random goals
