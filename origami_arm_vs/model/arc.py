@@ -16,6 +16,7 @@ written here as ``sigma * [sinc(t), sin(t/2) sinc(t/2)]`` with ``t = k sigma`` a
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Iterable, Sequence
@@ -221,14 +222,17 @@ def distance_to_arc(points, arc: Arc) -> np.ndarray:
     centre = np.array([0.0, r])
     rel = local - centre
     # Angle swept from the base around the centre, in the arc's direction of travel.
-    phi = np.arctan2(rel[:, 0], -np.sign(r) * rel[:, 1])
+    phi = np.arctan2(rel[:, 0], -math.copysign(1.0, r) * rel[:, 1])
     phi = np.mod(phi, 2.0 * math.pi)
     sweep = abs(arc.theta)
     on_arc = phi <= sweep
     d_circle = np.abs(np.hypot(rel[:, 0], rel[:, 1]) - abs(r))
-    ends = np.stack([np.zeros(2), arc.point(arc.s) - arc.base.position], axis=0)
-    ends = ends @ rotation(arc.base.psi)  # back into the base frame
-    d_end = np.min(np.hypot(local[:, None, 0] - ends[None, :, 0], local[:, None, 1] - ends[None, :, 1]), axis=1)
+    # The tip back in the base frame (the base end is the origin), in floats: this runs per cycle.
+    tu, tv = arc.point_xy(arc.s)
+    du, dv = tu - arc.base.u, tv - arc.base.v
+    c, s = math.cos(arc.base.psi), math.sin(arc.base.psi)
+    ex, ey = du * c + dv * s, dv * c - du * s
+    d_end = np.minimum(np.hypot(local[:, 0], local[:, 1]), np.hypot(local[:, 0] - ex, local[:, 1] - ey))
     return np.where(on_arc, np.minimum(d_circle, d_end), d_end)
 
 
@@ -236,4 +240,5 @@ def distance_to_chain(points, arcs: Sequence[Arc]) -> np.ndarray:
     """Distance from each point to the nearest arc of a chain, shape (n,)."""
     if not arcs:
         raise InvalidInputError("distance to an empty chain is undefined")
-    return np.min(np.stack([distance_to_arc(points, a) for a in arcs]), axis=0)
+    q = np.atleast_2d(np.asarray(points, dtype=float))
+    return functools.reduce(np.minimum, (distance_to_arc(q, a) for a in arcs))

@@ -314,8 +314,8 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
             cmd[2 * i:2 * i + 2] = out.v
 
         gt = sim.ground_truth()
-        grown = [sim.project(gt.arcs_mm[m].points(64)) for m in range(i + 1)]
-        dev = float(np.max(distance_to_chain(np.vstack(grown), record.desired)))
+        grown = sim.project(np.vstack([gt.arcs_mm[m].points(64) for m in range(i + 1)]))  # one call: per cycle
+        dev = float(np.max(distance_to_chain(grown, record.desired)))
         rows.append(LoopRow(
             t=t, active=i, f_meas=meas.f if meas is not None else (np.nan, np.nan), f_ref=state.f_ref,
             fdot_ref=state.fdot_ref, error=out.error, v=cmd, jacobian=out.jacobian, updated=out.updated,

@@ -422,11 +422,12 @@ class ArmSimulator:
         bases = np.array([(a.base.u, a.base.v) for a in arcs])
         tangents = np.array([(math.cos(a.base.psi), math.sin(a.base.psi)) for a in arcs])
         tips = np.array([a.point_xy(a.s) for a in arcs])
-        base_px = self.camera.project(bases)
+        n = len(arcs)
+        ends_px = self.camera.project(np.vstack([bases, tips]))  # one call for both: this runs every cycle
+        base_px, tips_px = ends_px[:n], ends_px[n:]
         tangent_px = np.einsum("nij,nj->ni", self.camera.jacobian(bases), tangents)
         base_poses = tuple(Pose(float(p[0]), float(p[1]), math.atan2(d[1], d[0]))
                            for p, d in zip(base_px, tangent_px))
-        tips_px = self.camera.project(tips)
         features = np.array([fit_arc(b, tp).features() for b, tp in zip(base_poses, tips_px)])
         return GroundTruth(
             stamp=self._t,

@@ -30,6 +30,7 @@ MIN_DIAGONAL_FRACTION = 1e-9
 
 # Marker-frame corners of a unit square, ArUco order.
 _UNIT_CORNERS = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
+_UNIT_CORNERS_LIST = _UNIT_CORNERS.tolist()
 
 
 @dataclass(frozen=True)
@@ -61,7 +62,11 @@ def marker_corners(centre_xy, heading: float, side: float) -> np.ndarray:
         raise InvalidInputError(f"marker centre must be a finite 2-vector, got {centre_xy!r}")
     if not (math.isfinite(heading) and math.isfinite(side)) or side <= 0:
         raise InvalidInputError(f"need a finite heading and side > 0, got {heading}, {side}")
-    return c + (side * _UNIT_CORNERS) @ rotation(heading).T
+    # Floats, not a 4x2 matmul: the simulator places a marker at every frame.
+    cx, cy = c.tolist()
+    co, si = math.cos(heading), math.sin(heading)
+    return np.array([(cx + (side * x * co - side * y * si), cy + (side * x * si + side * y * co))
+                     for x, y in _UNIT_CORNERS_LIST])
 
 
 def pose_from_corners(corners_px, side_mm: float) -> MarkerPose:
@@ -81,12 +86,12 @@ def pose_from_corners(corners_px, side_mm: float) -> MarkerPose:
     q = np.asarray(corners_px, dtype=float)
     if q.shape != (4, 2):
         raise InvalidInputError(f"marker corners must have shape (4, 2), got {np.shape(corners_px)}")
-    if not np.all(np.isfinite(q)):
+    # Plain floats: four points are far below numpy's per-call overhead (this runs per frame).
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = pts = q.tolist()
+    if not all(math.isfinite(x) and math.isfinite(y) for x, y in pts):
         raise InvalidInputError("marker corners must be finite")
     if not (math.isfinite(side_mm) and side_mm > 0):
         raise InvalidInputError(f"marker side must be finite and > 0 mm, got {side_mm}")
-    # Plain floats: four points are far below numpy's per-call overhead (this runs per frame).
-    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = q.tolist()
     d1x, d1y, d2x, d2y = x2 - x0, y2 - y0, x3 - x1, y3 - y1
     n1, n2 = math.hypot(d1x, d1y), math.hypot(d2x, d2y)
     den = d1x * d2y - d1y * d2x
@@ -137,5 +142,6 @@ class MarkerMount:
         the marker's corners with ``marker_corners(m.position, m.psi, side_mm)``.
         """
         psi = backbone.psi + self.angle_rad
-        c = backbone.position - rotation(psi) @ np.asarray(self.offset_mm)
-        return MarkerPose(float(c[0]), float(c[1]), wrap_angle(psi), 1.0)
+        co, si = math.cos(psi), math.sin(psi)
+        ox, oy = self.offset_mm
+        return MarkerPose(backbone.u - (co * ox - si * oy), backbone.v - (si * ox + co * oy), wrap_angle(psi), 1.0)
