@@ -153,8 +153,9 @@ class Measurement:
         ok = [m for m in items if m.valid]
         if not ok:
             return None
-        return Measurement(float(np.mean([m.stamp for m in ok])),
-                           tuple(float(x) for x in np.mean([m.f for m in ok], axis=0)))
+        # sum / len, not np.mean: a few floats per control period (numpy sums those in the same order).
+        n = len(ok)
+        return Measurement(sum(m.stamp for m in ok) / n, (sum(m.f[0] for m in ok) / n, sum(m.f[1] for m in ok) / n))
 
 
 @dataclass(frozen=True)

@@ -141,10 +141,12 @@ def tip_jacobian_guess(base: Pose, shapes: Sequence[Sequence[float]],
 
 
 def pose_mean(poses: Sequence[Pose]) -> np.ndarray:
-    """[u, v, psi] mean of image poses (circular mean of the headings)."""
-    u = float(np.mean([p.u for p in poses]))
-    v = float(np.mean([p.v for p in poses]))
-    psi = math.atan2(np.mean([math.sin(p.psi) for p in poses]), np.mean([math.cos(p.psi) for p in poses]))
+    """[u, v, psi] mean of image poses, at least one (circular mean of the headings)."""
+    # sum / len, not np.mean: a few poses per control period (numpy sums those in the same order).
+    n = len(poses)
+    u = sum(p.u for p in poses) / n
+    v = sum(p.v for p in poses) / n
+    psi = math.atan2(sum(math.sin(p.psi) for p in poses) / n, sum(math.cos(p.psi) for p in poses) / n)
     return np.array([u, v, psi])
 
 

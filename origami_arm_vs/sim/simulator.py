@@ -229,6 +229,7 @@ class ArmSimulator:
         # The base never moves: its marker's world corners are a constant of the rig.
         mb = config.base_mount.marker_pose_world(self._base_pose)
         self._base_corners_mm = marker_corners(mb.position, mb.psi, config.marker_side_mm)
+        self._base_corners_px = self.camera.project(self._base_corners_mm)
         # The shape and the true marker corners are functions of the tendon lengths alone, and the
         # same lengths are asked for several times (a capture and the ground truth at a control
         # tick, every frame of an arm at rest): kept for the last lengths seen.
@@ -393,7 +394,8 @@ class ArmSimulator:
         if self._shape_of is None or self._shape_of[0] != key:
             L = self._L.reshape(-1, 2).tolist()
             arcs = chain(self._base_pose, [shape_from_lengths(l1, l23, d) for (l1, l23), d in zip(L, self._offsets)])
-            corners = self.camera.project(self._marker_corners_world(arcs)).reshape(2, 4, 2)
+            ee_mm = self._marker_corners_world(arcs)[4:]
+            corners = np.stack([self._base_corners_px, self.camera.project(ee_mm)])  # the base's are a constant
             corners.setflags(write=False)
             self._shape_of = (key, arcs, corners)
         return self._shape_of[1], self._shape_of[2]
