@@ -27,10 +27,13 @@ without obstacles (:func:`whole_body.settle_and_plan`), so all three meet the sa
 
 Writes into ``--out`` (default ``doc/bench``):
 
-* ``headline.json`` — exactly ``{"family", "seed", "rows"}``, one row per controller and speed
+* ``headline.json`` — ``{"family", "seed", "rows", "pipeline"}``: one row per controller and speed
   (:data:`ROW_KEYS`; ``converged`` counts IK-refused goals as not converged, ``ik_refused`` says
   how many; ``corridor_runs`` the corridor runs judged, ``corridor_contacts`` how many of them had
-  a whole-body contact; medians and worsts over the runs where the value is defined);
+  a whole-body contact; medians and worsts over the runs where the value is defined), and the
+  speed of the pipeline (issue 17): ``sim_speed_x_realtime``, simulated seconds per CPU second of
+  the one-process loop without rendering (:mod:`origami_arm_vs.evaluation.sim_speed`, measured
+  first, before the workers start; ``--sim-speed-goals 0`` leaves ``pipeline`` out);
 * ``headline_results.json`` — every run's numbers (rig draw, metrics, wall and CPU time), the
   per-row extras (failures, final body deviation, broken runs) and the mirrored-camera study;
 * ``headline.md`` with ``headline_tip.png`` and ``headline_body.png`` — the report.
@@ -73,6 +76,7 @@ from origami_arm_vs.evaluation.bench import OBSTACLE_CLEARANCE_PX, OBSTACLE_GAP_
     ideal_sweep_px, obstacles_beside_curve
 from origami_arm_vs.evaluation.metrics import BODY_RADIUS_PX
 from origami_arm_vs.evaluation.report import update_readme
+from origami_arm_vs.evaluation.sim_speed import SPEED_GOALS, measure_sim_speed, summary_line
 from origami_arm_vs.evaluation.user_metrics import UserMetricConfig, summarize_user, user_metrics
 from origami_arm_vs.evaluation.whole_body import WholeBodyConfig, run_whole_body, settle_and_plan, \
     whole_body_deviation
@@ -246,11 +250,15 @@ def _select(results, controller, speed, corridor):
 
 
 def headline_doc(ranges: FamilyRanges, seed: int, results: list[dict], controllers=CONTROLLERS,
-                 speeds=SPEEDS) -> dict:
-    """``headline.json``: the family's ranges, the seed and one row per controller and speed."""
+                 speeds=SPEEDS, pipeline: dict | None = None) -> dict:
+    """``headline.json``: the family's ranges, the seed, one row per controller and speed, and the
+    ``pipeline`` speeds when given."""
     rows = [headline_row(c, f, _select(results, c, f, False), _select(results, c, f, True))
             for f in speeds for c in controllers]
-    return {"family": ranges.to_json(), "seed": int(seed), "rows": rows}
+    doc = {"family": ranges.to_json(), "seed": int(seed), "rows": rows}
+    if pipeline is not None:
+        doc["pipeline"] = dict(pipeline)
+    return doc
 
 
 def row_extras(results: list[dict], controllers=CONTROLLERS, speeds=SPEEDS) -> dict:
@@ -534,6 +542,7 @@ class HeadlineConfig:
     controllers: tuple = CONTROLLERS
     speeds: tuple = SPEEDS
     loop: LoopConfig = dataclasses.field(default_factory=LoopConfig)
+    sim_speed_goals: int = SPEED_GOALS   #: goals timed for ``pipeline.sim_speed_x_realtime`` (0: not measured)
 
 
 def _pool_map(fn, jobs, workers, log):
@@ -556,6 +565,12 @@ def run_headline(cfg: HeadlineConfig, out: pathlib.Path, log=print, ranges: Fami
     wall0 = time.perf_counter()
     ranges = ranges or FamilyRanges()
     out.mkdir(parents=True, exist_ok=True)
+    pipeline = None
+    if cfg.sim_speed_goals > 0:
+        # First, while this process has the machine to itself (the workers come next).
+        speed = measure_sim_speed(cfg.sim_speed_goals)
+        log(f"headline: {summary_line(speed)}")
+        pipeline = {"sim_speed_x_realtime": speed["sim_speed_x_realtime"]}
     # Rig by rig, so the lines of one rig come together and a partial run has whole rigs.
     jobs = [(ranges, cfg.seed, k, c, f, cor, cfg.loop)
             for k in range(cfg.goals) for cor in ((False, True) if k < cfg.corridors else (False,))
@@ -581,7 +596,7 @@ def run_headline(cfg: HeadlineConfig, out: pathlib.Path, log=print, ranges: Fami
             f"[{(r.get('error') or r.get('failure') or '')[:100]}]"))
         mirror.sort(key=lambda r: (r["index"], r["case"], r["controller"]))
 
-    headline = headline_doc(ranges, cfg.seed, results, cfg.controllers, cfg.speeds)
+    headline = headline_doc(ranges, cfg.seed, results, cfg.controllers, cfg.speeds, pipeline)
     (out / HEADLINE_FILE).write_text(json.dumps(_json_safe(headline), indent=1, allow_nan=False) + "\n")
     doc = {"config": {"goals": cfg.goals, "seed": cfg.seed, "workers": cfg.workers, "corridors": cfg.corridors,
                       "mirror_rigs": cfg.mirror_rigs, "controllers": list(cfg.controllers),
@@ -628,6 +643,8 @@ def main(argv=None) -> int:
     ap.add_argument("--controllers", default=",".join(d.controllers),
                     help=f"comma-separated subset of {','.join(CONTROLLERS)}")
     ap.add_argument("--speeds", default=",".join(f"{f:g}" for f in d.speeds), help="comma-separated speed factors")
+    ap.add_argument("--sim-speed-goals", type=int, default=d.sim_speed_goals,
+                    help=f"goals timed for pipeline.sim_speed_x_realtime (default {d.sim_speed_goals}; 0 skips it)")
     ap.add_argument("--update-readme", metavar="FILE", help="rebuild the headline table in FILE from headline.json")
     ap.add_argument("--render-only", action="store_true",
                     help="rebuild headline.md, the figures and the README table from OUT's files of an earlier run")
@@ -648,10 +665,12 @@ def main(argv=None) -> int:
         if bad or not controllers:
             ap.error(f"unknown controller(s) {bad}; known: {', '.join(CONTROLLERS)}")
         if args.goals < 1 or args.workers < 1 or args.corridors < 0 or args.mirror_rigs < 0 \
-                or not speeds or not all(f > 0 for f in speeds):
-            ap.error("--goals and --workers must be >= 1, --corridors and --mirror-rigs >= 0, speeds > 0")
+                or args.sim_speed_goals < 0 or not speeds or not all(f > 0 for f in speeds):
+            ap.error("--goals and --workers must be >= 1, --corridors, --mirror-rigs and --sim-speed-goals >= 0, "
+                     "speeds > 0")
         cfg = HeadlineConfig(goals=args.goals, seed=args.seed, workers=args.workers, corridors=args.corridors,
-                             mirror_rigs=args.mirror_rigs, controllers=controllers, speeds=speeds)
+                             mirror_rigs=args.mirror_rigs, controllers=controllers, speeds=speeds,
+                             sim_speed_goals=args.sim_speed_goals)
         t0 = time.perf_counter()
         headline = run_headline(cfg, out, log=lambda s: print(s, flush=True))
         print(f"headline: {(out / HEADLINE_FILE).resolve()} ({(time.perf_counter() - t0) / 60:.1f} min)")

@@ -1,0 +1,76 @@
+"""``python -m origami_arm_vs.evaluation.sim_speed``: how fast the one-process closed loop runs
+without rendering (issue 17: at least 100x real time on one core). A benchmark that prints
+numbers, not a timed test.
+
+What is timed: :func:`origami_arm_vs.sim.loop.run_closed_loop` on the first ``--goals`` goals of
+``config/scenario_acceptance.yaml`` (camera 30 Hz with 100 ms latency, control 10 Hz, plant
+substeps of 2 ms), each with the simulator seeded as the acceptance test seeds it, one after the
+other in this process. ``sim_speed_x_realtime`` is the simulated seconds over the CPU seconds
+(``time.process_time``: this process's CPU time, so a busy machine inflates it less than wall
+time would, and the loop is single-threaded: CPU seconds are seconds on one core). The per-goal
+rates show how the cost scales: CPU time per simulated second is about constant across goals of
+different lengths, since the loop's work is per camera frame and per control cycle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+import time
+from dataclasses import replace
+
+from origami_arm_vs.evaluation.scenario import load_scenario
+from origami_arm_vs.sim.loop import run_closed_loop
+from origami_arm_vs.sim.simulator import ArmSimulator
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+SCENARIO = ROOT / "config" / "scenario_acceptance.yaml"
+#: Goals timed by default: ~5 min of simulated time, a few seconds of CPU.
+SPEED_GOALS = 5
+
+
+def measure_sim_speed(goals: int = SPEED_GOALS, scenario: pathlib.Path = SCENARIO) -> dict:
+    """Simulated s per CPU s of the one-process loop over the scenario's first ``goals`` goals.
+
+    Returns ``sim_speed_x_realtime`` and what it is made of: ``sim_time_s``, ``cpu_time_s``,
+    ``cpu_ms_per_sim_s``, the scenario's ``camera_rate_hz`` and ``control_rate_hz``, and per goal
+    ``[sim s, cpu s]`` (``per_goal``).
+    """
+    sc = load_scenario(pathlib.Path(scenario))
+    per_goal = []
+    for k, goal in enumerate(sc.goals[:max(int(goals), 1)]):
+        sim = ArmSimulator(replace(sc.sim, seed=sc.sim.seed + 1000 * k))   # as test_loop and scenario_cli
+        c0 = time.process_time()
+        run_closed_loop(sim, goal, sc.loop)
+        per_goal.append([sim.t, time.process_time() - c0])
+    sim_s = sum(s for s, _ in per_goal)
+    cpu_s = max(sum(c for _, c in per_goal), 1e-9)
+    return {"goals": len(per_goal), "sim_time_s": sim_s, "cpu_time_s": cpu_s,
+            "sim_speed_x_realtime": sim_s / cpu_s, "cpu_ms_per_sim_s": 1e3 * cpu_s / max(sim_s, 1e-9),
+            "camera_rate_hz": sc.sim.camera_rate_hz, "control_rate_hz": sc.loop.control_rate_hz,
+            "per_goal": per_goal}
+
+
+def summary_line(res: dict) -> str:
+    rates = [1e3 * c / s for s, c in res["per_goal"] if s > 0]
+    return (f"one-process loop, no rendering: {res['sim_time_s']:.1f} simulated s in {res['cpu_time_s']:.2f} CPU s "
+            f"over {res['goals']} goals = {res['sim_speed_x_realtime']:.1f}x real time "
+            f"({res['cpu_ms_per_sim_s']:.1f} ms CPU per simulated s, per goal {min(rates):.1f}..{max(rates):.1f}; "
+            f"camera {res['camera_rate_hz']:g} Hz, control {res['control_rate_hz']:g} Hz)")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m origami_arm_vs.evaluation.sim_speed",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("--goals", type=int, default=SPEED_GOALS, help=f"goals to run (default {SPEED_GOALS})")
+    args = ap.parse_args(argv)
+    if args.goals < 1:
+        print("sim_speed: --goals must be >= 1", file=sys.stderr)
+        return 2
+    print(summary_line(measure_sim_speed(args.goals)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
