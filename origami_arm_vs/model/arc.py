@@ -16,6 +16,7 @@ written here as ``sigma * [sinc(t), sin(t/2) sinc(t/2)]`` with ``t = k sigma`` a
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Iterable, Sequence
@@ -31,7 +32,13 @@ MAX_ABS_THETA = 2.0 * math.pi - 1e-6
 
 
 def sinc(x):
-    """Unnormalised sinc, ``sin(x)/x`` with ``sinc(0) = 1`` (numpy's ``np.sinc`` is ``sin(pi x)/(pi x)``)."""
+    """Unnormalised sinc, ``sin(x)/x`` with ``sinc(0) = 1`` (numpy's ``np.sinc`` is ``sin(pi x)/(pi x)``).
+
+    A float (or int) gives a float, an array an array."""
+    if isinstance(x, (float, int)) and math.isfinite(x):
+        # math, not numpy, for a scalar: the closed loop calls this ~10^5 times per run and np.sinc's
+        # per-call overhead was most of the time of every arc evaluation.
+        return math.sin(x) / x if x != 0.0 else 1.0
     return np.sinc(np.asarray(x, dtype=float) / math.pi)
 
 
@@ -42,7 +49,11 @@ def rotation(psi: float) -> np.ndarray:
 
 
 def wrap_angle(a):
-    """Wrap an angle (rad) to (-pi, pi]."""
+    """Wrap an angle (rad) to (-pi, pi]. A float (or int) gives a float, an array an array."""
+    if isinstance(a, (float, int)):
+        # Python's float % is numpy's mod for one value (floored, sign of the divisor), without the call overhead.
+        w = (a + math.pi) % (2.0 * math.pi) - math.pi
+        return math.pi if w == -math.pi else w
     w = np.mod(np.asarray(a, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
     w = np.where(w == -math.pi, math.pi, w)
     return float(w) if np.ndim(w) == 0 else w
@@ -82,8 +93,16 @@ class Pose:
         return rotation(self.psi).T @ (np.asarray(xy, dtype=float) - self.position)
 
 
+def _displacement_xy(sigma: float, kappa: float) -> tuple[float, float]:
+    """:func:`local_displacement` of one arc length, in plain floats (per-frame scalar path)."""
+    t = kappa * sigma
+    return sigma * sinc(t), sigma * math.sin(0.5 * t) * sinc(0.5 * t)
+
+
 def local_displacement(sigma, kappa: float) -> np.ndarray:
     """Displacement of the point at arc length ``sigma`` in the base frame, shape (..., 2)."""
+    if isinstance(sigma, (float, int)):
+        return np.array(_displacement_xy(float(sigma), float(kappa)))
     sigma = np.asarray(sigma, dtype=float)
     t = kappa * sigma
     return np.stack([sigma * sinc(t), sigma * np.sin(0.5 * t) * sinc(0.5 * t)], axis=-1)
@@ -107,8 +126,16 @@ class Arc:
         """Central angle (rad), ``kappa * s``."""
         return self.kappa * self.s
 
+    def point_xy(self, sigma: float) -> tuple[float, float]:
+        """The point at one arc length ``sigma`` as two floats: :meth:`point` without numpy."""
+        dx, dy = _displacement_xy(float(sigma), self.kappa)
+        c, s = math.cos(self.base.psi), math.sin(self.base.psi)
+        return self.base.u + (dx * c - dy * s), self.base.v + (dx * s + dy * c)
+
     def point(self, sigma) -> np.ndarray:
         """Point(s) at arc length ``sigma`` (scalar or array), shape (..., 2)."""
+        if isinstance(sigma, (float, int)):
+            return np.array(self.point_xy(sigma))
         d = local_displacement(sigma, self.kappa)
         return self.base.position + d @ rotation(self.base.psi).T
 
@@ -118,8 +145,8 @@ class Arc:
 
     def tip(self) -> Pose:
         """Tip pose: the base pose of the next module in a chain."""
-        p = self.point(self.s)
-        return Pose(float(p[0]), float(p[1]), self.base.psi + self.theta)
+        u, v = self.point_xy(self.s)
+        return Pose(u, v, self.base.psi + self.theta)
 
     def features(self) -> np.ndarray:
         """The servo features ``f = [s, kappa]`` (paper §III-B)."""
@@ -139,20 +166,22 @@ def fit_arc(base: Pose, tip_xy) -> Arc:
     tip = np.asarray(tip_xy, dtype=float).reshape(-1)
     if tip.shape != (2,):
         raise InvalidInputError(f"tip must be a 2-vector (u, v), got shape {tip.shape}")
-    _require_finite("tip", *tip)
-    c = tip - base.position
-    l1 = math.hypot(c[0], c[1])
+    # Plain floats from here: this runs on every frame, on 2-vectors.
+    tu, tv = tip.tolist()
+    _require_finite("tip", tu, tv)
+    cu, cv = tu - base.u, tv - base.v
+    l1 = math.hypot(cu, cv)
     if l1 < MIN_CHORD:
         raise DegenerateGeometryError(
-            f"arc tip {tuple(tip)} coincides with its base {tuple(base.position)}: "
+            f"arc tip {(tu, tv)} coincides with its base {(base.u, base.v)}: "
             "no arc is defined (is a marker pose stale or the tip offset zero?)")
-    t = base.tangent
-    alpha = math.atan2(t[0] * c[1] - t[1] * c[0], t[0] * c[0] + t[1] * c[1])
+    t0, t1 = math.cos(base.psi), math.sin(base.psi)
+    alpha = math.atan2(t0 * cv - t1 * cu, t0 * cu + t1 * cv)
     if abs(2.0 * alpha) > MAX_ABS_THETA:
         raise DegenerateGeometryError(
             "arc tip lies straight behind the base tangent: the arc would be a full circle")
     kappa = 2.0 * math.sin(alpha) / l1
-    s = l1 / float(sinc(alpha))
+    s = l1 / sinc(alpha)
     return Arc(base, s, kappa)
 
 
@@ -193,14 +222,17 @@ def distance_to_arc(points, arc: Arc) -> np.ndarray:
     centre = np.array([0.0, r])
     rel = local - centre
     # Angle swept from the base around the centre, in the arc's direction of travel.
-    phi = np.arctan2(rel[:, 0], -np.sign(r) * rel[:, 1])
+    phi = np.arctan2(rel[:, 0], -math.copysign(1.0, r) * rel[:, 1])
     phi = np.mod(phi, 2.0 * math.pi)
     sweep = abs(arc.theta)
     on_arc = phi <= sweep
     d_circle = np.abs(np.hypot(rel[:, 0], rel[:, 1]) - abs(r))
-    ends = np.stack([np.zeros(2), arc.point(arc.s) - arc.base.position], axis=0)
-    ends = ends @ rotation(arc.base.psi)  # back into the base frame
-    d_end = np.min(np.hypot(local[:, None, 0] - ends[None, :, 0], local[:, None, 1] - ends[None, :, 1]), axis=1)
+    # The tip back in the base frame (the base end is the origin), in floats: this runs per cycle.
+    tu, tv = arc.point_xy(arc.s)
+    du, dv = tu - arc.base.u, tv - arc.base.v
+    c, s = math.cos(arc.base.psi), math.sin(arc.base.psi)
+    ex, ey = du * c + dv * s, dv * c - du * s
+    d_end = np.minimum(np.hypot(local[:, 0], local[:, 1]), np.hypot(local[:, 0] - ex, local[:, 1] - ey))
     return np.where(on_arc, np.minimum(d_circle, d_end), d_end)
 
 
@@ -208,4 +240,5 @@ def distance_to_chain(points, arcs: Sequence[Arc]) -> np.ndarray:
     """Distance from each point to the nearest arc of a chain, shape (n,)."""
     if not arcs:
         raise InvalidInputError("distance to an empty chain is undefined")
-    return np.min(np.stack([distance_to_arc(points, a) for a in arcs]), axis=0)
+    q = np.atleast_2d(np.asarray(points, dtype=float))
+    return functools.reduce(np.minimum, (distance_to_arc(q, a) for a in arcs))
