@@ -27,8 +27,6 @@ from __future__ import annotations
 
 from typing import Optional
 
-import math
-
 import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
@@ -187,6 +185,9 @@ EDGE_END_MARGIN = 0.15      #: fraction of the edge left out at each corner (the
 EDGE_MIN_CONTRAST = 20.0    #: grey levels between the dark and bright ends of a usable profile
 EDGE_MIN_PROFILES = 8       #: usable profiles an edge needs, else the corners are kept as detected
 EDGE_MAX_SHIFT_PX = 2.0     #: a refined corner farther than this from OpenCV's is distrusted
+#: Where the profiles sit along an edge (fraction of it) and the sample offsets across it (px).
+_EDGE_TS = np.linspace(EDGE_END_MARGIN, 1.0 - EDGE_END_MARGIN, EDGE_SAMPLES)
+_EDGE_OFFS = np.arange(-EDGE_HALF_WINDOW_PX, EDGE_HALF_WINDOW_PX + 1e-9, EDGE_STEP_PX)
 
 
 def refine_edges(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
@@ -202,50 +203,54 @@ def refine_edges(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """
     import cv2  # noqa: PLC0415
 
+    # All four edges at once (one remap, array ops over (edge, profile, sample)): the per-edge
+    # Python loop cost ~1 ms per marker, more than ArUco itself on a search window.
     q = np.asarray(corners, dtype=float)
     img = np.asarray(gray)
     centre = q.mean(axis=0)
-    ts = np.linspace(EDGE_END_MARGIN, 1.0 - EDGE_END_MARGIN, EDGE_SAMPLES)
-    offs = np.arange(-EDGE_HALF_WINDOW_PX, EDGE_HALF_WINDOW_PX + 1e-9, EDGE_STEP_PX)
-    lines = []
-    for k in range(4):
-        a, b = q[k], q[(k + 1) % 4]
-        d = b - a
-        length = math.hypot(d[0], d[1])
-        if length < 4.0 * EDGE_HALF_WINDOW_PX:
-            return q
-        n = np.array([d[1], -d[0]]) / length
-        if np.dot(0.5 * (a + b) - centre, n) < 0:
-            n = -n                                                  # outwards: dark → bright
-        pts = a + ts[:, None] * d
-        grid = pts[:, None, :] + offs[None, :, None] * n
-        prof = cv2.remap(img, grid[..., 0].astype(np.float32), grid[..., 1].astype(np.float32),
-                         cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(float)
-        lo, hi = prof[:, :3].mean(axis=1), prof[:, -3:].mean(axis=1)
-        mid = 0.5 * (lo + hi)[:, None]
-        cross = (prof[:, :-1] < mid) & (prof[:, 1:] >= mid)
-        ok = ((hi - lo) > EDGE_MIN_CONTRAST) & cross.any(axis=1)
-        if np.count_nonzero(ok) < EDGE_MIN_PROFILES:
-            return q
-        # Per profile, the crossing nearest the window centre (the detected edge).
-        dist = np.where(cross, np.abs(offs[:-1] + 0.5 * EDGE_STEP_PX), np.inf)
-        j = np.argmin(dist, axis=1)[ok]
-        rows = np.nonzero(ok)[0]
-        p0, p1 = prof[rows, j], prof[rows, j + 1]
-        frac = (mid[rows, 0] - p0) / (p1 - p0)
-        e = pts[rows] + (offs[j] + frac * EDGE_STEP_PX)[:, None] * n
-        m = e.mean(axis=0)
-        _, _, vt = np.linalg.svd(e - m, full_matrices=False)
-        lines.append((m, vt[0]))
-    out = np.empty_like(q)
-    for k in range(4):                        # corner k joins edge k-1 (into it) and edge k (out of it)
-        (p1, d1), (p2, d2) = lines[k - 1], lines[k]
-        den = d1[0] * (-d2[1]) - d1[1] * (-d2[0])
-        if abs(den) < 0.2:                    # edges within ~11° of parallel: not a square's corner
-            return q
-        r = p2 - p1
-        s1 = (r[0] * (-d2[1]) - r[1] * (-d2[0])) / den
-        out[k] = p1 + s1 * d1
+    ts, offs = _EDGE_TS, _EDGE_OFFS
+    a, b = q, np.roll(q, -1, axis=0)                                # edge k runs from corner k to k+1
+    d = b - a
+    length = np.hypot(d[:, 0], d[:, 1])
+    if np.any(length < 4.0 * EDGE_HALF_WINDOW_PX):
+        return q
+    n = np.stack([d[:, 1], -d[:, 0]], axis=1) / length[:, None]
+    n[np.einsum("ij,ij->i", 0.5 * (a + b) - centre, n) < 0] *= -1.0  # outwards: dark → bright
+    pts = a[:, None, :] + ts[None, :, None] * d[:, None, :]           # (edge, profile, xy)
+    grid = pts[:, :, None, :] + offs[None, None, :, None] * n[:, None, None, :]
+    flat = grid.reshape(4 * EDGE_SAMPLES, offs.size, 2)
+    prof = cv2.remap(img, flat[..., 0].astype(np.float32), flat[..., 1].astype(np.float32),
+                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(float)
+    prof = prof.reshape(4, EDGE_SAMPLES, offs.size)
+    lo, hi = prof[..., :3].mean(axis=-1), prof[..., -3:].mean(axis=-1)
+    mid = 0.5 * (lo + hi)
+    cross = (prof[..., :-1] < mid[..., None]) & (prof[..., 1:] >= mid[..., None])
+    ok = ((hi - lo) > EDGE_MIN_CONTRAST) & cross.any(axis=-1)
+    if np.any(np.count_nonzero(ok, axis=1) < EDGE_MIN_PROFILES):
+        return q
+    # Per profile, the crossing nearest the window centre (the detected edge).
+    dist = np.where(cross, np.abs(offs[:-1] + 0.5 * EDGE_STEP_PX), np.inf)
+    j = np.argmin(dist, axis=-1)
+    p0 = np.take_along_axis(prof, j[..., None], axis=-1)[..., 0]
+    p1 = np.take_along_axis(prof, j[..., None] + 1, axis=-1)[..., 0]
+    frac = (mid - p0) / np.where(ok, p1 - p0, 1.0)                   # p1 > p0 where ok (a crossing)
+    e = pts + (offs[j] + frac * EDGE_STEP_PX)[..., None] * n[:, None, :]
+    # Total-least-squares line per edge through its usable points: centroid and principal axis.
+    w = ok.astype(float)
+    cnt = w.sum(axis=1)
+    m = np.einsum("es,esk->ek", w, e) / cnt[:, None]
+    r = (e - m[:, None, :]) * w[..., None]
+    sxx, syy, sxy = (r[..., 0] ** 2).sum(axis=1), (r[..., 1] ** 2).sum(axis=1), (r[..., 0] * r[..., 1]).sum(axis=1)
+    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    u = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    # Corner k joins edge k-1 (into it) and edge k (out of it).
+    p_in, d_in, p_out, d_out = np.roll(m, 1, axis=0), np.roll(u, 1, axis=0), m, u
+    den = d_in[:, 0] * (-d_out[:, 1]) - d_in[:, 1] * (-d_out[:, 0])
+    if np.any(np.abs(den) < 0.2):             # edges within ~11° of parallel: not a square's corner
+        return q
+    rr = p_out - p_in
+    s1 = (rr[:, 0] * (-d_out[:, 1]) - rr[:, 1] * (-d_out[:, 0])) / den
+    out = p_in + s1[:, None] * d_in
     if not np.all(np.isfinite(out)) or np.max(np.hypot(*(out - q).T)) > EDGE_MAX_SHIFT_PX:
         return q
     return out
