@@ -24,6 +24,7 @@ marker_tracker:
     corner_refinement: SUBPIX
     edge_refinement: true
     publish_debug_image: false
+    window_tracking: true       # search near the last detection; false: the full frame every frame
 
 arc_fitter:
   ros__parameters:

@@ -45,6 +45,7 @@ def test_debug_image_on_request(tmp_path):
         obs.close()
         log.close()
     assert len(debug) >= 3, log_path.read_text()[-3000:]
+    assert "(end effector) on camera/image_raw in windows" in log_path.read_text()   # window_tracking's default
     # The newest debug image whose frame's markers message also arrived (both are sensor-data
     # QoS: either may be dropped, and the last image may come before its markers message).
     by_stamp = {m["stamp"]: m for m in markers}

@@ -11,7 +11,10 @@ Publishes
   ``markers/debug_image``  sensor_msgs/Image bgr8 with the detections drawn, only when
                     ``publish_debug_image`` is true.
 Parameters (named like ros2_aruco's where they overlap)
-  :data:`origami_arm_vs.vision.aruco.TRACKER_PARAMETERS` (doc/parameters.md).
+  :data:`origami_arm_vs.vision.aruco.TRACKER_PARAMETERS` (doc/parameters.md). With
+  ``window_tracking`` (default) each marker is searched in a window around its last detection and
+  the full frame only when one is lost or every ``window_full_frame_every_n`` frames
+  (:mod:`origami_arm_vs.vision.window_tracker`: same corners, a fraction of the time).
 Frames
   image pixels of the incoming image's frame_id.
 """
@@ -25,8 +28,10 @@ from origami_arm_vs_msgs.msg import MarkerPoses
 
 from origami_arm_vs.vision.aruco import TRACKER_PARAMETERS, make_detector
 from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.parameters import from_parameters
 from origami_arm_vs.vision.image import ImageFields, from_array, to_array, to_bgr
 from origami_arm_vs.vision.marker import pose_from_corners
+from origami_arm_vs.vision.window_tracker import WindowConfig, WindowTracker
 from origami_arm_vs.nodes.common import (SENSOR_QOS, declare_parameters, encode, image_msg, marker_poses_values, spin,
                                          stamp_to_s)
 
@@ -56,6 +61,12 @@ class MarkerTrackerNode(Node):
         try:
             self.detector = make_detector(prm["aruco_dictionary_id"], prm["corner_refinement"],
                                           edge_refinement=prm["edge_refinement"])
+            if prm["window_tracking"]:
+                if self.base_id == self.ee_id:
+                    raise OrigamiArmError(f"base_marker_id and ee_marker_id are both {self.base_id}; "
+                                          "give the two markers different ids")
+                self.detector = WindowTracker(self.detector, (self.base_id, self.ee_id),
+                                              from_parameters(WindowConfig, prm))
         except OrigamiArmError as exc:
             self.get_logger().fatal(f"bad detector parameters: {exc}")
             raise SystemExit(2)
@@ -63,7 +74,8 @@ class MarkerTrackerNode(Node):
         self.debug_pub = self.create_publisher(Image, "markers/debug_image", SENSOR_QOS) if self.debug else None
         self.create_subscription(Image, topic, self.on_image, SENSOR_QOS)
         self.lost = {self.base_id: False, self.ee_id: False}
-        self.get_logger().info(f"tracking markers {self.base_id} (base) and {self.ee_id} (end effector) on {topic}")
+        self.get_logger().info(f"tracking markers {self.base_id} (base) and {self.ee_id} (end effector) on {topic}"
+                               + (" in windows" if prm["window_tracking"] else " in full frames"))
 
     def on_image(self, msg: Image) -> None:
         try:

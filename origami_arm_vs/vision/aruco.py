@@ -30,7 +30,8 @@ from typing import Optional
 import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
-from origami_arm_vs.parameters import DIMENSIONLESS, NOT_A_NUMBER, Param
+from origami_arm_vs.parameters import DIMENSIONLESS, NOT_A_NUMBER, Param, params_of
+from origami_arm_vs.vision.window_tracker import WindowConfig
 
 #: Corner refinement names accepted by :func:`make_detector` (``cv2.aruco.CORNER_REFINE_<name>``).
 CORNER_REFINEMENTS = ("NONE", "SUBPIX", "CONTOUR", "APRILTAG")
@@ -173,6 +174,9 @@ TRACKER_PARAMETERS: tuple[Param, ...] = (
     Param("edge_refinement", True, NOT_A_NUMBER, "refit OpenCV's corners from lines along the marker edges "
           "(heading ~0.02° instead of ~0.4°; refine_edges)"),
     Param("publish_debug_image", False, NOT_A_NUMBER, "publish markers/debug_image with the detections drawn"),
+    Param("window_tracking", True, NOT_A_NUMBER, "search each marker in a window around its last detection, "
+          "the full frame when one is lost and periodically (same corners, a fraction of the time; window_tracker)"),
+    *params_of(WindowConfig),
 )
 
 
