@@ -119,7 +119,7 @@ class Detector:
         for c, i in zip(corners, np.asarray(ids).reshape(-1)):
             q = np.asarray(c, dtype=float).reshape(4, 2)
             x, y = q[:, 0], q[:, 1]
-            area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+            area = 0.5 * abs(float(np.dot(x, y[_NEXT]) - np.dot(y, x[_NEXT])))
             k = int(i)
             if k not in out or area > best_area[k]:
                 out[k], best_area[k] = q, area
@@ -192,6 +192,9 @@ EDGE_MAX_SHIFT_PX = 2.0     #: a refined corner farther than this from OpenCV's 
 #: Where the profiles sit along an edge (fraction of it) and the sample offsets across it (px).
 _EDGE_TS = np.linspace(EDGE_END_MARGIN, 1.0 - EDGE_END_MARGIN, EDGE_SAMPLES)
 _EDGE_OFFS = np.arange(-EDGE_HALF_WINDOW_PX, EDGE_HALF_WINDOW_PX + 1e-9, EDGE_STEP_PX)
+_NEXT, _PREV = np.array([1, 2, 3, 0]), np.array([3, 0, 1, 2])        # corner/edge k+1 and k-1
+_EDGE_IDX = np.arange(4)[:, None]
+_PROFILE_IDX = np.arange(EDGE_SAMPLES)[None, :]
 
 
 def refine_edges(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
@@ -207,26 +210,28 @@ def refine_edges(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """
     import cv2  # noqa: PLC0415
 
-    # All four edges at once (one remap, array ops over (edge, profile, sample)): the per-edge
-    # Python loop cost ~1 ms per marker, more than ArUco itself on a search window.
+    # All four edges at once (one remap, array ops over (edge, profile, sample)) and plain
+    # indexing instead of np.roll / take_along_axis: on a search window the per-call overhead of
+    # small numpy calls, not the arithmetic, was the cost (a Python loop per edge: ~1 ms a marker).
     q = np.asarray(corners, dtype=float)
     img = np.asarray(gray)
     centre = q.mean(axis=0)
     ts, offs = _EDGE_TS, _EDGE_OFFS
-    a, b = q, np.roll(q, -1, axis=0)                                # edge k runs from corner k to k+1
+    a, b = q, q[_NEXT]                                             # edge k runs from corner k to k+1
     d = b - a
     length = np.hypot(d[:, 0], d[:, 1])
     if np.any(length < 4.0 * EDGE_HALF_WINDOW_PX):
         return q
-    n = np.stack([d[:, 1], -d[:, 0]], axis=1) / length[:, None]
-    n[np.einsum("ij,ij->i", 0.5 * (a + b) - centre, n) < 0] *= -1.0  # outwards: dark → bright
+    n = np.empty_like(d)
+    n[:, 0], n[:, 1] = d[:, 1] / length, -d[:, 0] / length
+    n[((0.5 * (a + b) - centre) * n).sum(axis=1) < 0] *= -1.0       # outwards: dark → bright
     pts = a[:, None, :] + ts[None, :, None] * d[:, None, :]           # (edge, profile, xy)
     grid = pts[:, :, None, :] + offs[None, None, :, None] * n[:, None, None, :]
     flat = grid.reshape(4 * EDGE_SAMPLES, offs.size, 2)
     prof = cv2.remap(img, flat[..., 0].astype(np.float32), flat[..., 1].astype(np.float32),
                      cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(float)
     prof = prof.reshape(4, EDGE_SAMPLES, offs.size)
-    lo, hi = prof[..., :3].mean(axis=-1), prof[..., -3:].mean(axis=-1)
+    lo, hi = prof[..., :3].sum(axis=-1) / 3.0, prof[..., -3:].sum(axis=-1) / 3.0
     mid = 0.5 * (lo + hi)
     cross = (prof[..., :-1] < mid[..., None]) & (prof[..., 1:] >= mid[..., None])
     ok = ((hi - lo) > EDGE_MIN_CONTRAST) & cross.any(axis=-1)
@@ -235,20 +240,20 @@ def refine_edges(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
     # Per profile, the crossing nearest the window centre (the detected edge).
     dist = np.where(cross, np.abs(offs[:-1] + 0.5 * EDGE_STEP_PX), np.inf)
     j = np.argmin(dist, axis=-1)
-    p0 = np.take_along_axis(prof, j[..., None], axis=-1)[..., 0]
-    p1 = np.take_along_axis(prof, j[..., None] + 1, axis=-1)[..., 0]
+    p0, p1 = prof[_EDGE_IDX, _PROFILE_IDX, j], prof[_EDGE_IDX, _PROFILE_IDX, j + 1]
     frac = (mid - p0) / np.where(ok, p1 - p0, 1.0)                   # p1 > p0 where ok (a crossing)
     e = pts + (offs[j] + frac * EDGE_STEP_PX)[..., None] * n[:, None, :]
     # Total-least-squares line per edge through its usable points: centroid and principal axis.
     w = ok.astype(float)
     cnt = w.sum(axis=1)
-    m = np.einsum("es,esk->ek", w, e) / cnt[:, None]
+    m = (w[..., None] * e).sum(axis=1) / cnt[:, None]
     r = (e - m[:, None, :]) * w[..., None]
     sxx, syy, sxy = (r[..., 0] ** 2).sum(axis=1), (r[..., 1] ** 2).sum(axis=1), (r[..., 0] * r[..., 1]).sum(axis=1)
     theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-    u = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    u = np.empty_like(m)
+    u[:, 0], u[:, 1] = np.cos(theta), np.sin(theta)
     # Corner k joins edge k-1 (into it) and edge k (out of it).
-    p_in, d_in, p_out, d_out = np.roll(m, 1, axis=0), np.roll(u, 1, axis=0), m, u
+    p_in, d_in, p_out, d_out = m[_PREV], u[_PREV], m, u
     den = d_in[:, 0] * (-d_out[:, 1]) - d_in[:, 1] * (-d_out[:, 0])
     if np.any(np.abs(den) < 0.2):             # edges within ~11° of parallel: not a square's corner
         return q
