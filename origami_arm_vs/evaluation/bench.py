@@ -19,8 +19,9 @@ the one of this run (``make bench-scenario`` does not: the README's table is the
   them (outer side of each module at 80 % of its length, ``OBSTACLE_GAP_PX`` from the curve; the IK
   then keeps ``OBSTACLE_CLEARANCE_PX``), then (b) and (c) are run with them: whole-body contacts of
   the true body (:func:`origami_arm_vs.evaluation.metrics.collision_metrics`).
-* **Pipeline speed** — in-process time per call of each stage (render and tracking from
-  :mod:`origami_arm_vs.evaluation.vision_bench`; marker views, arc fit, IK, reference, servo step timed inside
+* **Pipeline speed** — in-process time per call of each stage (render and tracking, full frame
+  and in windows, from :mod:`origami_arm_vs.evaluation.vision_bench`, the two ArUco medians also as
+  ``pipeline.aruco_720p_ms``; marker views, arc fit, IK, reference, servo step timed inside
   closed-loop runs), the node graph's latency and CPU per node at 10 and 30 Hz
   (:mod:`origami_arm_vs.evaluation.graph_bench`, run as a child process: it is the only part that needs ROS),
   and simulated seconds per wall second of the one-process loop.
@@ -319,9 +320,21 @@ def time_vision(frames: int) -> dict:
     from origami_arm_vs.evaluation.vision_bench import measure
 
     res = measure(frames)
-    names = {"render": "render (1280x720)", "track": "ArUco tracking (message → marker poses)",
-             "detect": "ArUco detect + edge refinement"}
-    return {names[k]: _stats_ms(v) for k, v in res.items() if k in names}
+    return {label: _stats_ms(res[k]) for k, label in VISION_STAGES.items()}
+
+
+#: vision_bench stage -> its label in the pipeline table.
+VISION_STAGES = {"render": "render (1280x720)", "track": "ArUco tracking (message → marker poses)",
+                 "detect": "ArUco detect + edge refinement",
+                 "track_window": "ArUco tracking in windows (message → marker poses)",
+                 "detect_window": "ArUco detect in windows + edge refinement (both markers)"}
+
+
+def aruco_720p_ms(stages: dict) -> dict:
+    """Issue 17's ``{"full": ms, "window": ms}``: median ms per 1280x720 frame of detecting both
+    markers (edge refinement included) on the full frame and in windows, from :func:`time_vision`."""
+    return {"full": stages[VISION_STAGES["detect"]]["median_ms"],
+            "window": stages[VISION_STAGES["detect_window"]]["median_ms"]}
 
 
 def measure_graph(cfg: BenchConfig) -> dict:
@@ -386,7 +399,7 @@ def run_bench(cfg: BenchConfig, out: pathlib.Path, log=print) -> dict:
     doc["control"] = control_summary(results, speeds)
     doc["obstacles"] = obstacle_summary(results)
     ours = doc["control"][f"ours@{speeds[0]:g}"]
-    doc["pipeline"] = {"stages": stages, "graph": graph,
+    doc["pipeline"] = {"stages": stages, "graph": graph, "aruco_720p_ms": aruco_720p_ms(stages),
                        "closed_loop": {"sim_time_s": ours["sim_time_s"], "wall_time_s": ours["wall_time_s"],
                                        "sim_s_per_wall_s": ours["sim_time_s"] / max(ours["wall_time_s"], 1e-9)}}
     figures = [plot_fig8(results, speeds, out), plot_speed(results, speeds, out)]
