@@ -19,7 +19,7 @@ from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
 IDS = (0, 1)
 SIDE_MM = SimConfig().marker_side_mm
 #: Window vs full-frame corners (px). OpenCV's corners agree to float32 precision (~2e-5 px); the
-#: edge refinement's 1/32 px sampling grid turns that into up to ~1e-3 px (module docstring of
+#: edge refinement's 1/32 px sampling grid turns that into up to ~2e-3 px (module docstring of
 #: window_tracker) — two orders below the accuracy bounds of test_render_aruco (0.3 px median).
 SAME_PX = 5e-3
 

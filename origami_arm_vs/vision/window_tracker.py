@@ -21,10 +21,11 @@ The whole frame is searched instead when
 Why the result matches full-frame detection: ArUco's thresholding, contour and corner steps are
 local (adaptive threshold windows up to 23 px, the SUBPIX window 11 px, the edge refinement's
 profiles 2.5 px), so a crop that keeps the marker's white quiet zone and those windows inside it
-sees the same pixels around the marker. Measured on rendered 1280×720 frames: OpenCV's corners
-agree to float32 precision (~2e-5 px); after :func:`~origami_arm_vs.vision.aruco.refine_edges`
-to ~1e-3 px (its bilinear sampling, ``cv2.remap``, rounds sample positions to 1/32 px, which turns
-the float32 difference into that much), against an accuracy of ~0.01 px to the truth.
+sees the same pixels around the marker. Measured on rendered 1280×720 frames of the arm moving
+(0°–20° tilt, with and without noise and blur): OpenCV's corners agree to float32 precision
+(~2e-5 px); after :func:`~origami_arm_vs.vision.aruco.refine_edges` to at most ~2e-3 px (its
+bilinear sampling, ``cv2.remap``, rounds sample positions to 1/32 px, which turns the float32
+difference into that much), against an accuracy of ~0.01 px to the truth.
 
 Output: like ``Detector.detect``, marker id -> (4, 2) float corners (px, full frame, ArUco order),
 but only for the expected ids (a windowed frame cannot see the others; full-frame frames drop them
@@ -60,7 +61,11 @@ class WindowConfig:
     """How the search windows are sized and how often the full frame is searched.
 
     Crop per side = max(``margin_ratio`` × marker side px, :data:`MIN_MARGIN_PX`) + ``motion_px``,
-    the side being the larger extent of the marker's last bounding box (image px).
+    the side being the larger extent of the marker's last bounding box (image px). The default
+    ``motion_px`` is over twice the largest motion measured on the simulated rig: the end-effector
+    marker moves up to 3 px per frame at 30 Hz and 10 px at 10 Hz (the family's slowest camera)
+    with every tendon at the actuator's speed limit. A larger motion costs a full-frame search, not
+    a detection.
     """
 
     margin_ratio: float = param(0.5, DIMENSIONLESS, "search window margin per side, as a fraction of the "
