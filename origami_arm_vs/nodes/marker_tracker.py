@@ -27,7 +27,7 @@ from sensor_msgs.msg import Image
 from origami_arm_vs_msgs.msg import MarkerPoses
 
 from origami_arm_vs.vision.aruco import TRACKER_PARAMETERS, make_detector
-from origami_arm_vs.errors import OrigamiArmError
+from origami_arm_vs.errors import ConfigurationError, OrigamiArmError
 from origami_arm_vs.parameters import from_parameters
 from origami_arm_vs.vision.image import ImageFields, from_array, to_array, to_bgr
 from origami_arm_vs.vision.marker import pose_from_corners
@@ -63,8 +63,8 @@ class MarkerTrackerNode(Node):
                                           edge_refinement=prm["edge_refinement"])
             if prm["window_tracking"]:
                 if self.base_id == self.ee_id:
-                    raise OrigamiArmError(f"base_marker_id and ee_marker_id are both {self.base_id}; "
-                                          "give the two markers different ids")
+                    raise ConfigurationError(f"base_marker_id and ee_marker_id are both {self.base_id}; "
+                                             "give the two markers different ids")
                 self.detector = WindowTracker(self.detector, (self.base_id, self.ee_id),
                                               from_parameters(WindowConfig, prm))
         except OrigamiArmError as exc:
