@@ -7,7 +7,7 @@ import pytest
 
 import cv2  # noqa: F401
 
-from rosgraph import Observer, claim_domain, start_launcher, start_node, stop_group  # noqa: E402
+from rosgraph import Observer, claim_domain, run_to_exit, start_launcher, start_node, stop_group  # noqa: E402
 from test_capture import write_rendered_video  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -63,6 +63,16 @@ def test_debug_image_on_request(tmp_path):
             r, c = int(round(v)), int(round(u))
             assert green[r - 2:r + 3, c - 2:c + 3].any(), (key, u, v)
     assert green.sum() < 0.01 * green.size            # outlines, not a painted frame
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ({"window_full_frame_every_n": 0}, "window_full_frame_every_n"),
+    ({"window_margin_ratio": 0.0}, "window_margin_ratio must be in (0, 10]"),
+    ({"base_marker_id": 1, "ee_marker_id": 1}, "give the two markers different ids"),
+])
+def test_bad_window_parameters_end_the_node_with_one_line(tmp_path, overrides, message):
+    rc, text = run_to_exit("marker_tracker", overrides, tmp_path, DOMAIN)
+    assert rc == 2 and message in text and "Traceback" not in text, text
 
 
 def test_external_profile_tracks_another_image_source(tmp_path):
