@@ -14,7 +14,10 @@ def test_hil_setup_starts_the_emulator_first_and_points_driver_and_simulator_at_
     specs = profiles.build_specs(profiles.select_nodes("hil"), tmp_path / "params.yaml", goal=(1.0, 2.0, 3.0))
     out = profiles.hil_setup(specs, tmp_path)
     assert out[0].name == profiles.EMULATOR_CHILD
-    assert out[0].argv[1:] == ("-m", "origami_arm_vs.driver.emulator", "--link", str(tmp_path / "tendon_board"))
+    assert out[0].argv[1:] == ("-m", "origami_arm_vs.driver.emulator", "--link", str(tmp_path / "tendon_board"),
+                               "--state-file", str(tmp_path / "tendon_board_state.json"))
+    assert not out[0].respawn
+    assert profiles.hil_setup(specs, tmp_path, respawn_emulator=True)[0].respawn
     overlay = yaml.safe_load((tmp_path / "hil_params.yaml").read_text())
     assert overlay["tendon_driver"]["ros__parameters"]["serial_port"] == str(tmp_path / "tendon_board")
     assert overlay["arm_simulator"]["ros__parameters"]["tendon_source"] == "state"

@@ -162,6 +162,57 @@ def test_emulator_killed_is_detected_and_a_restart_on_the_same_path_reconnects(e
         link.close()
 
 
+def test_with_a_state_file_a_restarted_emulator_finds_the_tendons_where_they_were(emulator, tmp_path):
+    """A board power cycle with absolute encoders (--state-file): after a SIGKILL the next emulator
+    reports the lengths the last one reached, not its initial ones (the simulated arm of the hil
+    profile follows those lengths and must not jump)."""
+    start, path = emulator
+    state = tmp_path / "board_state.json"
+    em = start("--state-file", str(state))
+    link = TendonLink(LinkConfig(port=str(path)), ChannelMap())
+    try:
+        pump(link, 10.0, lambda: link.connected and link.lengths_mm is not None)
+        start_mm = np.array(link.lengths_mm)
+        pump(link, 1.5, command=lambda t: [6.0, 0.0, 3.0, 0.0])
+        pump(link, 0.6, command=lambda t: [0.0, 0.0, 0.0, 0.0])      # at rest before the kill
+        before = np.array(link.lengths_mm)
+        assert before[0] - start_mm[0] > 5.0 and before[2] - start_mm[2] > 2.5, (start_mm, before)
+        em.kill()
+        pump(link, 1.0, lambda: not link.connected)
+        n = link.telemetry_count
+        start("--state-file", str(state))
+        pump(link, 10.0, lambda: link.connected and link.telemetry_count > n + 2)
+        after = np.array(link.lengths_mm)
+        print(f"\nbefore the kill {np.round(before, 3)} mm, after the restart {np.round(after, 3)} mm")
+        assert np.max(np.abs(after - before)) < 0.05, (before, after)
+    finally:
+        link.close()
+
+
+def test_a_state_file_of_another_board_is_refused_with_a_reason(tmp_path):
+    from origami_arm_vs.driver.emulator import DeviceConfig, load_state, save_state
+    from origami_arm_vs.errors import ConfigurationError
+
+    f = tmp_path / "state.json"
+    assert load_state(str(f), DeviceConfig()) == DeviceConfig()           # none yet: the initial positions
+    save_state(str(f), [100.0, 2000.4, 3000.6, 12000.0])
+    assert load_state(str(f), DeviceConfig()).initial_counts == (100, 2000, 3001, 12000)
+    save_state(str(f), [100.0, 200.0])
+    with pytest.raises(ConfigurationError, match="another board"):
+        load_state(str(f), DeviceConfig())
+    save_state(str(f), [100.0, 200.0, 300.0, 99999.0])                  # beyond the travel
+    with pytest.raises(ConfigurationError, match="another board"):
+        load_state(str(f), DeviceConfig())
+    f.write_text("{not json")
+    with pytest.raises(ConfigurationError, match="not an emulator state"):
+        load_state(str(f), DeviceConfig())
+    # From the command line: a clear error and exit 2, no traceback.
+    run = subprocess.run([sys.executable, "-m", "origami_arm_vs.driver.emulator", "--state-file", str(f),
+                          "--duration-s", "0.1"], cwd=REPO, capture_output=True, text=True, timeout=30,
+                         env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert run.returncode == 2 and "not an emulator state" in run.stderr and "Traceback" not in run.stderr, run
+
+
 def test_busy_port_is_a_clear_error_and_retried(emulator):
     start, path = emulator
     start()

@@ -12,11 +12,18 @@ pair, prints the device path (``/dev/pts/N``) on stdout, optionally keeps a syml
 ``--link PATH`` (stable across restarts, like a udev name), and runs the firmware against it
 in real time until SIGINT/SIGTERM. Its defaults match the simulated rig (SimConfig): 4 channels,
 100 counts/mm, travel 0..120 mm (the driver maps count 0 to tendon length 80 mm), 12 mm/s, τ 0.08 s.
+
+``--state-file PATH`` models absolute encoders: a board that loses power (here: an emulator killed
+and started again) finds its tendons where they were, since unpowered spools do not move. The
+positions are written there every :data:`STATE_PERIOD_S` (atomically) and at exit, and read at
+start (they override ``--initial-mm``). Without it a restarted emulator starts at its initial
+positions, as a board with incremental encoders would after a power cycle.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import select
@@ -24,7 +31,7 @@ import signal
 import sys
 import time
 import tty
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional
 
 import numpy as np
@@ -34,6 +41,9 @@ from origami_arm_vs.runtime.lifeline import watch_parent
 from origami_arm_vs.errors import ConfigurationError
 
 FW_VERSION = (1, 0, 0)
+#: How often ``--state-file`` is rewritten (s): what a crash can lose is what the motors move in that
+#: time (at most 12 mm/s x 0.05 s = 0.6 mm).
+STATE_PERIOD_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -251,6 +261,37 @@ class Firmware:
 
 
 # ------------------------------------------------------------------------------- pty shell
+def load_state(path: str, cfg: DeviceConfig) -> DeviceConfig:
+    """``cfg`` with the motor positions saved in ``path`` (:func:`save_state`) as its initial counts;
+    ``cfg`` itself when there is no such file. Raises :class:`ConfigurationError` for a file that is
+    not a state of this board (other channel count, positions outside the travel, not JSON)."""
+    try:
+        text = open(path, encoding="utf-8").read()
+    except FileNotFoundError:
+        return cfg
+    except OSError as exc:
+        raise ConfigurationError(f"--state-file {path}: cannot be read ({exc})") from None
+    try:
+        counts = json.loads(text)["counts"]
+        counts = tuple(int(round(float(c))) for c in counts)
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ConfigurationError(f"--state-file {path}: not an emulator state ({exc}); delete it to start "
+                                 "from the initial positions") from None
+    try:
+        return replace(cfg, initial_counts=counts)
+    except ConfigurationError as exc:
+        raise ConfigurationError(f"--state-file {path}: {exc}; it is another board's (delete it to start "
+                                 "from the initial positions)") from None
+
+
+def save_state(path: str, counts) -> None:
+    """Write the motor positions (counts) to ``path`` atomically: a kill mid-write leaves the old file."""
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump({"counts": [float(c) for c in counts]}, fh)
+    os.replace(tmp, path)
+
+
 def _point_link(link: str, target: str) -> None:
     """Atomically (re)point the symlink ``link`` at ``target``."""
     tmp = f"{link}.{os.getpid()}.tmp"
@@ -263,11 +304,17 @@ def _point_link(link: str, target: str) -> None:
 
 
 def run(cfg: DeviceConfig, link: Optional[str] = None, duration_s: Optional[float] = None,
-        out=sys.stdout, corrupt_every: int = 0, seed: int = 0) -> int:
+        out=sys.stdout, corrupt_every: int = 0, seed: int = 0, state_file: Optional[str] = None) -> int:
     """Open a pty, print its path, run the firmware in real time against its master end.
 
     ``corrupt_every`` N > 0 flips one random bit in every N-th chunk the board sends (a noisy
-    line, for tests of the host's resynchronisation)."""
+    line, for tests of the host's resynchronisation). ``state_file``: see the module docstring."""
+    if state_file:
+        try:
+            cfg = load_state(state_file, cfg)
+        except ConfigurationError as exc:
+            print(f"origami_arm_vs_emulator: error: {exc}", file=sys.stderr)
+            return 2
     master, slave = os.openpty()
     tty.setraw(slave)              # no echo, no CR/LF translation, before anyone opens it
     os.set_blocking(master, False)
@@ -291,9 +338,13 @@ def run(cfg: DeviceConfig, link: Optional[str] = None, duration_s: Optional[floa
     h = cfg.control_period_s
     rng = np.random.default_rng(seed)
     chunks = 0
+    saved_at = -math.inf
     try:
         while not stop["now"]:
             now = time.monotonic() - t0
+            if state_file and now - saved_at >= STATE_PERIOD_S:
+                save_state(state_file, fw.motors.pos)
+                saved_at = now
             if duration_s is not None and now >= duration_s:
                 break
             ready, _, _ = select.select([master], [], [], max(0.0, h - (now - fw._t_motor)))
@@ -322,6 +373,8 @@ def run(cfg: DeviceConfig, link: Optional[str] = None, duration_s: Optional[floa
                 if len(pending) > 8192:  # nobody reads: a UART drops what it cannot send
                     pending.clear()
     finally:
+        if state_file:
+            save_state(state_file, fw.motors.pos)
         if link and os.path.islink(link) and os.readlink(link) == path:
             os.unlink(link)
         os.close(master)
@@ -347,6 +400,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="plant behaviour outside the protocol: each motor ignores this much of its target "
                          "speed (a real drive's stiction, mm/s); the spec's board holds targets exactly (default 0)")
     ap.add_argument("--watchdog-ms", type=int, default=d.watchdog_ms)
+    ap.add_argument("--state-file", metavar="PATH",
+                    help="keep the motor positions in PATH across restarts (absolute encoders); read at start")
     ap.add_argument("--duration-s", type=float, help="exit after this long (tests)")
     ap.add_argument("--corrupt-every", type=int, default=0, metavar="N",
                     help="flip one bit in every N-th chunk sent (noisy-line tests; 0 = off)")
@@ -369,7 +424,8 @@ def main(argv=None) -> int:
     except ConfigurationError as exc:
         print(f"origami_arm_vs_emulator: error: {exc}", file=sys.stderr)
         return 2
-    return run(cfg, link=args.link, duration_s=args.duration_s, corrupt_every=args.corrupt_every)
+    return run(cfg, link=args.link, duration_s=args.duration_s, corrupt_every=args.corrupt_every,
+               state_file=args.state_file)
 
 
 if __name__ == "__main__":

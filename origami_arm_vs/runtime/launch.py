@@ -62,9 +62,9 @@ from typing import Optional, Sequence
 
 from origami_arm_vs.runtime.converge import HOLD_S
 from origami_arm_vs.runtime.environment import build_env, resolve_params, tool_url
-from origami_arm_vs.runtime.profiles import (GOAL_WAIT_S, PROFILES, WATCH_CHILD, LaunchError, build_specs,
-                                             hil_setup, missing_nodes, module_available, name_list, node_module,
-                                             record_spec, select_nodes)
+from origami_arm_vs.runtime.profiles import (EMULATOR_CHILD, GOAL_WAIT_S, PROFILES, WATCH_CHILD, LaunchError,
+                                             build_specs, hil_setup, missing_nodes, module_available, name_list,
+                                             node_module, record_spec, select_nodes)
 from origami_arm_vs.runtime.supervisor import Supervisor
 
 PROG = "origami_arm_vs_launch"
@@ -121,7 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--only", metavar="A,B", help="start only these nodes (any node name)")
     ap.add_argument("--skip", metavar="A,B", help="do not start these nodes")
     ap.add_argument("--respawn", metavar="A,B",
-                    help="restart these nodes when they die (bounded: 5 times each) instead of stopping the launch")
+                    help="restart these nodes when they die (bounded: 5 times each) instead of stopping the launch; "
+                         "hil: tendon_emulator too (a board power cycle: it keeps its positions)")
     ap.add_argument("--open-tool", action="store_true",
                     help="open the reference tool's page in the default browser (if there is one)")
     ap.add_argument("--log-dir", metavar="DIR", help="also write each node's output to DIR/<name>.log")
@@ -192,10 +193,12 @@ def _main(argv: Optional[Sequence[str]]) -> int:
     try:
         nodes = select_nodes(args.profile, args.only, args.skip)
         respawn = name_list(args.respawn)
-        unknown = sorted(set(respawn) - set(nodes))
+        # The hil profile's board emulator is a child that may be restarted too (a board power cycle).
+        restartable = list(nodes) + ([EMULATOR_CHILD] if args.profile == "hil" and "tendon_driver" in nodes else [])
+        unknown = sorted(set(respawn) - set(restartable))
         if unknown:
             raise LaunchError(f"--respawn names node(s) not started: {', '.join(unknown)}; "
-                              f"started: {', '.join(nodes)}")
+                              f"started: {', '.join(restartable)}")
         missing = missing_nodes(nodes)
         if missing:
             raise LaunchError(
@@ -229,7 +232,7 @@ def _main(argv: Optional[Sequence[str]]) -> int:
         import tempfile
 
         hil_dir = Path(tempfile.mkdtemp(prefix="origami_arm_vs_hil_"))
-        specs = hil_setup(specs, hil_dir)
+        specs = hil_setup(specs, hil_dir, respawn_emulator=EMULATOR_CHILD in respawn)
     sup = Supervisor(specs, env=env, log_dir=args.log_dir)
     sup.note(f"profile {args.profile}: {', '.join(nodes)}")
     sup.note("params: " + " + ".join(str(p) for p in params))
