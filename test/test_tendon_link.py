@@ -194,6 +194,17 @@ def test_stale_command_stream_stops_the_motors_within_two_command_periods():
     assert any("stale" in text for _, text in ev) and link.counters["stale_stops"] == 1
     run(clock, link, 1.0)                      # the host keeps the board's watchdog fed meanwhile
     assert fw.faults == 0 and fw.watchdog_trips == 0
+    # /diagnostics says the controller went silent, until it commands again (zeros are a command).
+    level, message, _ = link.diagnostics(clock.t)
+    assert level == WARN and "controller silent" in message
+    run(clock, link, 0.3, command=lambda t: [0.0, 0.0, 0.0, 0.0])
+    assert link.diagnostics(clock.t)[0] == OK
+
+
+def test_no_command_yet_is_not_a_silent_controller():
+    clock, fw, link = rig()
+    run(clock, link, 1.0)
+    assert link.diagnostics(clock.t)[:2] == (OK, "connected")
 
 
 def test_stop_latches_while_the_controller_keeps_publishing():

@@ -414,6 +414,9 @@ class TendonLink:
             return WARN, "board watchdog tripped: motors stopped until the next command", vals
         if self.stopped:
             return WARN, "stopped by the stop service: commands ignored until resume", vals
+        if self.counters["commands"] and now - self.cmd_time > self.cfg.command_timeout_s:
+            # The controller that commanded went silent (died, hung): a holding servo still sends zeros.
+            return WARN, f"no command for more than {self.cfg.command_timeout_s:g} s: controller silent", vals
         if np.any(self.refused):
             return WARN, "command refused at a software limit", vals
         return OK, "connected", vals
