@@ -71,9 +71,10 @@ stress: $(STAMP)
 	  $(BIN)/python -m pytest -q -m ros || { echo "stress: run $$i of $(N) failed"; exit 1; }; done; \
 	  echo "stress: $(N) of $(N) runs passed"
 
-# The fault soak (issue 13): three sim graphs side by side for about 9.5 min of wall time, random goals,
-# faults while the arm grows (occlusions, dropped and frozen frames, stamp jumps, killed nodes,
-# garbage on every input) -> doc/soak/report.md and soak.json; exit 0 only if every invariant held.
+# The fault soak (issue 13): four graphs side by side (three sim, one hil with the board emulator) for
+# about 9.5 min of wall time, random goals, faults while the arm grows (occlusions, dropped and frozen
+# frames, stamp jumps, killed nodes, a killed board, garbage on every input) -> doc/soak/report.md and
+# soak.json; exit 0 only if every invariant held.
 SOAK_ARGS ?=
 soak: $(MSGS_STAMP)
 	$(BIN)/python -m origami_arm_vs.evaluation.soak_run --out doc/soak $(SOAK_ARGS)

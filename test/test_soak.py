@@ -41,7 +41,8 @@ def test_shown_on_diagnostics_needs_the_right_node_at_warn_within_the_window():
 
 def test_make_fault_draws_documented_ranges_and_kills_in_turn():
     rng = np.random.default_rng(0)
-    for kind in soak.FAULT_KINDS:
+    assert set(soak.FAULT_KINDS) < set(soak.HIL_FAULT_KINDS)
+    for kind in soak.HIL_FAULT_KINDS:
         for k in range(20):
             f = soak.make_fault(kind, rng, k)
             assert f.label in soak.SHOWN_BY
@@ -50,6 +51,8 @@ def test_make_fault_draws_documented_ranges_and_kills_in_turn():
             if kind in ("occlude_ee", "occlude_base", "freeze_camera"):
                 assert 0.5 <= f.duration_s <= 3.0
     assert [soak.make_fault("kill_node", rng, k).node for k in range(4)] == list(soak.KILLED_NODES) + ["arc_fitter"]
+    assert soak.make_fault("kill_board", rng, 0).node == soak.BOARD_CHILD
+    assert soak.SHOWN_BY["kill_board"] == ("tendon_driver",)
     with pytest.raises(ValueError):
         soak.make_fault("meteor", rng, 0)
 

@@ -1,6 +1,6 @@
 """The fault soak's rules: which faults, when, and the invariants judged from what was recorded.
 
-``make soak`` (evaluation/soak_run.py) runs the sim graph as users run it, grows the arm to a
+``make soak`` (evaluation/soak_run.py) runs the sim (and hil) graph as users run it, grows the arm to a
 sequence of random goals and injects faults while it grows; this module is its core, no ROS: the
 fault schedule, the checks of every invariant over the recorded streams, and the report. Every
 check is a plain function of recorded samples, so a test can feed it a violation and see it
@@ -25,13 +25,17 @@ FAULT_KINDS = CAMERA_FAULTS + ("kill_node", "garbage")
 #: The nodes a kill_node fault picks from, in turn. arm_simulator is the plant (camera + arm) and
 #: is not killed: on a rig there is no such process, and a respawned plant would start shrunk.
 KILLED_NODES = ("arc_fitter", "reference_generator", "servo_controller")
+#: The hil profile's graph adds the board emulator killed and restarted (a board power cycle; the
+#: launcher's child ``tendon_emulator`` keeps its positions, as absolute encoders do).
+HIL_FAULT_KINDS = FAULT_KINDS + ("kill_board",)
+BOARD_CHILD = "tendon_emulator"
 #: A fault must show on /diagnostics (a status at WARN or worse) within this long (s).
 SHOWN_WITHIN_S = 1.0
 #: Which node's status must show each fault (a killed node is shown by the node downstream of it).
 SHOWN_BY = {"occlude_ee": ("arc_fitter",), "occlude_base": ("arc_fitter",), "drop_frames": ("arc_fitter",),
             "freeze_camera": ("arc_fitter",), "stamp_jump": ("arc_fitter",),
             "kill_arc_fitter": ("servo_controller",), "kill_reference_generator": ("servo_controller",),
-            "kill_servo_controller": ("arm_simulator",),
+            "kill_servo_controller": ("arm_simulator", "tendon_driver"), "kill_board": ("tendon_driver",),
             "garbage": ("arc_fitter", "servo_controller", "arm_simulator")}
 #: Statuses of ControllerState that command motion from image measurements (SHRINKING moves in
 #: tendon space from tendon state, the others command zero).
@@ -69,8 +73,10 @@ def make_fault(kind: str, rng: np.random.Generator, kills_so_far: int) -> Planne
         return PlannedFault(kind, float(rng.uniform(0.5, 2.0)), float(rng.choice([-1.0, 1.0]) * rng.uniform(1.0, 30.0)))
     if kind == "garbage":
         return PlannedFault(kind, 1.0)
+    if kind == "kill_board":
+        return PlannedFault(kind, node=BOARD_CHILD)
     if kind not in FAULT_KINDS:
-        raise ValueError(f"unknown fault kind {kind!r}: one of {FAULT_KINDS}")
+        raise ValueError(f"unknown fault kind {kind!r}: one of {HIL_FAULT_KINDS}")
     lo, hi = 0.5, (2.0 if kind == "drop_frames" else 3.0)
     return PlannedFault(kind, float(rng.uniform(lo, hi)))
 
@@ -181,7 +187,7 @@ def report_markdown(summary: dict, command: str, wall_s: float) -> str:
     """doc/soak/report.md from :func:`combine`'s summary."""
     ok, why = passed(summary)
     lines = ["# Fault soak", "",
-             f"`{command}`: {summary['graphs']} sim graph(s) side by side, {summary['sim_minutes']:.1f} simulated "
+             f"`{command}`: {summary['graphs']} graph(s) side by side, {summary['sim_minutes']:.1f} simulated "
              f"minutes in {wall_s / 60.0:.1f} min of wall time; {summary['faults']} faults injected while the arm grew "
              f"to {summary['goals']} random goals ({summary['goals_reached']} reached, "
              f"{summary['goals_failed_with_reason']} failed with a reason). "

@@ -4,13 +4,16 @@ Each graph is the sim profile started by the launcher as a user starts it (one p
 Fast DDS on loopback — UDP only, see :data:`UDP_PROFILE` — its own ROS_DOMAIN_ID), with
 ``--respawn`` for the nodes a fault kills, and the simulator's direct marker poses from a 15 Hz
 camera (``render_images: false``: four graphs fit on two cores; the image path's tracker is covered
-by the image acceptance tests). Graphs run side by side, one worker process each; a graph's
-simulated time is its wall time.
+by the image acceptance tests). The last graph (``--hil-graphs``) runs the hil profile instead:
+tendon_driver talks over a pty to the board emulator, which a ``kill_board`` fault kills (SIGKILL)
+and the launcher restarts with its positions (a board power cycle, absolute encoders). Graphs run
+side by side, one worker process each; a graph's simulated time is its wall time.
 
 A worker sends random goals the true arm can reach (evaluation/scenario.random_reachable_goals),
 one after another, each from where the last left the arm. While a goal grows it injects up to
 six faults, 10 s apart (evaluation/soak.make_fault): a camera fault through ``sim/fault``, a SIGKILL
-of a node (the launcher respawns it), or 1 s of malformed messages at 100 Hz on every input. A
+of a node or of the board emulator (the launcher respawns it), or 1 s of malformed messages at 100 Hz
+on every input. A
 goal is *reached* when the servo holds (ControllerState HOLD, reference phase HOLDING) with the
 measured tip within 3 px and 1° for 1 s, *failed with a reason* when goal_status refuses it. A goal
 is sent again once, as a user would click again, when a node says so on /diagnostics (a respawned
@@ -73,6 +76,23 @@ def _sim_config(params: dict):
     prm = {k: tuple(v) if isinstance(v, list) else v for k, v in prm.items()}
     return from_parameters(SimConfig, prm, n_modules=prm["n_modules"], camera_pose=from_parameters(CameraPose, prm),
                            latency_s=(prm["latency_min_s"], prm["latency_max_s"]))
+
+
+def _children(parent: int, needle: bytes) -> list[int]:
+    """Pids of ``parent``'s child processes whose command line contains ``needle``."""
+    out = []
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{pid}/stat").read_text()
+            ppid = int(stat.rsplit(")", 1)[1].split()[1])
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == parent and needle in cmd:
+            out.append(int(pid))
+    return out
 
 
 def _node_pids(name: str, marker: str) -> list[int]:
@@ -244,8 +264,9 @@ class Monitor:
         self.rclpy.try_shutdown(context=self.ctx)
 
 
-def run_graph(graph: int, domain: int, run_s: float, seed: int, out: Path) -> dict:
-    """One graph's soak (see the module docstring); returns its :class:`soak.GraphResult` as a dict."""
+def run_graph(graph: int, domain: int, run_s: float, seed: int, out: Path, profile: str = "sim") -> dict:
+    """One graph's soak (see the module docstring) with the launcher's ``profile`` (sim or hil);
+    returns its :class:`soak.GraphResult` as a dict."""
     from origami_arm_vs.evaluation.scenario import random_reachable_goals
 
     rng = np.random.default_rng(seed)
@@ -272,14 +293,19 @@ def run_graph(graph: int, domain: int, run_s: float, seed: int, out: Path) -> di
     env[UDP_PROFILE_KEY] = str(UDP_PROFILE)
     os.environ[UDP_PROFILE_KEY] = str(UDP_PROFILE)     # the monitor below: before its participant exists
     log = open(out / f"graph{graph}_launch.log", "w")
+    hil = profile == "hil"
+    respawn = soak.KILLED_NODES + ((soak.BOARD_CHILD,) if hil else ())
     launcher = subprocess.Popen(
-        [sys.executable, "-m", "origami_arm_vs.runtime.launch", "--profile", "sim", "--params", str(overlay_file),
-         "--skip", "reference_tool,marker_tracker", "--respawn", ",".join(soak.KILLED_NODES),
+        [sys.executable, "-m", "origami_arm_vs.runtime.launch", "--profile", profile, "--params", str(overlay_file),
+         "--skip", "reference_tool,marker_tracker", "--respawn", ",".join(respawn),
          "--domain-id", str(domain)], env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     mon = Monitor(domain)
     garbage = subprocess.Popen([sys.executable, "-m", "origami_arm_vs.evaluation.soak_run", "--garbage-sender",
                                 str(domain)], env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     res = soak.GraphResult(graph=graph, sim_s=0.0)
+    if hil:
+        res.notes.append(f"graph {graph}: hil profile (tendon_driver over a pty to the board emulator)")
+    fault_kinds = soak.HIL_FAULT_KINDS if hil else soak.FAULT_KINDS
     t_start = time.monotonic()
     try:
         deadline = t_start + 90.0
@@ -298,7 +324,7 @@ def run_graph(graph: int, domain: int, run_s: float, seed: int, out: Path) -> di
                 break
             res.goals += 1
             outcome, faults_here = _one_goal(mon, goal, rng, kinds, res, lambda: kills, graph, garbage,
-                                             overlay_file, end)
+                                             overlay_file, end, fault_kinds, launcher.pid)
             kills += sum(1 for f in faults_here if f.label.startswith("kill_"))
             if outcome == "cut":
                 res.goals -= 1
@@ -311,7 +337,9 @@ def run_graph(graph: int, domain: int, run_s: float, seed: int, out: Path) -> di
                 res.faults.append(vars(f))
         res.sim_s = time.monotonic() - t0     # from the graph being up: the simulated time judged
         mon.spin(1.0)
-        dead = [n for n in GRAPH_NODES if not _node_pids(n, str(overlay_file))]
+        dead = [n for n in GRAPH_NODES + (("tendon_driver",) if hil else ()) if not _node_pids(n, str(overlay_file))]
+        if hil and not _children(launcher.pid, b"origami_arm_vs.driver.emulator"):
+            dead.append(soak.BOARD_CHILD)
         if launcher.poll() is not None:
             dead.append("launcher")
         res.invariants = _invariants(mon, v_max, max_age, lo, hi, res, dead)
@@ -379,7 +407,7 @@ def _send_goal(mon: Monitor, goal) -> tuple[bool, int] | None:
     return None
 
 
-def _one_goal(mon, goal, rng, kinds, res, kills_so_far, graph, garbage, overlay_file, end):
+def _one_goal(mon, goal, rng, kinds, res, kills_so_far, graph, garbage, overlay_file, end, fault_kinds, launcher_pid):
     answer = _send_goal(mon, goal)
     if answer is None:
         res.notes.append(f"graph {graph}: goal ({goal.u:.0f}, {goal.v:.0f}) px got no goal_status in 10 s")
@@ -397,12 +425,12 @@ def _one_goal(mon, goal, rng, kinds, res, kills_so_far, graph, garbage, overlay_
         if times and now >= times[0] and mon.phase != PHASE_HOLDING and now < end - LAST_FAULT_BEFORE_END_S:
             times.pop(0)
             if not kinds:
-                kinds.extend(rng.permutation(soak.FAULT_KINDS))
+                kinds.extend(rng.permutation(fault_kinds))
             kind = kinds.pop()
             f = soak.make_fault(kind, rng, kills)
             kills += f.kind == "kill_node"
             n_diag = len(mon.diags)
-            t_inject = _inject(mon, f, overlay_file, garbage)
+            t_inject = _inject(mon, f, overlay_file, garbage, launcher_pid)
             mon.spin(soak.SHOWN_WITHIN_S + 0.2)
             shown = soak.shown_on_diagnostics(t_inject, soak.SHOWN_BY[f.label], mon.diags[n_diag:])
             injected.append(soak.FaultOutcome(f.label, shown))
@@ -434,13 +462,17 @@ def _one_goal(mon, goal, rng, kinds, res, kills_so_far, graph, garbage, overlay_
     return "not_recovered", injected
 
 
-def _inject(mon: Monitor, f: soak.PlannedFault, overlay_file: Path, garbage: subprocess.Popen) -> float:
+def _inject(mon: Monitor, f: soak.PlannedFault, overlay_file: Path, garbage: subprocess.Popen,
+            launcher_pid: int) -> float:
     """Inject ``f``; returns the system time (s, the clock of ROS stamps here) of the injection."""
     t = time.time()
     if f.kind in soak.CAMERA_FAULTS:
         mon.camera_fault(f)
     elif f.kind == "kill_node":
         for pid in _node_pids(f.node, str(overlay_file)):
+            os.kill(pid, signal.SIGKILL)
+    elif f.kind == "kill_board":      # the launcher respawns it; it finds its positions in its state file
+        for pid in _children(launcher_pid, b"origami_arm_vs.driver.emulator"):
             os.kill(pid, signal.SIGKILL)
     elif f.kind == "garbage":
         garbage.stdin.write(f"{f.duration_s}\n")
@@ -470,6 +502,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="doc/soak", help="folder for soak.json and report.md")
     ap.add_argument("--graphs", type=int, default=4, help="sim graphs side by side (default 4)")
     ap.add_argument("--minutes", type=float, default=9.0, help="wall minutes each graph runs goals (default 9)")
+    ap.add_argument("--hil-graphs", type=int, default=1,
+                    help="how many of the graphs (the last ones) run the hil profile: tendon_driver, a pty and the "
+                         "board emulator, which is also killed and restarted (default 1)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--first-domain", type=int, default=150, help="ROS_DOMAIN_ID of graph 0; the next ones follow")
     ap.add_argument("--worker", type=int, default=None, help=argparse.SUPPRESS)
@@ -480,13 +515,16 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.worker is not None:
-        r = run_graph(args.worker, args.first_domain + args.worker, args.minutes * 60.0, args.seed + args.worker, out)
+        profile = "hil" if args.worker >= args.graphs - args.hil_graphs else "sim"
+        r = run_graph(args.worker, args.first_domain + args.worker, args.minutes * 60.0, args.seed + args.worker, out,
+                      profile)
         (out / f"graph{args.worker}.json").write_text(json.dumps(r, indent=1))
         return 0
     t0 = time.monotonic()
     workers = [subprocess.Popen([sys.executable, "-m", "origami_arm_vs.evaluation.soak_run", "--out", str(out),
                                  "--minutes", str(args.minutes), "--seed", str(args.seed),
-                                 "--first-domain", str(args.first_domain), "--worker", str(g)])
+                                 "--first-domain", str(args.first_domain), "--graphs", str(args.graphs),
+                                 "--hil-graphs", str(args.hil_graphs), "--worker", str(g)])
                for g in range(args.graphs)]
     codes = [w.wait() for w in workers]
     results = []
