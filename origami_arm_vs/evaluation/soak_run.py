@@ -95,6 +95,32 @@ def _children(parent: int, needle: bytes) -> list[int]:
     return out
 
 
+def _process_evidence(pids: list[int]) -> str:
+    """What a process that stopped answering is doing, for the report: its state, CPU time and each
+    thread's kernel wait channel, plus a ``py-spy dump`` when py-spy is on PATH (not a dependency)."""
+    if not pids:
+        return "process: none"
+    out = []
+    for pid in pids:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            tick = os.sysconf("SC_CLK_TCK")
+            threads = sorted(Path(f"/proc/{pid}/task").iterdir())
+            waits = [f"{t.name}:{(t / 'wchan').read_text().strip() or '-'}" for t in threads]
+            out.append(f"pid {pid} state {fields[0]}, cpu {(int(fields[11]) + int(fields[12])) / tick:.1f} s, "
+                       f"{len(threads)} threads, wchan {' '.join(waits)}")
+        except (OSError, IndexError, ValueError) as exc:
+            out.append(f"pid {pid}: /proc unreadable ({exc})")
+        spy = shutil.which("py-spy")
+        if spy:
+            try:
+                dump = subprocess.run([spy, "dump", "--pid", str(pid)], capture_output=True, text=True, timeout=20)
+                out.append("py-spy: " + " | ".join(line.strip() for line in dump.stdout.splitlines()[:40]))
+            except (OSError, subprocess.TimeoutExpired) as exc:
+                out.append(f"py-spy failed: {exc}")
+    return "; ".join(out)
+
+
 def _node_pids(name: str, marker: str) -> list[int]:
     out = []
     for pid in os.listdir("/proc"):
@@ -411,6 +437,9 @@ def _one_goal(mon, goal, rng, kinds, res, kills_so_far, graph, garbage, overlay_
     answer = _send_goal(mon, goal)
     if answer is None:
         res.notes.append(f"graph {graph}: goal ({goal.u:.0f}, {goal.v:.0f}) px got no goal_status in 10 s")
+        if not any("unanswered: reference_generator" in n for n in res.notes):
+            res.notes.append(f"graph {graph}: unanswered: reference_generator " + _process_evidence(
+                _node_pids("reference_generator", str(overlay_file))))
         return "not_recovered", []
     if not answer[0]:
         return "failed_with_reason", []
