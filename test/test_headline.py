@@ -34,7 +34,9 @@ def _run(k, controller="ours", speed=1.0, converged=True, ik_refused=False, ee=1
 
 def _check_schema(doc):
     assert list(doc) in (["family", "seed", "rows"], ["family", "seed", "rows", "pipeline"])
-    assert all(isinstance(v, float) and v > 0 for v in doc.get("pipeline", {}).values())
+    for key, v in doc.get("pipeline", {}).items():
+        values = v.values() if isinstance(v, dict) else [v]
+        assert all(isinstance(x, float) and x > 0 for x in values), (key, v)
     for row in doc["rows"]:
         assert set(row) == set(ISSUE_SCHEMA_ROW) and tuple(row) == ROW_KEYS
         for key, example in ISSUE_SCHEMA_ROW.items():
@@ -137,13 +139,14 @@ def test_a_run_that_raises_is_reported_and_not_converged():
 def test_a_short_bench_writes_the_schema_the_report_and_the_readme_table(tmp_path):
     # Two rigs, one speed, runs cut at 14 s of simulated time: the files, not the numbers.
     cfg = HeadlineConfig(goals=2, workers=1, corridors=1, mirror_rigs=0, speeds=(1.0,),
-                         loop=LoopConfig(max_time_s=14.0), sim_speed_goals=1)
+                         loop=LoopConfig(max_time_s=14.0), sim_speed_goals=1, vision_frames=5)
     out = tmp_path / "bench"
     headline = run_headline(cfg, out, log=lambda s: None)
     on_disk = json.loads((out / "headline.json").read_text())
     assert on_disk == json.loads(json.dumps(headline))
     _check_schema(on_disk)
-    assert set(on_disk["pipeline"]) == {"sim_speed_x_realtime"}
+    assert set(on_disk["pipeline"]) == {"sim_speed_x_realtime", "aruco_720p_ms"}
+    assert set(on_disk["pipeline"]["aruco_720p_ms"]) == {"full", "window"}
     assert [(r["controller"], r["goals"]) for r in on_disk["rows"]] == [(c, 2) for c in CONTROLLERS]
     results = json.loads((out / "headline_results.json").read_text())
     assert len(results["runs"]) == 2 * 3 + 3 and all("cpu_time_s" in r for r in results["runs"])

@@ -33,7 +33,10 @@ Writes into ``--out`` (default ``doc/bench``):
   a whole-body contact; medians and worsts over the runs where the value is defined), and the
   speed of the pipeline (issue 17): ``sim_speed_x_realtime``, simulated seconds per CPU second of
   the one-process loop without rendering (:mod:`origami_arm_vs.evaluation.sim_speed`, measured
-  first, before the workers start; ``--sim-speed-goals 0`` leaves ``pipeline`` out);
+  first, before the workers start; ``--sim-speed-goals 0`` leaves it out) and ``aruco_720p_ms``
+  ``{"full", "window"}``, median ms per rendered 1280x720 frame to find both markers (edge
+  refinement included) on the whole frame and in windows around their last detections
+  (:func:`origami_arm_vs.evaluation.bench.time_vision`; ``--vision-frames 0`` leaves it out);
 * ``headline_results.json`` — every run's numbers (rig draw, metrics, wall and CPU time), the
   per-row extras (failures, final body deviation, broken runs) and the mirrored-camera study;
 * ``headline.md`` with ``headline_tip.png`` and ``headline_body.png`` — the report.
@@ -543,6 +546,7 @@ class HeadlineConfig:
     speeds: tuple = SPEEDS
     loop: LoopConfig = dataclasses.field(default_factory=LoopConfig)
     sim_speed_goals: int = SPEED_GOALS   #: goals timed for ``pipeline.sim_speed_x_realtime`` (0: not measured)
+    vision_frames: int = 100    #: rendered 720p frames timed for ``pipeline.aruco_720p_ms`` (0: not measured)
 
 
 def _pool_map(fn, jobs, workers, log):
@@ -565,12 +569,19 @@ def run_headline(cfg: HeadlineConfig, out: pathlib.Path, log=print, ranges: Fami
     wall0 = time.perf_counter()
     ranges = ranges or FamilyRanges()
     out.mkdir(parents=True, exist_ok=True)
-    pipeline = None
+    pipeline = {}
+    # First, while this process has the machine to itself (the workers come next).
     if cfg.sim_speed_goals > 0:
-        # First, while this process has the machine to itself (the workers come next).
         speed = measure_sim_speed(cfg.sim_speed_goals)
         log(f"headline: {summary_line(speed)}")
-        pipeline = {"sim_speed_x_realtime": speed["sim_speed_x_realtime"]}
+        pipeline["sim_speed_x_realtime"] = speed["sim_speed_x_realtime"]
+    if cfg.vision_frames > 0:
+        from origami_arm_vs.evaluation.bench import aruco_720p_ms, time_vision  # noqa: PLC0415 (cv2 on use)
+
+        pipeline["aruco_720p_ms"] = aruco_720p_ms(time_vision(cfg.vision_frames))
+        log("headline: ArUco on 720p, both markers, median {full:.2f} ms full frame, {window:.2f} ms in "
+            "windows".format(**pipeline["aruco_720p_ms"]))
+    pipeline = pipeline or None
     # Rig by rig, so the lines of one rig come together and a partial run has whole rigs.
     jobs = [(ranges, cfg.seed, k, c, f, cor, cfg.loop)
             for k in range(cfg.goals) for cor in ((False, True) if k < cfg.corridors else (False,))
@@ -645,6 +656,8 @@ def main(argv=None) -> int:
     ap.add_argument("--speeds", default=",".join(f"{f:g}" for f in d.speeds), help="comma-separated speed factors")
     ap.add_argument("--sim-speed-goals", type=int, default=d.sim_speed_goals,
                     help=f"goals timed for pipeline.sim_speed_x_realtime (default {d.sim_speed_goals}; 0 skips it)")
+    ap.add_argument("--vision-frames", type=int, default=d.vision_frames,
+                    help=f"rendered frames timed for pipeline.aruco_720p_ms (default {d.vision_frames}; 0 skips it)")
     ap.add_argument("--update-readme", metavar="FILE", help="rebuild the headline table in FILE from headline.json")
     ap.add_argument("--render-only", action="store_true",
                     help="rebuild headline.md, the figures and the README table from OUT's files of an earlier run")
@@ -665,12 +678,12 @@ def main(argv=None) -> int:
         if bad or not controllers:
             ap.error(f"unknown controller(s) {bad}; known: {', '.join(CONTROLLERS)}")
         if args.goals < 1 or args.workers < 1 or args.corridors < 0 or args.mirror_rigs < 0 \
-                or args.sim_speed_goals < 0 or not speeds or not all(f > 0 for f in speeds):
-            ap.error("--goals and --workers must be >= 1, --corridors, --mirror-rigs and --sim-speed-goals >= 0, "
-                     "speeds > 0")
+                or args.sim_speed_goals < 0 or args.vision_frames < 0 or not speeds or not all(f > 0 for f in speeds):
+            ap.error("--goals and --workers must be >= 1, --corridors, --mirror-rigs, --sim-speed-goals and "
+                     "--vision-frames >= 0, speeds > 0")
         cfg = HeadlineConfig(goals=args.goals, seed=args.seed, workers=args.workers, corridors=args.corridors,
                              mirror_rigs=args.mirror_rigs, controllers=controllers, speeds=speeds,
-                             sim_speed_goals=args.sim_speed_goals)
+                             sim_speed_goals=args.sim_speed_goals, vision_frames=args.vision_frames)
         t0 = time.perf_counter()
         headline = run_headline(cfg, out, log=lambda s: print(s, flush=True))
         print(f"headline: {(out / HEADLINE_FILE).resolve()} ({(time.perf_counter() - t0) / 60:.1f} min)")
