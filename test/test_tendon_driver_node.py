@@ -122,6 +122,8 @@ def test_driver_lifecycle_over_a_pty(tmp_path):
         moving_before = [m for m in (s for _, s in states) if stamp_to_s(m.header.stamp) > t_last - 0.05
                          and stamp_to_s(m.header.stamp) < t_last + 0.1 and m.velocity[0] > 4.0]
         assert moving_before and t_zero <= 2 * PERIOD, t_zero
+        # ... and /diagnostics says so (WARN until the next command).
+        assert level(diags[-1]) == 1 and "controller silent" in diags[-1][1].message, diags[-1][1].message
         # 5. Kill the emulator: ERROR within 1 s, and no fresh state after that.
         spin(0.5, command=[2.0, 2.0, 2.0, 2.0])
         t_kill = time.monotonic()
@@ -139,7 +141,10 @@ def test_driver_lifecycle_over_a_pty(tmp_path):
         fresh = [t for t, _ in states if t > t_restart]
         assert fresh, (tmp_path / "driver.log").read_text()[-2000:]
         spin(1.0)
-        assert level(diags[-1]) == 0
+        # Connected again, and still nobody commanding since the kill: WARN until a command comes.
+        assert level(diags[-1]) == 1 and "controller silent" in diags[-1][1].message, diags[-1][1].message
+        spin(1.0, command=[0.0, 0.0, 0.0, 0.0])
+        assert level(diags[-1]) == 0, diags[-1][1].message
         values = {kv.key: kv.value for kv in diags[-1][1].values}
         print(f"\nERROR on /diagnostics {1000 * t_err:.0f} ms after the kill; "
               f"fresh state {1000 * (fresh[0] - t_restart):.0f} ms "
