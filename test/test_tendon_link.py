@@ -298,6 +298,7 @@ def test_a_hung_board_is_detected_by_the_telemetry_timeout():
 
 # ----------------------------------------------------------------------------- property
 LIMITS = (90.0, 190.0)   # software limits well inside the hard stops 80..200 mm
+POLL_S = 0.01            # the driver node's poll period (poll_rate_hz 100): limits are checked this often
 CMD = st.lists(st.floats(-20.0, 20.0, allow_nan=False), min_size=4, max_size=4)
 
 
@@ -315,8 +316,8 @@ def test_random_command_streams_never_leave_the_software_limits(stream, start_mm
     for cmd, periods in stream:                   # each command held for 1..40 command periods
         for _ in range(periods):
             link.command(cmd, clock.t)
-            for _ in range(int(round(period / 0.005))):
-                clock.t += 0.005
+            for _ in range(int(round(period / POLL_S))):
+                clock.t += POLL_S
                 link.poll(clock.t)
                 L = 80.0 + fw.motors.pos / CPM     # the true tendon lengths, not the telemetry
                 lo_seen, hi_seen = np.minimum(lo_seen, L), np.maximum(hi_seen, L)
