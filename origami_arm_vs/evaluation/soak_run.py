@@ -462,6 +462,18 @@ def _one_goal(mon, goal, rng, kinds, res, kills_so_far, graph, garbage, overlay_
             t_inject = _inject(mon, f, overlay_file, garbage, launcher_pid)
             mon.spin(soak.SHOWN_WITHIN_S + 0.2)
             shown = soak.shown_on_diagnostics(t_inject, soak.SHOWN_BY[f.label], mon.diags[n_diag:])
+            # Judged by the status's own stamp (when the node said it); on a loaded machine this
+            # monitor may only get to a status sent in time later: wait for delivery, at most 2 s.
+            for _ in range(20):
+                if shown is not None:
+                    break
+                mon.spin(0.1)
+                shown = soak.shown_on_diagnostics(t_inject, soak.SHOWN_BY[f.label], mon.diags[n_diag:])
+            if shown is None:   # what the watching nodes did say, for the report
+                said = [f"{stamp - t_inject:+.2f} s {name} level {level}" for stamp, name, level in mon.diags[n_diag:]
+                        if name.split(":")[0] in soak.SHOWN_BY[f.label]][:6]
+                res.notes.append(f"graph {graph}: {f.label} not on /diagnostics within {soak.SHOWN_WITHIN_S:g} s; "
+                                 f"their statuses after it: {', '.join(said) or 'none'}")
             injected.append(soak.FaultOutcome(f.label, shown))
             last_fault = time.monotonic()
             continue
