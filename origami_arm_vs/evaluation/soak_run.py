@@ -78,21 +78,26 @@ def _sim_config(params: dict):
                            latency_s=(prm["latency_min_s"], prm["latency_max_s"]))
 
 
-def _children(parent: int, needle: bytes) -> list[int]:
-    """Pids of ``parent``'s child processes whose command line contains ``needle``."""
+def _pids(match) -> list[int]:
+    """Pids of the processes for which ``match(ppid, argv)`` holds (``argv``: the command line's
+    arguments as bytes)."""
     out = []
     for pid in os.listdir("/proc"):
         if not pid.isdigit():
             continue
         try:
-            stat = Path(f"/proc/{pid}/stat").read_text()
-            ppid = int(stat.rsplit(")", 1)[1].split()[1])
-            cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
+            ppid = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+            argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
         except (OSError, ValueError, IndexError):
             continue
-        if ppid == parent and needle in cmd:
+        if match(ppid, argv):
             out.append(int(pid))
     return out
+
+
+def _children(parent: int, needle: bytes) -> list[int]:
+    """Pids of ``parent``'s child processes with ``needle`` in an argument."""
+    return _pids(lambda ppid, argv: ppid == parent and any(needle in a for a in argv))
 
 
 def _process_evidence(pids: list[int]) -> str:
@@ -122,17 +127,9 @@ def _process_evidence(pids: list[int]) -> str:
 
 
 def _node_pids(name: str, marker: str) -> list[int]:
-    out = []
-    for pid in os.listdir("/proc"):
-        if not pid.isdigit():
-            continue
-        try:
-            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if f"origami_arm_vs.nodes.{name}".encode() in cmd and any(marker.encode() in c for c in cmd):
-            out.append(int(pid))
-    return out
+    """Pids of node ``name`` of the graph whose parameter file ``marker`` is on its command line."""
+    module = f"origami_arm_vs.nodes.{name}".encode()
+    return _pids(lambda _, argv: module in argv and any(marker.encode() in a for a in argv))
 
 
 class Monitor:
