@@ -266,26 +266,29 @@ def _diagonal_centre(q: np.ndarray) -> tuple[float, float]:
 PlaneMap = tuple[float, float, float, float, float, float]
 
 
+def _centred_sums(P: list, Y: list) -> tuple[float, ...]:
+    """The means of the points ``P`` and ``Y`` and their centred cross sums, what both corner fits
+    are built on: ``(p̄x, p̄y, ȳx, ȳy, Σ dx ex, Σ dx ey, Σ dy ex, Σ dy ey)`` with ``(dx, dy) = P_i - P̄``
+    and ``(ex, ey) = Y_i - Ȳ``."""
+    n = len(P)
+    pmx, pmy = sum(p[0] for p in P) / n, sum(p[1] for p in P) / n
+    ymx, ymy = sum(y[0] for y in Y) / n, sum(y[1] for y in Y) / n
+    h00 = h01 = h10 = h11 = 0.0
+    for (px, py), (yx, yy) in zip(P, Y):
+        dx, dy, ex, ey = px - pmx, py - pmy, yx - ymx, yy - ymy
+        h00 += dx * ex
+        h01 += dx * ey
+        h10 += dy * ex
+        h11 += dy * ey
+    return pmx, pmy, ymx, ymy, h00, h01, h10, h11
+
+
 def _free_fit(q: list, Y: list) -> PlaneMap:
     """``(M, m0)`` of ``Y_i = M p_i + m0`` by least squares over the four corners (8 equations, 6
     unknowns): the two rows of ``M`` share the design ``[p, 1]``, so they are the 2×2 centred normal
     equations ``M = (Σ Yc pcᵀ)(Σ pc pcᵀ)⁻¹``, ``m0 = Ȳ - M p̄``."""
-    n = len(q)
-    px = sum(p[0] for p in q) / n
-    py = sum(p[1] for p in q) / n
-    yx = sum(y[0] for y in Y) / n
-    yy = sum(y[1] for y in Y) / n
-    sxx = sxy = syy = 0.0
-    ax = ay = bx = by = 0.0   # Σ Ycx pc, Σ Ycy pc
-    for (qx, qy), (wx, wy) in zip(q, Y):
-        dx, dy, ex, ey = qx - px, qy - py, wx - yx, wy - yy
-        sxx += dx * dx
-        sxy += dx * dy
-        syy += dy * dy
-        ax += ex * dx
-        ay += ex * dy
-        bx += ey * dx
-        by += ey * dy
+    px, py, yx, yy, ax, bx, ay, by = _centred_sums(q, Y)   # Σ Ycx pc = (ax, ay), Σ Ycy pc = (bx, by)
+    sxx, sxy, _, syy = _centred_sums(q, q)[4:]
     det = sxx * syy - sxy * sxy
     if not det > 1e-12 * (sxx + syy) ** 2:
         raise DegenerateGeometryError("marker corners do not define a plane map")
@@ -315,16 +318,7 @@ def _rigid_fit(q: list, Y: list, metric, handed: float) -> PlaneMap:
     ``atan2(H01 + H10, H00 - H11)`` maximises ``tr(R H)`` (what the SVD solution does)."""
     g00, g01, g10, g11 = _checked_metric(metric)
     P = [(g00 * x + g01 * y, g10 * x + g11 * y) for x, y in q]
-    n = len(P)
-    pmx, pmy = sum(p[0] for p in P) / n, sum(p[1] for p in P) / n
-    ymx, ymy = sum(y[0] for y in Y) / n, sum(y[1] for y in Y) / n
-    h00 = h01 = h10 = h11 = 0.0
-    for (px, py), (yx, yy) in zip(P, Y):
-        dx, dy, ex, ey = px - pmx, py - pmy, yx - ymx, yy - ymy
-        h00 += dx * ex
-        h01 += dx * ey
-        h10 += dy * ex
-        h11 += dy * ey
+    pmx, pmy, ymx, ymy, h00, h01, h10, h11 = _centred_sums(P, Y)
     if handed > 0:
         th = math.atan2(h01 - h10, h00 + h11)
         c, s = math.cos(th), math.sin(th)
