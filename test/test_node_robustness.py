@@ -471,3 +471,50 @@ def test_servo_controller_commands_only_zeros_on_garbage(run_node):
     finish(proc, "ignored tendon state", "ignored a Features message", "ignored a Reference message",
            "ignored a DesiredShape message", "ignored a desired shape with inconsistent arrays",
            "cannot start servoing module", "command zeroed: invalid")
+
+
+def test_servo_controller_ages_a_reference_by_its_stamp_not_its_arrival(run_node):
+    """A reference that arrives now but was stamped 1 s ago (a backlog delivered late, a generator
+    that died meanwhile) is no reference: commands zero and /diagnostics WARN "no reference"; the
+    same stream stamped now is live. (The soak saw a loaded servo still OK 1.4 s after the kill.)"""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    proc, probe = run_node("servo_controller")
+    cstates = probe.record(ControllerState, "controller_state", RELIABLE_QOS)
+    diags = probe.record(DiagnosticArray, "/diagnostics", 10)
+    feats = probe.publisher(Features, "features", SENSOR_QOS)
+    ref = probe.publisher(Reference, "reference", RELIABLE_QOS)
+    shape = probe.publisher(DesiredShape, "desired_shape", LATCHED_QOS)
+    tendons = probe.publisher(JointState, "tendons/state", RELIABLE_QOS)
+    probe.wait_matched([feats, ref, shape, tendons], proc)
+    probe.send(shape, [encode("DesiredShape", desired_shape(probe.now()))], pause_s=0.2)
+
+    def stream(seconds, ref_age_s):
+        js = JointState()
+        js.name = [f"m{i}_{c}" for i in (1, 2) for c in ("tendon1", "tendons23")]
+        deadline = time.monotonic() + seconds
+        for _ in range(1000):
+            if time.monotonic() >= deadline or not proc.alive():
+                return
+            now = probe.now()
+            js.position = [150.0] * 4
+            tendons.publish(js)
+            feats.publish(encode("Features", features(now)))
+            ref.publish(encode("Reference", reference(now - ref_age_s)))
+            probe.spin_for(0.05)
+
+    def said(since):
+        return [s.message for d in diags[since:] for s in d.status if s.name == "servo_controller: command"]
+
+    n_diag, n_state = len(diags), len(cstates)
+    stream(2.0, ref_age_s=1.0)
+    old = said(n_diag)
+    assert old and all("no reference" in m for m in old[-3:]), old
+    no_ref = constants(ControllerState)["STATUS_STALE"]      # what "no_reference" is sent as
+    late = [decode("ControllerState", m) for m in cstates[n_state:]][-5:]
+    assert late and all(c["status"] == no_ref for c in late), late
+    n_diag = len(diags)
+    stream(2.0, ref_age_s=0.0)
+    fresh = said(n_diag)
+    assert fresh and not any("no reference" in m for m in fresh[-3:]), fresh
+    finish(proc, "command zeroed: no reference")

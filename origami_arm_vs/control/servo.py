@@ -124,7 +124,7 @@ SERVO_NODE_PARAMETERS: tuple[Param, ...] = (
     parameter(params_of(ShrinkRule), "shrink_v_max_mm_s"),
     # reference_generator sends one every control step: silence means it is gone, and growing
     # on towards the last s_ref it sent would be moving with no one planning.
-    Param("max_reference_age_s", 0.5, "s", "no reference received for this long: command zero", gt=0.0),
+    Param("max_reference_age_s", 0.5, "s", "no reference stamped within this long: command zero", gt=0.0),
     # Reported before the command stops, so a dead upstream node shows within a second even on a
     # loaded machine (the soak saw 1.0 s once with the 0.5 s ages alone).
     Param("input_timeout_s", 0.3, "s", "no features or no reference for this long: WARN on /diagnostics "

@@ -5,8 +5,10 @@ Subscribes
   ``features``        Features, sensor-data: measured [s, kappa] of the active module and the
                       end-effector pose, stamped with the frames' capture time (latency is
                       compensated from that stamp).
-  ``reference``       Reference, reliable: f*, fdot*, active module, phase; none for
-                      ``max_reference_age_s`` (the generator is gone) → command zero.
+  ``reference``       Reference, reliable: f*, fdot*, active module, phase; none newer than
+                      ``max_reference_age_s`` (the generator is gone) → command zero. The age is
+                      that of its own stamp (the generator's clock: one machine or synchronized
+                      clocks), not of its arrival: a backlog delivered late is old data.
   ``desired_shape``   DesiredShape, reliable + transient local: the goal pose, s*, kappa* and the
                       image scale per module (length scale and initial Jacobian guess).
   ``tendons/state``   sensor_msgs/JointState: tendon lengths (mm), for the limit clip.
@@ -86,7 +88,7 @@ class ServoControllerNode(Node):
         self.state_timeout = prm["tendon_state_timeout_s"]
         self.max_ref_age = prm["max_reference_age_s"]
         self.input_timeout = prm["input_timeout_s"]
-        self.ref_time = -1e9      # when the newest reference arrived (ROS time, s)
+        self.ref_time = -1e9      # the newest reference's stamp, at most its arrival (ROS time, s)
         self.restart = JacobianRestart(self.offset_mm, self.j0_gain)
         self.servo = AdaptiveServo(self.cfg)
         self.tip = TipStage(tip_cfg, prm["n_modules"])
@@ -131,7 +133,10 @@ class ServoControllerNode(Node):
     def on_reference(self, msg) -> None:
         ref = self._decode("Reference", msg)
         if ref is not None:
-            self.ref, self.ref_time = ref, now_s(self)
+            # By its stamp: a servo behind on its queue (a loaded machine) must not take a reference
+            # published before the generator died for a live one (soak: still OK 1.4 s after the
+            # kill). A stamp ahead of this clock counts from its arrival.
+            self.ref, self.ref_time = ref, min(float(ref["stamp"]), now_s(self))
 
     def on_shape(self, msg) -> None:
         s = self._decode("DesiredShape", msg)
