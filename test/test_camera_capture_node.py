@@ -34,11 +34,15 @@ def test_video_file_to_tracker_then_end_of_file(tmp_path):
         (m.width, m.height, m.encoding, stamp_to_s(m.header.stamp), m.header.frame_id)), SENSOR_QOS)
     obs.node.create_subscription(CameraInfo, "camera/camera_info", lambda m: infos.append(
         (m.width, m.height, stamp_to_s(m.header.stamp), m.k[0])), SENSOR_QOS)
-    obs.node.create_subscription(MarkerPoses, "markers", lambda m: markers.append(decode("MarkerPoses", m)),
-                                 SENSOR_QOS)
+    markers_sub = obs.node.create_subscription(MarkerPoses, "markers",
+                                               lambda m: markers.append(decode("MarkerPoses", m)), SENSOR_QOS)
     tracker = start("marker_tracker", {}, tmp_path, log)
     cap = None
     try:
+        # The clip lasts 3 s and waits only for its own subscribers; the tracker's markers must reach
+        # this observer too (a CI run once lost all 30: that pair's discovery came after the clip).
+        obs.spin_for(30.0, stop=lambda: markers_sub.get_publisher_count() > 0)
+        assert markers_sub.get_publisher_count() > 0, "marker_tracker's markers publisher not matched in 30 s"
         # The clip starts once both subscribers (tracker, this observer) are matched.
         cap = start("camera_capture", {"video_device": str(video), "framerate": 10.0,
                                        "file_wait_subscribers": 2}, tmp_path, log)
