@@ -509,12 +509,14 @@ def test_servo_controller_ages_a_reference_by_its_stamp_not_its_arrival(run_node
     n_diag, n_state = len(diags), len(cstates)
     stream(2.0, ref_age_s=1.0)
     old = said(n_diag)
-    assert old and all("no reference" in m for m in old[-3:]), old
+    # From the first "no reference" on (before it: "inactive", no reference yet), nothing else.
+    first = next((k for k, m in enumerate(old) if "no reference" in m), None)
+    assert first is not None and all("no reference" in m for m in old[first:]), old
     no_ref = constants(ControllerState)["STATUS_STALE"]      # what "no_reference" is sent as
     late = [decode("ControllerState", m) for m in cstates[n_state:]][-5:]
     assert late and all(c["status"] == no_ref for c in late), late
     n_diag = len(diags)
     stream(2.0, ref_age_s=0.0)
     fresh = said(n_diag)
-    assert fresh and not any("no reference" in m for m in fresh[-3:]), fresh
+    assert fresh and "no reference" not in fresh[-1], fresh     # the last: a status sent on the old ones may lead
     finish(proc, "command zeroed: no reference")
