@@ -69,6 +69,7 @@ def test_debug_image_on_request(tmp_path):
     ({"window_full_frame_every_n": 0}, "window_full_frame_every_n"),
     ({"window_margin_ratio": 0.0}, "window_margin_ratio must be in (0, 10]"),
     ({"base_marker_id": 1, "ee_marker_id": 1}, "give the two markers different ids"),
+    ({"base_marker_id": 1, "ee_marker_id": 1, "window_tracking": False}, "give the two markers different ids"),
 ])
 def test_bad_window_parameters_end_the_node_with_one_line(tmp_path, overrides, message):
     rc, text = run_to_exit("marker_tracker", overrides, tmp_path, DOMAIN)

@@ -59,12 +59,14 @@ class MarkerTrackerNode(Node):
         self.ee_id = prm["ee_marker_id"]
         self.debug = prm["publish_debug_image"]
         try:
+            # One id for both markers would report one marker as base and end effector alike (an
+            # arc of zero chord downstream), whichever search runs: refused before any frame.
+            if self.base_id == self.ee_id:
+                raise ConfigurationError(f"base_marker_id and ee_marker_id are both {self.base_id}; "
+                                         "give the two markers different ids")
             self.detector = make_detector(prm["aruco_dictionary_id"], prm["corner_refinement"],
                                           edge_refinement=prm["edge_refinement"])
             if prm["window_tracking"]:
-                if self.base_id == self.ee_id:
-                    raise ConfigurationError(f"base_marker_id and ee_marker_id are both {self.base_id}; "
-                                             "give the two markers different ids")
                 self.detector = WindowTracker(self.detector, (self.base_id, self.ee_id),
                                               from_parameters(WindowConfig, prm))
         except OrigamiArmError as exc:
