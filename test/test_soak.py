@@ -39,6 +39,18 @@ def test_shown_on_diagnostics_needs_the_right_node_at_warn_within_the_window():
     assert soak.shown_on_diagnostics(2.0, ("arc_fitter",), diags) == pytest.approx(0.5)
 
 
+def test_a_window_is_judged_once_a_watching_node_spoke_after_it():
+    diags = [(0.5, "arc_fitter: markers", 0), (0.8, "servo_controller: command", 1), (2.5, "arc_fitter: markers", 1)]
+    assert not soak.window_closed(0.0, ("servo_controller",), diags)      # nothing from it after 1.0 s yet
+    assert soak.window_closed(0.0, ("arc_fitter",), diags)                # its 2.5 s status closes the window
+    assert not soak.window_closed(2.0, ("arc_fitter",), diags)
+    assert not soak.window_closed(0.0, ("arm_simulator",), diags)
+    assert soak.statuses_after(0.6, ("arc_fitter", "servo_controller"), diags) == [
+        "-0.10 s arc_fitter: markers level 0", "+0.20 s servo_controller: command level 1",
+        "+1.90 s arc_fitter: markers level 1"]
+    assert soak.statuses_after(0.6, ("arc_fitter",), diags, limit=1) == ["-0.10 s arc_fitter: markers level 0"]
+
+
 def test_make_fault_draws_documented_ranges_and_kills_in_turn():
     rng = np.random.default_rng(0)
     assert set(soak.FAULT_KINDS) < set(soak.HIL_FAULT_KINDS)

@@ -120,10 +120,31 @@ def shown_on_diagnostics(fault_wall_s: float, nodes: Sequence[str], diagnostics:
     """Delay (s) until one of ``nodes`` reported WARN or worse after ``fault_wall_s``, if within
     ``within_s``; ``diagnostics`` = ``(stamp s, status name, level)``, status names ``"<node>: …"``,
     stamped by the sender on the same clock as ``fault_wall_s``."""
-    for wall, name, level in diagnostics:
-        if fault_wall_s <= wall <= fault_wall_s + within_s and level >= 1 and name.split(":")[0] in nodes:
+    for wall, _, level in _statuses_of(nodes, diagnostics):
+        if fault_wall_s <= wall <= fault_wall_s + within_s and level >= 1:
             return wall - fault_wall_s
     return None
+
+
+def _statuses_of(nodes: Sequence[str], diagnostics):
+    """The ``(stamp, name, level)`` statuses sent by one of ``nodes`` (names ``"<node>: …"``)."""
+    return [d for d in diagnostics if d[1].split(":")[0] in nodes]
+
+
+def window_closed(fault_wall_s: float, nodes: Sequence[str], diagnostics: Sequence[tuple[float, str, int]],
+                  within_s: float = SHOWN_WITHIN_S) -> bool:
+    """Whether :func:`shown_on_diagnostics` can be judged: one of ``nodes`` has sent a status stamped
+    after the window. Each publisher's statuses arrive in order and every node sends one at least
+    every second, so a recorder that fell behind (a loaded machine) has by then seen all of the
+    window, and an answer of None means late, not not yet arrived."""
+    return any(wall > fault_wall_s + within_s for wall, _, _ in _statuses_of(nodes, diagnostics))
+
+
+def statuses_after(fault_wall_s: float, nodes: Sequence[str], diagnostics: Sequence[tuple[float, str, int]],
+                   limit: int = 6) -> list[str]:
+    """What ``nodes`` said from 0.5 s before the fault on, for the report: ``"+0.42 s <name> level 1"``."""
+    return [f"{wall - fault_wall_s:+.2f} s {name} level {level}"
+            for wall, name, level in _statuses_of(nodes, diagnostics) if wall > fault_wall_s - 0.5][:limit]
 
 
 @dataclass

@@ -458,22 +458,18 @@ def _one_goal(mon, goal, rng, kinds, res, kills_so_far, graph, garbage, overlay_
             n_diag = len(mon.diags)
             t_inject = _inject(mon, f, overlay_file, garbage, launcher_pid)
             mon.spin(soak.SHOWN_WITHIN_S + 0.2)
-            shown = soak.shown_on_diagnostics(t_inject, soak.SHOWN_BY[f.label], mon.diags[n_diag:])
             # Judged by the status's own stamp (when the node said it). On the loaded machine this
             # monitor falls behind (seen: statuses processed 6 s after their stamp), so it judges
-            # once it has caught up: a status of the watching nodes stamped after the window has
-            # arrived (each sends a heartbeat every second; a publisher's messages come in order).
+            # once it has caught up (soak.window_closed).
             watching = soak.SHOWN_BY[f.label]
+            shown = soak.shown_on_diagnostics(t_inject, watching, mon.diags[n_diag:])
             for _ in range(100):                       # at most 10 s
-                caught_up = any(stamp > t_inject + soak.SHOWN_WITHIN_S for stamp, name, _ in mon.diags[n_diag:]
-                                if name.split(":")[0] in watching)
-                if shown is not None or caught_up:
+                if shown is not None or soak.window_closed(t_inject, watching, mon.diags[n_diag:]):
                     break
                 mon.spin(0.1)
                 shown = soak.shown_on_diagnostics(t_inject, watching, mon.diags[n_diag:])
             if shown is None:   # what the watching nodes did say, for the report
-                said = [f"{stamp - t_inject:+.2f} s {name} level {level}" for stamp, name, level in mon.diags[n_diag:]
-                        if name.split(":")[0] in watching and stamp > t_inject - 0.5][:6]
+                said = soak.statuses_after(t_inject, watching, mon.diags[n_diag:])
                 res.notes.append(f"graph {graph}: {f.label} not on /diagnostics within {soak.SHOWN_WITHIN_S:g} s; "
                                  f"their statuses after it: {', '.join(said) or 'none'}")
             injected.append(soak.FaultOutcome(f.label, shown))
