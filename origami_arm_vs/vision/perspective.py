@@ -86,11 +86,12 @@ class PlaneScale:
         if not (math.isfinite(spread_px) and spread_px > 0):
             raise InvalidInputError(f"spread_px must be > 0, got {spread_px}")
         self.spread_px = spread_px
-        # Running sums in plain floats (two a frame): n, Σp, Σp pᵀ (xx, xy, yy), Σy, Σp y.
+        # Running sums in plain floats (two a frame): n, Σp (x, y), Σp pᵀ (xx, xy, yy), Σw, Σp w (w: a
+        # sample's scale).
         self._n = 0.0
-        self._sx = self._sy_p = 0.0
+        self._sx = self._sy = 0.0
         self._sxx = self._sxy = self._syy = 0.0
-        self._sy = 0.0
+        self._sw = 0.0
         self._sxw = self._syw = 0.0
         self._coef: tuple[float, float, float] | None = None   # (a, bx, by)
 
@@ -122,11 +123,11 @@ class PlaneScale:
         px, py = float(p[0]), float(p[1])
         self._n += 1.0
         self._sx += px
-        self._sy_p += py
+        self._sy += py
         self._sxx += px * px
         self._sxy += px * py
         self._syy += py * py
-        self._sy += y
+        self._sw += y
         self._sxw += px * y
         self._syw += py * y
         self._coef = None
@@ -142,7 +143,7 @@ class PlaneScale:
             if n == 0:
                 self._coef = (1.0, 0.0, 0.0)
             else:
-                mx, my, mw = self._sx / n, self._sy_p / n, self._sy / n
+                mx, my, mw = self._sx / n, self._sy / n, self._sw / n
                 ridge = n * self.spread_px ** 2
                 # The products grouped as numpy's n * outer(mean, mean) groups them.
                 s00 = self._sxx - n * (mx * mx) + ridge
