@@ -45,8 +45,9 @@ sys.exit(spin(Busy))
 """
 
 
-def _run_and_interrupt(n_sigint: int):
-    proc = subprocess.Popen([sys.executable, "-c", SCRIPT], env=ros_env(DOMAIN), stdout=subprocess.PIPE,
+def _run_and_interrupt(n_sigint: int, executor: str = "events"):
+    proc = subprocess.Popen([sys.executable, "-c", SCRIPT], env=ros_env(DOMAIN, ORIGAMI_ARM_VS_EXECUTOR=executor),
+                            stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:
         deadline = time.monotonic() + 20.0
@@ -67,11 +68,12 @@ def _run_and_interrupt(n_sigint: int):
     return proc.returncode, out
 
 
-def test_ctrl_c_lets_a_busy_callback_finish_and_exits_cleanly():
+@pytest.mark.parametrize("executor", ["events", "single"])
+def test_ctrl_c_lets_a_busy_callback_finish_and_exits_cleanly(executor):
     # Where the old KeyboardInterrupt landed was chance (in the callback in about 1 run of 3), so
-    # three runs.
+    # three runs; with either executor make_executor can give.
     for _ in range(3):
-        rc, out = _run_and_interrupt(1)
+        rc, out = _run_and_interrupt(1, executor)
         assert rc == 0, out
         assert "INTERRUPTED IN CALLBACK" not in out and "Traceback" not in out, out
 
@@ -84,3 +86,28 @@ def test_a_second_ctrl_c_does_not_break_the_teardown():
         rc, out = _run_and_interrupt(2)
         assert rc == 0 or (rc == -signal.SIGINT and "ATEXIT" in out), (rc, out)
         assert "INTERRUPTED IN CALLBACK" not in out and "Traceback" not in out, out
+
+
+def test_the_default_executor_is_the_events_executor_and_single_can_be_chosen():
+    import rclpy
+
+    from origami_arm_vs.nodes.common import make_executor
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN)
+    try:
+        names = {}
+        for choice in ("events", "single"):
+            ex = make_executor(choice, context=ctx)
+            names[choice] = type(ex).__name__
+            ex.shutdown(timeout_sec=1.0)
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    assert names == {"events": "EventsExecutor", "single": "SingleThreadedExecutor"}, names
+
+
+def test_an_unknown_executor_ends_the_node_with_one_line():
+    proc = subprocess.run([sys.executable, "-c", SCRIPT], env=ros_env(DOMAIN, ORIGAMI_ARM_VS_EXECUTOR="multi"),
+                          capture_output=True, text=True, timeout=30.0)
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    assert "ORIGAMI_ARM_VS_EXECUTOR='multi'" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import array
 import math
+import os
 import signal
 import sys
 import time
@@ -22,7 +23,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
                        qos_profile_sensor_data)
 import origami_arm_vs_msgs.msg
 
-from origami_arm_vs.errors import OrigamiArmError, ProtocolError
+from origami_arm_vs.errors import ConfigurationError, OrigamiArmError, ProtocolError
 from origami_arm_vs.messages import as_dict, check
 from origami_arm_vs.runtime.lifeline import watch_parent
 from origami_arm_vs.parameters import NOT_A_NUMBER, OBSTACLES, Param
@@ -373,22 +374,61 @@ class _Shutdown:
                 pass
 
 
+#: Environment variable that picks the executor of every node (:func:`make_executor`).
+EXECUTOR_ENV = "ORIGAMI_ARM_VS_EXECUTOR"
+
+
+def executor_choice() -> str:
+    """``"events"`` (the default) or ``"single"``, from ``ORIGAMI_ARM_VS_EXECUTOR``; raises
+    :class:`ConfigurationError` for anything else."""
+    choice = os.environ.get(EXECUTOR_ENV, "events")
+    if choice not in ("events", "single"):
+        raise ConfigurationError(f"{EXECUTOR_ENV}={choice!r}: use 'events' (the default) or 'single'")
+    return choice
+
+
+def make_executor(choice: str = "events", context=None):
+    """The executor a node spins on: rclpy's events executor (``rclpy.experimental``, in Jazzy
+    since rclpy 7.1.4) when it is there, else the single-threaded one; ``choice`` ``"single"``
+    (:func:`executor_choice`) forces the latter. ``context``: rclpy's default one when None.
+
+    Why: the single-threaded executor rebuilds its wait set in Python on every wake-up, and that
+    was most of every node's CPU (py-spy on the sim graph: 55–70 % in ``_wait_for_ready_callbacks``).
+    The events executor dispatches from C++; the same graph and goal took half the CPU per node
+    (doc/design.md §6). Both run callbacks one at a time in this thread, so the nodes are the same.
+    """
+    from rclpy.executors import SingleThreadedExecutor  # noqa: PLC0415
+
+    if choice == "events":
+        try:
+            from rclpy.experimental import EventsExecutor  # noqa: PLC0415
+        except ImportError:      # an rclpy before 7.1.4
+            pass
+        else:
+            return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
 def spin(node_factory, args=None) -> int:
     """Run one node until Ctrl-C, SIGTERM, SIGHUP, the launcher's death or shutdown; clean
     teardown on every path (Jazzy idiom).
 
     On a request the node's ``stop_outputs()`` (if it has one) runs before anything is destroyed:
     the servo sends one zero command, camera_capture joins its capture thread."""
-    from rclpy.executors import SingleThreadedExecutor  # noqa: PLC0415
     from rclpy.signals import SignalHandlerOptions  # noqa: PLC0415
 
+    try:
+        choice = executor_choice()
+    except ConfigurationError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     shutdown = _Shutdown()
     shutdown.install()
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = executor = None
     try:
         node = node_factory()
-        executor = SingleThreadedExecutor()
+        executor = make_executor(choice)
         executor.add_node(node)
         shutdown.executor = executor
         if watch_parent(shutdown.request):
