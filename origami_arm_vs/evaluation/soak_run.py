@@ -151,8 +151,8 @@ class Monitor:
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("soak_monitor", context=self.ctx)
-        from rclpy.executors import SingleThreadedExecutor
-        self.executor = SingleThreadedExecutor(context=self.ctx)
+        from origami_arm_vs.nodes.common import make_executor
+        self.executor = make_executor(context=self.ctx)   # the nodes' executor (doc/design.md §5, Executor)
         self.executor.add_node(self.node)
         self.commands, self.states, self.controller, self.diags, self.fault_events = [], [], [], [], []
         self.goal_status, self.tip_accepted, self.phase = [], False, None
