@@ -141,10 +141,9 @@ class ReferenceToolNode(Node):
         self.create_subscription(Features, "features", self.on_features, SENSOR_QOS)
         self.create_subscription(Point, f"{annotated}_mouse_left", self.on_rqt_click, RELIABLE_QOS)
         self.create_timer(0.1, self.on_no_image_tick)
-        # Always running (a tick with no click pending returns at once): a timer cancelled here and
-        # reset from the web server's thread is what executors handle worst (rclcpp's events
-        # executor misses timers after a reset, ros2/rclcpp#2889).
-        self.create_timer(min(0.1, self.tip_resend_s / 2), self.on_tip_resend_tick)
+        # Runs only while a tip click waits for its answer (act_tip resets it, the tick cancels it).
+        self.tip_timer = self.create_timer(min(0.1, self.tip_resend_s / 2), self.on_tip_resend_tick)
+        self.tip_timer.cancel()
 
         self.frames = FrameSlot(quality)
         actions = {"preview": self.act_preview, "goal": self.act_goal, "tip": self.act_tip,
@@ -220,10 +219,11 @@ class ReferenceToolNode(Node):
 
     def on_tip_resend_tick(self) -> None:
         """Publish the pending tip click again when its re-send is due (never waits)."""
-        with self.lock:  # act_tip replaces the pending click under the same lock
+        with self.lock:  # with act_tip's reset under the same lock: a new click's timer is never cancelled
             pending, msg = self.tip_pending, self.tip_msg
-        if pending is None or pending.settled:
-            return
+            if pending is None or pending.settled:
+                self.tip_timer.cancel()
+                return
         if pending.due(time.monotonic()):
             self.tip_pub.publish(msg)
         elif pending.settled and pending.answer_ is None and not pending.superseded:
@@ -351,6 +351,7 @@ class ReferenceToolNode(Node):
             if self.tip_pending is not None:
                 self.tip_pending.supersede()
             self.tip_pending, self.tip_msg = pending, msg
+            self.tip_timer.reset()
         self.tip_pub.publish(msg)
         self.get_logger().info(f"tip click published at ({u:.1f}, {v:.1f}) px")
         if not pending.wait(pending.wait_bound_s):
