@@ -409,16 +409,17 @@ def make_executor(choice: str = "events", context=None):
     return SingleThreadedExecutor(context=context)
 
 
-def spin(node_factory, args=None) -> int:
+def spin(node_factory, args=None, executor_kind: str | None = None) -> int:
     """Run one node until Ctrl-C, SIGTERM, SIGHUP, the launcher's death or shutdown; clean
-    teardown on every path (Jazzy idiom).
+    teardown on every path (Jazzy idiom). ``executor_kind``: ``"single"`` or ``"events"`` for this
+    node whatever ``ORIGAMI_ARM_VS_EXECUTOR`` says (:func:`make_executor`).
 
     On a request the node's ``stop_outputs()`` (if it has one) runs before anything is destroyed:
     the servo sends one zero command, camera_capture joins its capture thread."""
     from rclpy.signals import SignalHandlerOptions  # noqa: PLC0415
 
     try:
-        choice = executor_choice()
+        choice = executor_kind or executor_choice()
     except ConfigurationError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -434,7 +434,10 @@ class ReferenceToolNode(Node):
 
 
 def main(args=None) -> int:
-    return spin(ReferenceToolNode, args)
+    # The single-threaded executor: under the events executor the page's live image froze a few
+    # seconds into a goal (test_reference_tool_browser, 3 runs of 3; the cause is not found). The
+    # tool is not on the control path, and a 1280x720 image callback dwarfs the executor's cost.
+    return spin(ReferenceToolNode, args, executor_kind="single")
 
 
 if __name__ == "__main__":
