@@ -395,7 +395,7 @@ def make_executor(choice: str = "events", context=None):
     Why: the single-threaded executor rebuilds its wait set in Python on every wake-up, and that
     was most of every node's CPU (py-spy on the sim graph: 55–70 % in ``_wait_for_ready_callbacks``).
     The events executor dispatches from C++; the same graph and goal took half the CPU per node
-    (doc/design.md §6). Both run callbacks one at a time in this thread, so the nodes are the same.
+    (doc/design.md §5, Executor). Both run callbacks one at a time in this thread, so the nodes are the same.
     """
     from rclpy.executors import SingleThreadedExecutor  # noqa: PLC0415
 
