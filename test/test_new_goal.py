@@ -23,9 +23,11 @@ DOMAIN = claim_domain()
 #: is long enough to be still growing when the goal changes. test_image_acceptance grows long
 #: modules (150-170 mm) at the default speed.
 FIRST, CHANGED, SECOND = (804.8, 346.5, 31.0), (686.5, 346.1, 101.2), (513.6, 333.3, 138.0)
-#: Growth ×1.5 (the bench's "ours" speed) and shrinking at the actuator's speed limit
-#: (arm_simulator's actuator_vmax_mm_s), to keep the test short.
-GROWTH_SPEED_PX_S = 9.0
+#: Growth ×2 (the bench's fastest "ours" speed: 49 of 50 family rigs converged, tip worst 2.3 px) and
+#: shrinking at the actuator's speed limit (arm_simulator's actuator_vmax_mm_s), to keep the test short.
+#: What is judged here is the tip after the tip alignment, not the shape the growth ended on (that
+#: is test_image_acceptance's, at ×1.5).
+GROWTH_SPEED_PX_S = 12.0
 SHRINK_V_MAX_MM_S = 12.0
 TIP_TOL_PX, TIP_TOL_DEG = 3.0, 1.0
 
