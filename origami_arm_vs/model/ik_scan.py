@@ -74,22 +74,38 @@ class _Eval(NamedTuple):
         return self.violation <= LIMIT_TOL
 
 
-def _family(prob: Problem, phi: float, rho: np.ndarray):
-    """Closed-form solution of the 2x2 system for total bending ``phi`` at chord shares ``rho``."""
-    gamma = float(wrap_angle(0.5 * phi))
-    wx = rho + (1.0 - rho) * math.cos(gamma)
-    wy = (1.0 - rho) * math.sin(gamma)
+def biarc(dist, beta, phi, rho: np.ndarray):
+    """Closed-form solution of the 2x2 system (doc/design.md §4) for total bending ``phi`` (rad) at
+    chord shares ``rho``: two arcs from the origin, heading 0, to the point at distance ``dist``
+    (px) in direction ``beta`` (rad). Returns ``s1, s2, th1, th2, ok``; ``ok`` is False where the
+    sample is singular (no arc pair, or a chord pointing backwards). ``dist``, ``beta`` and ``phi``
+    may also be arrays that broadcast with ``rho`` (many problems at once).
+
+    The N-module IK (:mod:`origami_arm_vs.model.ik_chain`) uses it for two groups of modules and
+    for the last two modules after a fixed prefix."""
+    gamma = wrap_angle(0.5 * phi)
+    if isinstance(gamma, float):
+        cg, sg = math.cos(gamma), math.sin(gamma)
+    else:
+        cg, sg = np.cos(gamma), np.sin(gamma)
+    wx = rho + (1.0 - rho) * cg
+    wy = (1.0 - rho) * sg
     w = np.hypot(wx, wy)
     ok = w > _MIN_W
-    total = prob.dist / np.where(ok, w, 1.0)
-    th1 = np.atleast_1d(2.0 * wrap_angle(prob.beta - np.arctan2(wy, wx)))
+    total = dist / np.where(ok, w, 1.0)
+    th1 = np.atleast_1d(2.0 * wrap_angle(beta - np.arctan2(wy, wx)))
     th2 = phi - th1
     c1, c2 = sinc(0.5 * th1), sinc(0.5 * th2)
     # sinc(theta/2) <= 0 means |theta| >= 2 pi: the chord would point backwards.
-    ok &= (c1 > 1e-12) & (c2 > 1e-12) & (np.abs(th2) < 2.0 * math.pi)
+    ok = ok & (c1 > 1e-12) & (c2 > 1e-12) & (np.abs(th2) < 2.0 * math.pi)
     s1 = rho * total / np.where(ok, c1, 1.0)
     s2 = (1.0 - rho) * total / np.where(ok, c2, 1.0)
     return s1, s2, th1, th2, ok
+
+
+def _family(prob: Problem, phi: float, rho: np.ndarray):
+    """:func:`biarc` for this problem's goal."""
+    return biarc(prob.dist, prob.beta, phi, rho)
 
 
 def _body_points(prob: Problem, s1, th1, s2, th2, n1: int, n2: int) -> np.ndarray:
