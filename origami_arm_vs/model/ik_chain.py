@@ -1,0 +1,746 @@
+"""Image-space inverse kinematics of an arm of N modules in series (doc/design.md §4, "N modules").
+
+Same frame, units and results as :mod:`origami_arm_vs.model.ik` (image px, rad; ``u`` right, ``v``
+down, positive curvature turns towards +psi). For N = 2 :func:`solve_ik_chain` *is* the closed form
+of :func:`~origami_arm_vs.model.ik.solve_ik`; this module is the method for N >= 3 (tested for
+N = 3..5).
+
+The most natural shape
+----------------------
+The 2N unknowns ``(s_i, theta_i)`` meet 3 goal equations, so N >= 3 leaves a (2N - 3)-dimensional
+set of exact solutions. Among those inside every module's :class:`ModuleLimits` and clear of the
+obstacles, the *most natural* is the one of least::
+
+    cost = sum_i theta_i**2 + balance_weight * CV**2,   CV**2 = N sum_i s_i**2 / (sum_i s_i)**2 - 1
+
+``CV`` is the coefficient of variation of the module lengths (their standard deviation over their
+mean). Least total bending keeps every module away from its tendon limits and spreads a turn over
+all modules (for a given total turn ``sum theta_i`` it is least when all are equal); the balance
+term breaks the tie of the straight family in favour of equal modules. For N = 2, ``CV**2`` is
+exactly ``((s1 - s2) / (s1 + s2))**2``: this is the 2-module cost, unchanged.
+
+Method (why it is exact and why it is linear in N)
+--------------------------------------------------
+Every candidate is an *exact* solution by construction — FK(IK(goal)) is the goal to rounding — so
+the search only decides which one; it never trades accuracy for speed.
+
+1. **Grouped scan (global).** Split the chain after module ``n1`` into two groups; the modules of a
+   group lie on one circle (a common curvature), so each group is one arc and the pair is the
+   2-module closed form (:func:`~origami_arm_vs.model.ik_scan.biarc`, the chord share ``rho`` of
+   doc/design.md §4). A group's arc of length ``S`` and curvature ``kappa`` is shared among its
+   modules as equally as their limits at ``kappa`` allow ("water filling": ``s_i = clip(t, a_i,
+   b_i)`` with ``sum s_i = S``, where ``[a_i, b_i]`` is the set of lengths at which module ``i``
+   can have curvature ``kappa`` — an interval, since the length, bending and tendon limits are
+   linear in ``(s, theta)``). Any split of a circle keeps the tip, so the sample stays exact; equal
+   shares minimise both ``sum theta_i**2 = kappa**2 sum s_i**2`` and ``CV`` for the group. The
+   scan covers the splits ``n1`` in {1, N//2, (N+1)//2, N-1} (all splits up to N = 5; a bounded
+   number for larger N), every total bending ``Phi = dpsi + 2 pi k`` the modules can make together,
+   and ``GROUP_SAMPLES`` chord shares.
+2. **Local search (refinement and rescue).** Two-circle shapes have one inflection at most. From
+   the best grouped sample (or, if none is feasible, from the ``RESCUE_STARTS`` least-violating
+   ones) a compass search moves the first N - 2 modules' shapes, kept inside their limits by
+   projection, and solves the last two modules in closed form from the tip of module N - 2
+   (``TAIL_SAMPLES`` chord shares per total bending, best feasible one kept). It minimises the
+   constraint violation first and the cost once feasible, so it both lowers the cost and finds
+   narrow feasible sets (goals at the edge of the workspace) that the grouped family misses. The
+   last two modules' chord share is finally zoomed in on (two dense rescans of its bracket).
+
+Work: the scan is (splits <= 4) x (branches <= 2 for bending limits below 2 pi) x samples, O(N)
+each; the search has 2(N - 2) coordinates, ``SEARCH_LEVELS`` step sizes and at most two sweeps per
+size, O(N) per evaluation. A solve is O(N) evaluations of O(N) work — quadratic in N with small
+constants and a bounded number of iterations; in the measured range N = 2..5 the time grows about
+linearly (``python -m origami_arm_vs.evaluation.ik_bench``). No search is global in the
+(2N - 3)-dimensional set: the result is the best found, not provably the least cost, but always an
+exact solution inside the limits.
+
+Obstacles and the growth sweep
+------------------------------
+As for N = 2: the whole body (points every <= ``BODY_SPACING`` px along every module) keeps
+``clearance_px`` from each obstacle, in the scan and in the search. With ``shrunk_px``, the chosen
+shape's growth sweep (:mod:`origami_arm_vs.model.sweep`, which is defined for any number of modules:
+modules i+1..N shrunk and carried straight at module i's tip) must keep the clearance too; the
+optimum is tried first, then up to ``SWEEP_CANDIDATES`` feasible grouped-scan samples in order of
+cost (the search's intermediate shapes are not retried).
+
+Failures raise :class:`~origami_arm_vs.errors.UnreachableGoalError` with the 2-module reasons,
+found the same way, by solving again with constraints relaxed: feasible without obstacles ->
+``blocked_by_obstacle``; feasible with the maximum lengths lifted -> ``too_far``, with the minimum
+lengths lowered to 0 -> ``too_close`` (both: the smaller relative length excess decides); neither
+-> ``bending_limit``.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import replace
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+from origami_arm_vs.errors import ConfigurationError, UnreachableGoalError
+from origami_arm_vs.model.arc import MIN_CHORD, Pose, chain, sinc, wrap_angle
+from origami_arm_vs.model.ik import IKResult, IKSolution, _check_pose, solve_ik
+from origami_arm_vs.model.ik_scan import BODY_SPACING, Bounds, biarc
+from origami_arm_vs.model.limits import LIMIT_TOL, ModuleLimits, limit_violation
+from origami_arm_vs.model.sweep import sweep_clearance
+
+#: Chord shares per (split, total bending) of the grouped scan.
+GROUP_SAMPLES = 241
+#: Chord shares of the last two modules' family per evaluation of the local search.
+TAIL_SAMPLES = 61
+#: Step sizes of the compass search (each a third of the one before, from a quarter of the range).
+SEARCH_LEVELS = 7
+#: Starts of the search when no grouped sample is feasible: half of them the least-violating
+#: grouped samples, half the best of ``RESCUE_SAMPLES`` prefixes spread over the limits.
+RESCUE_STARTS = 4
+RESCUE_SAMPLES = 256
+#: Grouped-scan samples tried, in order of cost, when the optimum's growth sweep is blocked.
+SWEEP_CANDIDATES = 48
+#: Feasible grouped-scan samples returned in ``IKResult.feasible`` (spread over the scan order).
+FEASIBLE_KEPT = 24
+#: Bound on the points handled at once in the obstacle check (memory, not speed).
+_CHUNK_POINTS = 250_000
+
+
+# --------------------------------------------------------------------------------------------
+# The problem and its candidates
+
+
+class _Chain(NamedTuple):
+    base: Pose
+    goal: Pose
+    bounds: tuple[Bounds, ...]
+    obstacles: tuple
+    clearance: float   # px
+    balance: float
+
+
+class _Cand(NamedTuple):
+    """One exact solution: lengths (px) and central angles (rad) per module, and its scores."""
+
+    s: np.ndarray
+    th: np.ndarray
+    violation: float   # largest excess over a limit (px or rad) or under the clearance (px); 0 if feasible
+    cost: float
+    clearance: float   # px, +inf without obstacles
+
+    @property
+    def feasible(self) -> bool:
+        return self.violation <= LIMIT_TOL
+
+    def key(self) -> tuple[float, float]:
+        """Order of the search: less violation first, then less cost."""
+        return (self.violation, self.cost) if not self.feasible else (0.0, self.cost)
+
+
+def _branches(dpsi: float, total: float) -> list[float]:
+    """Total bendings ``dpsi + 2 pi k`` (rad) within ``+-total``."""
+    k_lo = math.ceil((-total - dpsi) / (2.0 * math.pi))
+    k_hi = math.floor((total - dpsi) / (2.0 * math.pi))
+    return [dpsi + 2.0 * math.pi * k for k in range(k_lo, k_hi + 1)]
+
+
+def _cost(s: np.ndarray, th: np.ndarray, balance: float) -> np.ndarray:
+    """``sum theta**2 + balance CV**2`` over the last axis (module docstring)."""
+    n = s.shape[-1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cv2 = np.maximum(n * np.sum(s * s, axis=-1) / np.sum(s, axis=-1) ** 2 - 1.0, 0.0)
+    return np.sum(th * th, axis=-1) + balance * cv2
+
+
+def _violation(s: np.ndarray, th: np.ndarray, bounds: Sequence[Bounds]) -> np.ndarray:
+    v = np.zeros(s.shape[:-1])
+    for j, b in enumerate(bounds):
+        v = np.maximum(v, limit_violation(s[..., j], th[..., j], *b))
+    return v
+
+
+def _bodies(u0, v0, psi0, s: np.ndarray, th: np.ndarray) -> np.ndarray:
+    """Image points every <= BODY_SPACING px along each sample's chain, shape (m, k, 2).
+
+    ``s``, ``th`` are (m, n); the chains start at ``(u0, v0, psi0)`` (floats or (m,) arrays)."""
+    m, n = s.shape
+    u, v, psi = (np.broadcast_to(np.asarray(x, dtype=float), (m,)) for x in (u0, v0, psi0))
+    parts = []
+    for j in range(n):
+        k = max(2, int(math.ceil(float(np.max(s[:, j])) / BODY_SPACING)) + 1)
+        t = np.linspace(0.0, 1.0, k)
+        a = th[:, j, None] * t
+        sig = s[:, j, None] * t
+        x, y = sig * sinc(a), sig * np.sin(0.5 * a) * sinc(0.5 * a)
+        c, sn = np.cos(psi)[:, None], np.sin(psi)[:, None]
+        pu, pv = u[:, None] + c * x - sn * y, v[:, None] + sn * x + c * y
+        parts.append(np.stack([pu, pv], axis=-1))
+        u, v, psi = pu[:, -1], pv[:, -1], psi + th[:, j]
+    return np.concatenate(parts, axis=1)
+
+
+def _clearance(obstacles, u0, v0, psi0, s: np.ndarray, th: np.ndarray):
+    """Smallest signed distance (px) of each sample's body to the obstacles, and which obstacle."""
+    m, n = s.shape
+    clear = np.full(m, np.inf)
+    nearest = np.full(m, -1)
+    if m == 0 or not obstacles:
+        return clear, nearest
+    per_row = n * (int(math.ceil(float(np.max(s)) / BODY_SPACING)) + 1)
+    rows = max(1, _CHUNK_POINTS // per_row)
+    u0, v0, psi0 = (np.broadcast_to(np.asarray(x, dtype=float), (m,)) for x in (u0, v0, psi0))
+    for start in range(0, m, rows):
+        sl = slice(start, start + rows)
+        pts = _bodies(u0[sl], v0[sl], psi0[sl], s[sl], th[sl])
+        flat = pts.reshape(-1, 2)
+        for i, obs in enumerate(obstacles):
+            d = np.asarray(obs.distance(flat), dtype=float).reshape(pts.shape[:2]).min(axis=1)
+            d = np.where(np.isnan(d), -np.inf, d)   # an obstacle that cannot tell is not clear
+            closer = d < clear[sl]
+            clear[sl] = np.where(closer, d, clear[sl])
+            nearest[sl] = np.where(closer, i, nearest[sl])
+    return clear, nearest
+
+
+def _score(prob: _Chain, s: np.ndarray, th: np.ndarray, ok: np.ndarray):
+    """Violation (limits, then clearance where the limits hold), cost and clearance of samples."""
+    viol = np.where(ok, _violation(s, th, prob.bounds), np.inf)
+    clear = np.full(viol.shape, np.inf)
+    if prob.obstacles:
+        check = viol <= LIMIT_TOL
+        if np.any(check):
+            c, _ = _clearance(prob.obstacles, prob.base.u, prob.base.v, prob.base.psi, s[check], th[check])
+            clear[check] = c
+            viol = np.where(check, np.maximum(viol, prob.clearance - clear), viol)
+    cost = np.where(ok, _cost(s, th, prob.balance), np.inf)
+    return viol, cost, clear
+
+
+# --------------------------------------------------------------------------------------------
+# 1. The grouped scan
+
+
+def _length_interval(kappa: np.ndarray, b: Bounds):
+    """Lengths ``[a, b]`` (px) at which a module can have curvature ``kappa`` (1/px), per sample.
+
+    Length, bending and tendon limits are linear in ``(s, theta = kappa s)``: each bounds ``s``."""
+    lo = np.full(kappa.shape, b.s_lo)
+    hi = np.full(kappa.shape, b.s_hi)
+    ak = np.abs(kappa)
+    with np.errstate(divide="ignore"):
+        hi = np.minimum(hi, np.where(ak > 0, b.theta_max / np.where(ak > 0, ak, 1.0), np.inf))
+    if b.offset is not None:
+        # l1 = s (1 - kappa d), l23 = s (1 + kappa d / 2) in [s_lo, s_hi] (doc/design.md §2).
+        for f in (1.0 - kappa * b.offset, 1.0 + 0.5 * kappa * b.offset):
+            pos = f > 0
+            fs = np.where(pos, f, 1.0)
+            lo = np.where(pos, np.maximum(lo, b.s_lo / fs), np.inf)
+            hi = np.where(pos, np.minimum(hi, b.s_hi / fs), -np.inf)
+    return lo, hi
+
+
+def _share(total: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Lengths (m, n) summing to ``total`` (m,), each in ``[lo, hi]``, as equal as possible.
+
+    Water filling: ``s_i = clip(t, lo_i, hi_i)``. ``g(t) = sum_i clip(t, lo_i, hi_i)`` is piecewise
+    linear between the bounds, so ``t`` is found exactly on the segment where ``g`` reaches
+    ``total`` (no iteration), and the sum is ``total`` to rounding. Where no such lengths exist the
+    share is equal (an exact but infeasible sample; its violation ranks it for the rescue)."""
+    n = lo.shape[1]
+    with np.errstate(invalid="ignore"):
+        ok = (np.all(lo <= hi, axis=1) & (np.sum(lo, axis=1) <= total) & (total <= np.sum(hi, axis=1)))
+        lo_ok = np.where(ok[:, None], lo, 0.0)
+        hi_ok = np.where(ok[:, None], hi, 1.0)
+        # t never needs to exceed total (a free module alone would then be longer than the group).
+        bp = np.sort(np.clip(np.concatenate([lo_ok, hi_ok, np.zeros((lo.shape[0], 1)), total[:, None]], axis=1),
+                             0.0, total[:, None]), axis=1)
+        g = np.sum(np.clip(bp[:, :, None], lo_ok[:, None, :], hi_ok[:, None, :]), axis=2)   # (m, 2n + 2)
+        k = np.clip(np.argmax(g >= total[:, None], axis=1), 1, bp.shape[1] - 1)
+        rows = np.arange(lo.shape[0])
+        g0, g1, t0, t1 = g[rows, k - 1], g[rows, k], bp[rows, k - 1], bp[rows, k]
+        slope = np.where(g1 > g0, (t1 - t0) / np.where(g1 > g0, g1 - g0, 1.0), 0.0)
+        t = t0 + (total - g0) * slope
+        s = np.clip(t[:, None], lo_ok, hi_ok)
+        # Exactly from the modules t leaves free, so that the lengths sum to total.
+        free = (lo_ok < t[:, None]) & (t[:, None] < hi_ok)
+        nfree = np.sum(free, axis=1)
+        fixed = np.sum(np.where(free, 0.0, s), axis=1)
+        t_exact = np.where(nfree > 0, (total - fixed) / np.maximum(nfree, 1), t)
+        s = np.where(free, t_exact[:, None], s)
+    return np.where(ok[:, None], s, total[:, None] / n)
+
+
+def _splits(n: int) -> list[int]:
+    return sorted({1, n // 2, (n + 1) // 2, n - 1} - {0, n})
+
+
+class _Scan(NamedTuple):
+    s: np.ndarray          # (m, N) px
+    th: np.ndarray         # (m, N) rad
+    violation: np.ndarray  # (m,)
+    cost: np.ndarray
+    clearance: np.ndarray
+    row: np.ndarray        # (m,) index of the (split, branch) the sample belongs to
+
+
+def _grouped_scan(prob: _Chain, samples: int = GROUP_SAMPLES) -> _Scan:
+    n = len(prob.bounds)
+    local = prob.base.to_local(prob.goal.position)
+    dist, beta = math.hypot(local[0], local[1]), math.atan2(local[1], local[0])
+    dpsi = float(wrap_angle(prob.goal.psi - prob.base.psi))
+    rho = np.linspace(0.0, 1.0, int(samples))
+    s_all, th_all, ok_all, rows = [], [], [], []
+    phis = _branches(dpsi, sum(b.theta_max for b in prob.bounds))
+    for split in _splits(n):
+        for phi in phis:
+            s1, s2, th1, th2, ok = biarc(dist, beta, phi, rho)
+            s = np.empty((rho.size, n))
+            th = np.empty((rho.size, n))
+            for (i0, i1), sg, tg in (((0, split), s1, th1), ((split, n), s2, th2)):
+                good = ok & (sg > 0)
+                kappa = np.where(good, tg / np.where(good, sg, 1.0), 0.0)
+                ivals = [_length_interval(kappa, prob.bounds[j]) for j in range(i0, i1)]
+                lo = np.stack([iv[0] for iv in ivals], axis=1)
+                hi = np.stack([iv[1] for iv in ivals], axis=1)
+                share = _share(np.where(good, sg, 0.0), lo, hi)
+                s[:, i0:i1], th[:, i0:i1] = share, kappa[:, None] * share
+                ok = good
+            s_all.append(s)
+            th_all.append(th)
+            ok_all.append(ok)
+            rows.append(np.full(rho.size, len(rows)))
+    if not s_all:
+        empty = np.zeros((0, n))
+        return _Scan(empty, empty, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, dtype=int))
+    s, th, ok = np.concatenate(s_all), np.concatenate(th_all), np.concatenate(ok_all)
+    viol, cost, clear = _score(prob, s, th, ok)
+    return _Scan(s, th, viol, cost, clear, np.concatenate(rows))
+
+
+def _cand(scan: _Scan, j: int) -> _Cand:
+    return _Cand(scan.s[j].copy(), scan.th[j].copy(), float(scan.violation[j]), float(scan.cost[j]),
+                 float(scan.clearance[j]))
+
+
+# --------------------------------------------------------------------------------------------
+# 2. The local search: prefix moved, last two modules in closed form
+
+
+class _Tail(NamedTuple):
+    cand: _Cand
+    phi: float     # total bending of the last two modules (rad)
+    rho: float     # their chord share
+    step: float    # grid step of rho around it
+
+
+def _prefix_tips(base: Pose, s: np.ndarray, th: np.ndarray):
+    """Tip poses ``(u, v, psi)`` (arrays (T,)) of T prefixes ``s``, ``th`` (T, n) from ``base``."""
+    t_count = s.shape[0]
+    u, v, psi = np.full(t_count, base.u), np.full(t_count, base.v), np.full(t_count, base.psi)
+    for j in range(s.shape[1]):
+        x, y = s[:, j] * sinc(th[:, j]), s[:, j] * np.sin(0.5 * th[:, j]) * sinc(0.5 * th[:, j])
+        c, sn = np.cos(psi), np.sin(psi)
+        u, v, psi = u + c * x - sn * y, v + sn * x + c * y, psi + th[:, j]
+    return u, v, psi
+
+
+def _tails(prob: _Chain, s_p: np.ndarray, th_p: np.ndarray, rho: np.ndarray,
+           phi_only: float | None = None, per_trial: bool = False) -> list[_Tail]:
+    """The best exact completion, by the last two modules, of the T prefixes ``s_p``, ``th_p``
+    (T, N - 2), all evaluated in one vectorised pass (the search's trial points).
+
+    Returns the best trial's completion (a list of one), or with ``per_trial`` each trial's best,
+    best first; empty if no trial has one."""
+    b1, b2 = prob.bounds[-2:]
+    u, v, psi = _prefix_tips(prob.base, s_p, th_p)
+    du, dv = prob.goal.u - u, prob.goal.v - v
+    c, sn = np.cos(psi), np.sin(psi)
+    lx, ly = c * du + sn * dv, -sn * du + c * dv
+    dist, beta = np.hypot(lx, ly), np.arctan2(ly, lx)
+    dpsi = wrap_angle(prob.goal.psi - psi)
+    if phi_only is not None:
+        phi = np.full((s_p.shape[0], 1), float(phi_only))
+    else:
+        total = b1.theta_max + b2.theta_max
+        k_lo = math.ceil((-total - float(np.max(dpsi))) / (2.0 * math.pi))
+        k_hi = math.floor((total - float(np.min(dpsi))) / (2.0 * math.pi))
+        if k_hi < k_lo:
+            return []
+        phi = dpsi[:, None] + 2.0 * math.pi * np.arange(k_lo, k_hi + 1)[None, :]      # (T, K)
+    # (T, K, m): trial, branch of the total bending, chord share.
+    s1, s2, th1, th2, ok = biarc(dist[:, None, None], beta[:, None, None], phi[:, :, None], rho)
+    ok = ok & (np.abs(phi) <= b1.theta_max + b2.theta_max + LIMIT_TOL)[:, :, None] & (dist > MIN_CHORD)[:, None, None]
+    # The prefix is inside its limits (projected by the caller): only the last two can violate theirs.
+    viol = np.where(ok, np.maximum(limit_violation(s1, th1, *b1), limit_violation(s2, th2, *b2)), np.inf)
+    clear = np.full(viol.shape, np.inf)
+    if prob.obstacles:
+        # A prefix body is the same for all its samples: check it once, then only the last two modules.
+        pre, _ = _clearance(prob.obstacles, prob.base.u, prob.base.v, prob.base.psi, s_p, th_p)
+        check = viol <= LIMIT_TOL
+        if np.any(check):
+            tr = np.broadcast_to(np.arange(s_p.shape[0])[:, None, None], viol.shape)[check]
+            tl, _ = _clearance(prob.obstacles, u[tr], v[tr], psi[tr], np.stack([s1[check], s2[check]], axis=1),
+                               np.stack([th1[check], th2[check]], axis=1))
+            clear[check] = np.minimum(tl, pre[tr])
+        viol = np.where(check, np.maximum(viol, prob.clearance - clear), viol)
+    # The cost from each prefix's sums (module docstring), so a sample costs O(1).
+    n = s_p.shape[1] + 2
+    sp_sum = np.sum(s_p, axis=1)[:, None, None]
+    sp_sq = np.sum(s_p * s_p, axis=1)[:, None, None]
+    thp_sq = np.sum(th_p * th_p, axis=1)[:, None, None]
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        length = sp_sum + s1 + s2
+        cv2 = np.maximum(n * (sp_sq + s1 * s1 + s2 * s2) / (length * length) - 1.0, 0.0)
+        cost = np.where(ok, thp_sq + th1 * th1 + th2 * th2 + prob.balance * cv2, np.inf)
+    # Per trial the best sample (least cost if any is feasible, else least violation), then the best trial.
+    t_count = viol.shape[0]
+    viol, cost = viol.reshape(t_count, -1), cost.reshape(t_count, -1)
+    feas = viol <= LIMIT_TOL
+    has = np.any(feas, axis=1)
+    j = np.where(has, np.argmin(np.where(feas, cost, np.inf), axis=1), np.argmin(viol, axis=1))
+    rows = np.arange(t_count)
+    v_t, c_t = np.where(has, 0.0, viol[rows, j]), cost[rows, j]
+    order = np.lexsort((c_t, v_t))
+    order = order[np.isfinite(v_t[order])]
+    if order.size == 0:
+        return []
+    step = float(rho[1] - rho[0]) if rho.size > 1 else 0.0
+    out = []
+    for ti in (order if per_trial else order[:1]).tolist():
+        ki, ri = np.unravel_index(int(j[ti]), s1.shape[1:])
+        cand = _Cand(np.concatenate([s_p[ti], [s1[ti, ki, ri], s2[ti, ki, ri]]]),
+                     np.concatenate([th_p[ti], [th1[ti, ki, ri], th2[ti, ki, ri]]]),
+                     float(viol[ti, j[ti]]), float(cost[ti, j[ti]]), float(clear.reshape(t_count, -1)[ti, j[ti]]))
+        out.append(_Tail(cand, float(phi[ti, ki]), float(rho[ri]), step))
+    return out
+
+
+def _theta_range(b: Bounds, s: np.ndarray):
+    """Central angles ``(lo, hi)`` (rad) a module allows at lengths ``s`` inside ``[s_lo, s_hi]``."""
+    lo, hi = np.full(s.shape, -b.theta_max), np.full(s.shape, b.theta_max)
+    if b.offset is not None:
+        # Both tendon lengths in [s_lo, s_hi] (doc/design.md §2); never empty for s in range.
+        lo = np.maximum(lo, np.maximum((s - b.s_hi) / b.offset, 2.0 * (b.s_lo - s) / b.offset))
+        hi = np.minimum(hi, np.minimum((s - b.s_lo) / b.offset, 2.0 * (b.s_hi - s) / b.offset))
+    return lo, hi
+
+
+def _project(bounds: Sequence[Bounds], s: np.ndarray, th: np.ndarray):
+    """Prefixes (T, n) moved inside the limits: length clipped, then the angle to its range there."""
+    s_out, th_out = np.empty_like(s), np.empty_like(th)
+    for j, b in enumerate(bounds):
+        sj = np.clip(s[:, j], max(b.s_lo, 1e-6), b.s_hi)
+        lo, hi = _theta_range(b, sj)
+        s_out[:, j], th_out[:, j] = sj, np.clip(th[:, j], lo, hi)
+    return s_out, th_out
+
+
+def _halton(count: int, dims: int) -> np.ndarray:
+    """The first ``count`` points of the Halton sequence in [0, 1)^dims (deterministic, well spread)."""
+    primes = []
+    k = 2
+    while len(primes) < dims:
+        if all(k % p for p in primes):
+            primes.append(k)
+        k += 1
+    out = np.zeros((count, dims))
+    for d, p in enumerate(primes):
+        i = np.arange(1, count + 1)
+        f = 1.0
+        while np.any(i > 0):
+            f /= p
+            out[:, d] += f * (i % p)
+            i //= p
+    return out
+
+
+def _sampled_prefixes(bounds: Sequence[Bounds], scale_s: np.ndarray, count: int):
+    """``count`` prefixes spread over the limits: lengths uniform in range, angles uniform in the
+    range the tendons allow at that length (a relaxed maximum length samples up to ``scale_s``)."""
+    h = _halton(count, 2 * len(bounds))
+    s, th = np.empty((count, len(bounds))), np.empty((count, len(bounds)))
+    for j, b in enumerate(bounds):
+        hi_s = b.s_hi if math.isfinite(b.s_hi) else b.s_lo + scale_s[j]
+        s[:, j] = max(b.s_lo, 1e-6) + h[:, j] * (hi_s - max(b.s_lo, 1e-6))
+        lo, hi = _theta_range(b, s[:, j])
+        th[:, j] = lo + h[:, len(bounds) + j] * (hi - lo)
+    return s, th
+
+
+def _search(prob: _Chain, start: _Cand, scale: np.ndarray) -> tuple[_Cand, _Tail | None]:
+    """Compass search over the first N - 2 modules' shapes from ``start`` (module docstring, step 2).
+
+    Each sweep evaluates all 2 x 2(N - 2) trial points (one coordinate up or down by its step) in
+    one vectorised pass and moves to the best if it improves; the steps shrink when none does."""
+    npre = len(prob.bounds) - 2
+    pre_bounds = prob.bounds[:npre]
+    rho = np.linspace(0.0, 1.0, TAIL_SAMPLES)
+    s, th = _project(pre_bounds, start.s[None, :npre], start.th[None, :npre])
+    tail = next(iter(_tails(prob, s, th, rho)), None)
+    if start.feasible and (tail is None or not tail.cand.key() < start.key()):
+        best, tail = start, None
+    elif tail is not None:
+        # An infeasible start is only a seed: the search descends from its projected prefix.
+        best = tail.cand
+    else:
+        return start, None
+    x = np.concatenate([s[0], th[0]])
+    moves = np.concatenate([np.diag(scale), -np.diag(scale)]) * 0.25     # (2 dim, dim)
+    for _ in range(SEARCH_LEVELS):
+        for _sweep in range(3):
+            trial = x[None, :] + moves
+            ts, tt = _project(pre_bounds, trial[:, :npre], trial[:, npre:])
+            got = next(iter(_tails(prob, ts, tt, rho)), None)
+            if got is None or not got.cand.key() < best.key():
+                break
+            best, tail = got.cand, got
+            x = np.concatenate([got.cand.s[:npre], got.cand.th[:npre]])
+        moves = moves / 3.0
+    return best, tail
+
+
+def _zoom(prob: _Chain, best: _Cand, tail: _Tail) -> _Cand:
+    """Two dense rescans of the last two modules' chord share around ``tail`` (never worse)."""
+    npre = len(prob.bounds) - 2
+    s_p, th_p = best.s[None, :npre], best.th[None, :npre]
+    for _ in range(2):
+        lo, hi = max(0.0, tail.rho - tail.step), min(1.0, tail.rho + tail.step)
+        got = next(iter(_tails(prob, s_p, th_p, np.linspace(lo, hi, 129), phi_only=tail.phi)), None)
+        if got is None or not got.cand.key() < best.key():
+            break
+        best, tail = got.cand, got
+    return best
+
+
+# --------------------------------------------------------------------------------------------
+# The solve
+
+
+def _solve(prob: _Chain, rescue: bool = True) -> tuple[_Cand | None, _Scan]:
+    """The best feasible candidate (or None) and the grouped scan it started from."""
+    scan = _grouped_scan(prob)
+    n = len(prob.bounds)
+    feas = scan.violation <= LIMIT_TOL
+    if n == 2:
+        # Nothing to move: the grouped scan is the 2-module scan.
+        if not np.any(feas):
+            return None, scan
+        return _cand(scan, int(np.argmin(np.where(feas, scan.cost, np.inf)))), scan
+    # Step scale per coordinate: the module's length range (its minimum when relaxed to no maximum)
+    # and its bending limit.
+    pre = prob.bounds[:n - 2]
+    scale = np.array([(b.s_hi - b.s_lo) if math.isfinite(b.s_hi) else b.s_lo for b in pre]
+                     + [b.theta_max for b in pre])
+    if np.any(feas):
+        starts = [_cand(scan, int(np.argmin(np.where(feas, scan.cost, np.inf))))]
+    elif rescue:
+        # No two-circle shape fits: start from the least-violating ones and from the best of
+        # prefixes spread over the limits (all completed by the last two modules in one pass).
+        starts = [_cand(scan, j) for j in _least_violating(scan, RESCUE_STARTS // 2)]
+        s, th = _sampled_prefixes(pre, scale[:n - 2], RESCUE_SAMPLES)
+        tails = _tails(prob, s, th, np.linspace(0.0, 1.0, TAIL_SAMPLES), per_trial=True)
+        if tails and tails[0].cand.feasible:
+            starts = []
+        starts += [tl.cand for tl in tails[:RESCUE_STARTS - len(starts)]]
+        if not starts:
+            return None, scan
+    else:
+        return None, scan
+    found = []
+    for start in starts:
+        best, tail = _search(prob, start, scale)
+        if tail is not None:
+            best = _zoom(prob, best, tail)
+        if best.feasible:
+            found.append(best)
+    return (min(found, key=_Cand.key) if found else None), scan
+
+
+def _least_violating(scan: _Scan, k: int) -> list[int]:
+    """Indices of the ``k`` smallest local minima of the violation along the scan's rows."""
+    v = scan.violation
+    same_left = np.concatenate([[False], scan.row[1:] == scan.row[:-1]])
+    same_right = np.concatenate([scan.row[:-1] == scan.row[1:], [False]])
+    left = np.where(same_left, np.concatenate([[np.inf], v[:-1]]), np.inf)
+    right = np.where(same_right, np.concatenate([v[1:], [np.inf]]), np.inf)
+    idx = np.flatnonzero(np.isfinite(v) & (v <= left) & (v <= right))
+    return [int(j) for j in idx[np.argsort(v[idx], kind="stable")][:k]]
+
+
+def _solution(base: Pose, cand: _Cand) -> IKSolution:
+    shapes = tuple((float(s), float(t) / float(s)) for s, t in zip(cand.s, cand.th))
+    return IKSolution(shapes=shapes, arcs=chain(base, shapes), cost=float(cand.cost), clearance=float(cand.clearance))
+
+
+def _check_inputs(limits, obstacles, clearance_px, balance_weight):
+    try:
+        lims = tuple(limits)
+    except TypeError:
+        raise ConfigurationError(f"limits must be a sequence of ModuleLimits, got {limits!r}") from None
+    if len(lims) < 2 or not all(isinstance(x, ModuleLimits) for x in lims):
+        raise ConfigurationError(
+            f"the chain IK needs at least 2 modules: limits must be >= 2 ModuleLimits, got {len(lims)} "
+            f"item(s) of type {[type(x).__name__ for x in lims]}")
+    try:
+        obs = tuple(obstacles)
+    except TypeError:
+        raise ConfigurationError(f"obstacles must be a sequence, got {obstacles!r}") from None
+    for i, o in enumerate(obs):
+        if not callable(getattr(o, "distance", None)):
+            raise ConfigurationError(
+                f"obstacle {i} ({type(o).__name__}) has no distance(points) method; use "
+                "CircleObstacle or PolygonObstacle")
+    if not (isinstance(clearance_px, numbers.Real) and math.isfinite(clearance_px) and clearance_px >= 0):
+        raise ConfigurationError(f"clearance_px must be >= 0 px, got {clearance_px!r}")
+    if not (isinstance(balance_weight, numbers.Real) and math.isfinite(balance_weight) and balance_weight >= 0):
+        raise ConfigurationError(f"balance_weight must be >= 0, got {balance_weight!r}")
+    return lims, obs
+
+
+def solve_ik_chain(base: Pose, goal: Pose, limits: Sequence[ModuleLimits], obstacles: Sequence = (),
+                   clearance_px: float = 0.0, balance_weight: float = 0.1,
+                   shrunk_px: Sequence[float] | None = None) -> IKResult:
+    """Shapes ``((s1, kappa1), ..., (sN, kappaN))`` (px, 1/px) whose tip reaches ``goal`` from ``base``.
+
+    One :class:`ModuleLimits` per module, N = ``len(limits)`` >= 2; N = 2 is
+    :func:`~origami_arm_vs.model.ik.solve_ik` (the closed form) with the same arguments. For N >= 3
+    it returns the feasible shape of least ``sum theta_i**2 + balance_weight * CV**2`` it finds
+    (module docstring: the method and why this cost); ``obstacles`` and ``clearance_px`` (px) as
+    for :func:`~origami_arm_vs.model.ik.solve_ik`, and with ``shrunk_px`` (each module's shrunk
+    length, px) the growth sweep keeps the clearance too. ``IKResult.feasible`` holds up to
+    ``FEASIBLE_KEPT`` feasible grouped-scan samples and then ``best``.
+
+    Raises :class:`UnreachableGoalError` (``reason`` in ``invalid_goal``, ``too_far``,
+    ``too_close``, ``bending_limit``, ``blocked_by_obstacle``) and :class:`ConfigurationError` for
+    unusable limits or parameters.
+    """
+    base = _check_pose("base", base)
+    goal = _check_pose("goal", goal)
+    lims, obs = _check_inputs(limits, obstacles, clearance_px, balance_weight)
+    if len(lims) == 2:
+        return solve_ik(base, goal, lims, obstacles=obs, clearance_px=clearance_px,
+                        balance_weight=balance_weight, shrunk_px=shrunk_px)
+    if shrunk_px is not None and len(shrunk_px) != len(lims):
+        raise ConfigurationError(f"shrunk_px needs one length per module ({len(lims)}), got {len(shrunk_px)}")
+    prob = _Chain(base, goal, tuple(Bounds.of(lim) for lim in lims), obs, float(clearance_px),
+                  float(balance_weight))
+    _reject_obvious(prob, lims)
+    best, scan = _solve(prob)
+    if best is None:
+        raise _classify(prob, lims)
+    feas = np.flatnonzero(scan.violation <= LIMIT_TOL)
+    kept = feas[np.unique(np.linspace(0, feas.size - 1, min(feas.size, FEASIBLE_KEPT)).astype(int))] \
+        if feas.size else feas
+    feasible = [_solution(base, _cand(scan, int(j))) for j in kept]
+    sol = _solution(base, best)
+    if obs and shrunk_px is not None:
+        sol = _clear_while_growing(prob, lims, shrunk_px, sol, scan)
+    return IKResult(best=sol, feasible=tuple(feasible) + (sol,))
+
+
+def _clear_while_growing(prob: _Chain, lims, shrunk_px, best: IKSolution, scan: _Scan) -> IKSolution:
+    """``best`` if its growth sweep keeps the clearance, else the cheapest grouped sample whose does."""
+    shrunk = [float(x) for x in shrunk_px]
+    feas = np.flatnonzero(scan.violation <= LIMIT_TOL)
+    order = feas[np.argsort(scan.cost[feas], kind="stable")]
+    if order.size > SWEEP_CANDIDATES:
+        order = order[np.linspace(0, order.size - 1, SWEEP_CANDIDATES).astype(int)]
+    least = (-math.inf, -1)
+    for sol in [best] + [_solution(prob.base, _cand(scan, int(j))) for j in order]:
+        clear, which = sweep_clearance(sol.arcs, lims, shrunk, prob.obstacles)
+        if clear >= prob.clearance:
+            return replace(sol, clearance=min(sol.clearance, clear))
+        if clear > least[0]:
+            least = (clear, which)
+    g = prob.goal
+    raise UnreachableGoalError(
+        "blocked_by_obstacle",
+        f"goal ({g.u:.1f}, {g.v:.1f}): the final shapes clear the obstacles, but while the arm grows, the "
+        f"modules still shrunk ({', '.join(f'{x:.0f}' for x in shrunk[1:])} px) are carried straight at the "
+        f"growing module's tip and the best shape tried passes {least[0]:.1f} px from obstacle {least[1]} "
+        f"(needs {prob.clearance:.1f} px); move the goal or the obstacle, or reduce clearance_px")
+
+
+# --------------------------------------------------------------------------------------------
+# Why it failed
+
+
+def _where(prob: _Chain) -> str:
+    g, b = prob.goal, prob.base
+    dist = math.hypot(g.u - b.u, g.v - b.v)
+    return (f"goal ({g.u:.1f}, {g.v:.1f}) is {dist:.1f} px from the base with a heading change of "
+            f"{math.degrees(float(wrap_angle(g.psi - b.psi))):.1f} deg")
+
+
+def _reject_obvious(prob: _Chain, lims) -> None:
+    """The refusals that need no search: beyond the straight reach, on the base, too much turn."""
+    g, b = prob.goal, prob.base
+    dist = math.hypot(g.u - b.u, g.v - b.v)
+    reach = sum(lim.s_max for lim in lims)
+    n = len(lims)
+    if dist > reach + LIMIT_TOL:
+        raise UnreachableGoalError(
+            "too_far",
+            f"goal ({g.u:.1f}, {g.v:.1f}) is {dist:.1f} px from the base but the {n} modules reach at most "
+            f"{reach:.1f} px (straight, all extended); click within {reach:.0f} px of the base (or check the "
+            "px/mm scale)")
+    if dist < MIN_CHORD:
+        raise UnreachableGoalError(
+            "too_close",
+            f"goal ({g.u:.1f}, {g.v:.1f}) coincides with the base: even fully shrunk the {n} modules are "
+            f"{sum(lim.s_min for lim in lims):.1f} px long; click farther from the base")
+    total = sum(lim.theta_max for lim in lims)
+    if not _branches(float(wrap_angle(g.psi - b.psi)), total):
+        raise UnreachableGoalError(
+            "bending_limit",
+            f"{_where(prob)}: turning by {abs(float(wrap_angle(g.psi - b.psi))):.2f} rad needs more than the "
+            f"{total:.2f} rad the {n} modules can bend together; choose a goal heading closer to the base "
+            f"heading ({math.degrees(b.psi):.1f} deg)")
+
+
+def _excess(s: np.ndarray, th: np.ndarray, lims, upper: bool) -> float:
+    """Worst relative excess above s_max (upper) or below s_min of a module or tendon length."""
+    worst = 0.0
+    for j, lim in enumerate(lims):
+        lengths = [float(s[j])]
+        if lim.tendon_offset is not None:
+            lengths += [float(s[j] - th[j] * lim.tendon_offset), float(s[j] + 0.5 * th[j] * lim.tendon_offset)]
+        for ln in lengths:
+            worst = max(worst, (ln - lim.s_max) / lim.s_max if upper else (lim.s_min - ln) / lim.s_min)
+    return worst
+
+
+def _lengths(cand: _Cand) -> str:
+    return ", ".join(f"{x:.1f}" for x in cand.s)
+
+
+def _classify(prob: _Chain, lims) -> UnreachableGoalError:
+    where = _where(prob)
+    free = prob._replace(obstacles=())
+    if prob.obstacles and _solve(free)[0] is not None:
+        return UnreachableGoalError(
+            "blocked_by_obstacle",
+            f"{where}: shapes within the limits exist, but every one found passes closer than the required "
+            f"clearance of {prob.clearance:.1f} px to an obstacle; move the goal away from the obstacle, "
+            "approach it from another heading, or reduce clearance_px")
+    inf = math.inf
+    far, _ = _solve(free._replace(bounds=tuple(b._replace(s_hi=inf) for b in prob.bounds)))
+    close, _ = _solve(free._replace(bounds=tuple(b._replace(s_lo=0.0) for b in prob.bounds)))
+    up = _excess(far.s, far.th, lims, True) if far is not None else inf
+    down = _excess(close.s, close.th, lims, False) if close is not None else inf
+    if far is not None and up <= down:
+        return UnreachableGoalError(
+            "too_far",
+            f"{where}: within the bending limits the shape found needs module lengths ({_lengths(far)} px) or "
+            f"tendon lengths up to {100 * up:.0f} % beyond the longest ({max(lim.s_max for lim in lims):.1f} px); "
+            f"move the goal closer to the base (straight reach {sum(lim.s_max for lim in lims):.1f} px, less "
+            "when bent) or choose a heading closer to the base heading")
+    if close is not None:
+        return UnreachableGoalError(
+            "too_close",
+            f"{where}: within the bending limits the shape found needs module lengths ({_lengths(close)} px) or "
+            f"tendon lengths down to {100 * down:.0f} % below the shortest ({min(lim.s_min for lim in lims):.1f} "
+            f"px); move the goal farther from the base (the fully shrunk straight arm reaches "
+            f"{sum(lim.s_min for lim in lims):.1f} px)")
+    limit_txt = ", ".join(f"{lim.theta_max:.2f}" for lim in lims)
+    return UnreachableGoalError(
+        "bending_limit",
+        f"{where}: no module lengths reach it within the bending limits (|theta| <= {limit_txt} rad"
+        + (", less when a module is short or long: tendon limits" if any(lim.tendon_offset for lim in lims) else "")
+        + "); choose a goal heading closer to the direction from the base to the goal, or move the goal")
