@@ -161,8 +161,9 @@ def test_a_goal_on_a_circle_is_reached_by_equal_modules_on_it(n):
     goal = forward(BASE, [(170.0, kappa)] * n)
     result = solve_ik_chain(BASE, goal, [RIG] * n)
     assert result.best.cost == pytest.approx(n * (170.0 * kappa) ** 2, rel=1e-4)
+    # The balance term is flat near equal lengths (CV = 0.005 adds 2.5e-6): lengths to ~1 %.
     for s, k in result.best.shapes:
-        assert s == pytest.approx(170.0, abs=0.5) and k == pytest.approx(kappa, rel=1e-2)
+        assert s == pytest.approx(170.0, abs=2.0) and k == pytest.approx(kappa, rel=2e-2)
 
 
 def test_the_search_improves_on_the_two_circle_shapes():

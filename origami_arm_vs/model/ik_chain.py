@@ -216,22 +216,26 @@ def _score(prob: _Chain, s: np.ndarray, th: np.ndarray, ok: np.ndarray):
 # 1. The grouped scan
 
 
-def _length_interval(kappa: np.ndarray, b: Bounds):
-    """Lengths ``[a, b]`` (px) at which a module can have curvature ``kappa`` (1/px), per sample.
+def _length_interval(kappa: np.ndarray, bounds: Sequence[Bounds]):
+    """Lengths ``[lo, hi]`` (px), shape (m, n), at which each of the n modules ``bounds`` can have
+    the curvature ``kappa`` (1/px, shape (m,)).
 
-    Length, bending and tendon limits are linear in ``(s, theta = kappa s)``: each bounds ``s``."""
-    lo = np.full(kappa.shape, b.s_lo)
-    hi = np.full(kappa.shape, b.s_hi)
-    ak = np.abs(kappa)
-    with np.errstate(divide="ignore"):
-        hi = np.minimum(hi, np.where(ak > 0, b.theta_max / np.where(ak > 0, ak, 1.0), np.inf))
-    if b.offset is not None:
-        # l1 = s (1 - kappa d), l23 = s (1 + kappa d / 2) in [s_lo, s_hi] (doc/design.md §2).
-        for f in (1.0 - kappa * b.offset, 1.0 + 0.5 * kappa * b.offset):
-            pos = f > 0
-            fs = np.where(pos, f, 1.0)
-            lo = np.where(pos, np.maximum(lo, b.s_lo / fs), np.inf)
-            hi = np.where(pos, np.minimum(hi, b.s_hi / fs), -np.inf)
+    Length, bending and tendon limits are linear in ``(s, theta = kappa s)``: each bounds ``s``.
+    A module without a tendon model counts as tendon offset 0 (its tendons are its length)."""
+    s_lo = np.array([b.s_lo for b in bounds])
+    s_hi = np.array([b.s_hi for b in bounds])
+    t_max = np.array([b.theta_max for b in bounds])
+    off = np.array([b.offset if b.offset is not None else 0.0 for b in bounds])
+    k = kappa[:, None]
+    ak = np.abs(k)
+    lo = np.broadcast_to(s_lo, (kappa.size, len(bounds)))
+    hi = np.minimum(s_hi, np.where(ak > 0, t_max / np.where(ak > 0, ak, 1.0), np.inf))
+    # l1 = s (1 - kappa d), l23 = s (1 + kappa d / 2) in [s_lo, s_hi] (doc/design.md §2).
+    for f in (1.0 - k * off, 1.0 + 0.5 * k * off):
+        pos = f > 0
+        fs = np.where(pos, f, 1.0)
+        lo = np.where(pos, np.maximum(lo, s_lo / fs), np.inf)
+        hi = np.where(pos, np.minimum(hi, s_hi / fs), -np.inf)
     return lo, hi
 
 
@@ -267,7 +271,7 @@ def _share(total: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 def _splits(n: int) -> list[int]:
-    return sorted({1, n // 2, (n + 1) // 2, n - 1} - {0, n})
+    return sorted({n // 2, (n + 1) // 2} - {0, n})
 
 
 class _Scan(NamedTuple):
@@ -285,32 +289,34 @@ def _grouped_scan(prob: _Chain, samples: int = GROUP_SAMPLES) -> _Scan:
     dist, beta = math.hypot(local[0], local[1]), math.atan2(local[1], local[0])
     dpsi = float(wrap_angle(prob.goal.psi - prob.base.psi))
     rho = np.linspace(0.0, 1.0, int(samples))
-    s_all, th_all, ok_all, rows = [], [], [], []
-    phis = _branches(dpsi, sum(b.theta_max for b in prob.bounds))
-    for split in _splits(n):
-        for phi in phis:
+    parts = []
+    best = math.inf
+    # Branches in order of |Phi|: sum theta_i**2 >= Phi**2 / N (Cauchy-Schwarz) bounds a branch's
+    # cost from below, so once a feasible sample is cheaper the remaining branches (loops, mostly)
+    # cannot hold the optimum and are not scanned.
+    for phi in sorted(_branches(dpsi, sum(b.theta_max for b in prob.bounds)), key=abs):
+        if phi * phi / n >= best:
+            break
+        for split in _splits(n):
             s1, s2, th1, th2, ok = biarc(dist, beta, phi, rho)
             s = np.empty((rho.size, n))
             th = np.empty((rho.size, n))
             for (i0, i1), sg, tg in (((0, split), s1, th1), ((split, n), s2, th2)):
                 good = ok & (sg > 0)
                 kappa = np.where(good, tg / np.where(good, sg, 1.0), 0.0)
-                ivals = [_length_interval(kappa, prob.bounds[j]) for j in range(i0, i1)]
-                lo = np.stack([iv[0] for iv in ivals], axis=1)
-                hi = np.stack([iv[1] for iv in ivals], axis=1)
+                lo, hi = _length_interval(kappa, prob.bounds[i0:i1])
                 share = _share(np.where(good, sg, 0.0), lo, hi)
                 s[:, i0:i1], th[:, i0:i1] = share, kappa[:, None] * share
                 ok = good
-            s_all.append(s)
-            th_all.append(th)
-            ok_all.append(ok)
-            rows.append(np.full(rho.size, len(rows)))
-    if not s_all:
+            viol, cost, clear = _score(prob, s, th, ok)
+            parts.append(_Scan(s, th, viol, cost, clear, np.full(rho.size, len(parts))))
+            feas = viol <= LIMIT_TOL
+            if np.any(feas):
+                best = min(best, float(np.min(cost[feas])))
+    if not parts:
         empty = np.zeros((0, n))
         return _Scan(empty, empty, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, dtype=int))
-    s, th, ok = np.concatenate(s_all), np.concatenate(th_all), np.concatenate(ok_all)
-    viol, cost, clear = _score(prob, s, th, ok)
-    return _Scan(s, th, viol, cost, clear, np.concatenate(rows))
+    return _Scan(*(np.concatenate(x) for x in zip(*parts)))
 
 
 def _cand(scan: _Scan, j: int) -> _Cand:
