@@ -19,10 +19,10 @@ all modules (for a given total turn ``sum theta_i`` it is least when all are equ
 term breaks the tie of the straight family in favour of equal modules. For N = 2, ``CV**2`` is
 exactly ``((s1 - s2) / (s1 + s2))**2``: this is the 2-module cost, unchanged.
 
-Method (why it is exact and why it is linear in N)
---------------------------------------------------
+Method (why it is exact, and why its cost is linear in N)
+--------------------------------------------------------
 Every candidate is an *exact* solution by construction — FK(IK(goal)) is the goal to rounding — so
-the search only decides which one; it never trades accuracy for speed.
+the search only decides which one; it never trades accuracy for speed. Two parts:
 
 1. **Grouped scan (global).** Split the chain after module ``n1`` into two groups; the modules of a
    group lie on one circle (a common curvature), so each group is one arc and the pair is the
@@ -33,25 +33,35 @@ the search only decides which one; it never trades accuracy for speed.
    can have curvature ``kappa`` — an interval, since the length, bending and tendon limits are
    linear in ``(s, theta)``). Any split of a circle keeps the tip, so the sample stays exact; equal
    shares minimise both ``sum theta_i**2 = kappa**2 sum s_i**2`` and ``CV`` for the group. The
-   scan covers the splits ``n1`` in {1, N//2, (N+1)//2, N-1} (all splits up to N = 5; a bounded
-   number for larger N), every total bending ``Phi = dpsi + 2 pi k`` the modules can make together,
-   and ``GROUP_SAMPLES`` chord shares.
-2. **Local search (refinement and rescue).** Two-circle shapes have one inflection at most. From
-   the best grouped sample (or, if none is feasible, from the ``RESCUE_STARTS`` least-violating
-   ones) a compass search moves the first N - 2 modules' shapes, kept inside their limits by
-   projection, and solves the last two modules in closed form from the tip of module N - 2
-   (``TAIL_SAMPLES`` chord shares per total bending, best feasible one kept). It minimises the
-   constraint violation first and the cost once feasible, so it both lowers the cost and finds
-   narrow feasible sets (goals at the edge of the workspace) that the grouped family misses. The
-   last two modules' chord share is finally zoomed in on (two dense rescans of its bracket).
+   scan covers the two balanced splits ``n1`` = N//2 and (N+1)//2 (for N = 2 it is the 2-module
+   scan), ``GROUP_SAMPLES`` chord shares, and the total bendings ``Phi = dpsi + 2 pi k`` the
+   modules can make together in order of ``|Phi|``: since ``sum theta_i**2 >= Phi**2 / N``, a
+   branch whose bound exceeds the best feasible cost so far is skipped (exact pruning; it is how
+   the loops a 5-module arm could make are not paid for).
+2. **Local search (refinement and rescue).** Two-circle shapes have at most one inflection, and
+   the least-bending shape often has more. From the best grouped sample a compass search moves the
+   first N - 2 modules' shapes (length and angle, kept inside their limits by projection) and
+   completes each trial in closed form by the last two modules from the tip of module N - 2
+   (``TAIL_SAMPLES`` chord shares per total bending, the best one kept). A sweep evaluates all
+   4(N - 2) trials (each coordinate up and down by its step) in one vectorised pass and moves to
+   the best if it improves; otherwise the steps shrink by 3, over ``SEARCH_LEVELS`` sizes from a
+   quarter of each range. It minimises the constraint violation first and the cost once
+   feasible, so it also *rescues* goals with no feasible two-circle shape (narrow feasible sets,
+   e.g. modules near shrunk that cannot bend): then it starts from the least-violating grouped
+   samples and from the best of ``RESCUE_SAMPLES`` prefixes spread over the limits (a Halton
+   sequence: deterministic), ``RESCUE_STARTS`` starts in all. Last, the last two modules' chord
+   share is zoomed in on (two dense rescans of its bracket).
 
-Work: the scan is (splits <= 4) x (branches <= 2 for bending limits below 2 pi) x samples, O(N)
-each; the search has 2(N - 2) coordinates, ``SEARCH_LEVELS`` step sizes and at most two sweeps per
-size, O(N) per evaluation. A solve is O(N) evaluations of O(N) work — quadratic in N with small
-constants and a bounded number of iterations; in the measured range N = 2..5 the time grows about
-linearly (``python -m origami_arm_vs.evaluation.ik_bench``). No search is global in the
-(2N - 3)-dimensional set: the result is the best found, not provably the least cost, but always an
-exact solution inside the limits.
+Work per solve: the scan is (branches: at most 1 + 2 floor(sum theta_max / 2 pi), which grows with
+N only for arms that can curl into several loops, and usually 1 after pruning) x 2 splits x
+``GROUP_SAMPLES`` samples of O(N log N) (the water filling sorts a group's bounds); the search is at
+most ``SEARCH_LEVELS`` x 3 sweeps (x ``RESCUE_STARTS`` when rescuing) of 4(N - 2) trials, each
+O(N) for its prefix plus O(``TAIL_SAMPLES``) for its completions. So the number of iterations is
+bounded independently of N and a solve costs O(N (N + m)) with m ~ 120 tail samples per trial:
+linear in N while N << m, i.e. over any arm this package is for; ``python -m
+origami_arm_vs.evaluation.ik_bench`` prints the measured times. The search is local in the
+(2N - 3)-dimensional solution set: the result is the least-cost shape *found*, not provably the
+least cost, but always an exact solution inside the limits.
 
 Obstacles and the growth sweep
 ------------------------------
@@ -243,23 +253,29 @@ def _share(total: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Lengths (m, n) summing to ``total`` (m,), each in ``[lo, hi]``, as equal as possible.
 
     Water filling: ``s_i = clip(t, lo_i, hi_i)``. ``g(t) = sum_i clip(t, lo_i, hi_i)`` is piecewise
-    linear between the bounds, so ``t`` is found exactly on the segment where ``g`` reaches
-    ``total`` (no iteration), and the sum is ``total`` to rounding. Where no such lengths exist the
-    share is equal (an exact but infeasible sample; its violation ranks it for the rescue)."""
-    n = lo.shape[1]
+    linear, its slope rising by 1 at each ``lo_i`` and falling by 1 at each ``hi_i``; sorting these
+    2n events gives ``g`` at each by a running sum (O(n log n), no iteration), and ``t`` exactly on
+    the segment where ``g`` reaches ``total``. Where no such lengths exist the share is equal (an
+    exact but infeasible sample; its violation ranks it for the rescue)."""
+    m, n = lo.shape
     with np.errstate(invalid="ignore"):
         ok = (np.all(lo <= hi, axis=1) & (np.sum(lo, axis=1) <= total) & (total <= np.sum(hi, axis=1)))
         lo_ok = np.where(ok[:, None], lo, 0.0)
-        hi_ok = np.where(ok[:, None], hi, 1.0)
         # t never needs to exceed total (a free module alone would then be longer than the group).
-        bp = np.sort(np.clip(np.concatenate([lo_ok, hi_ok, np.zeros((lo.shape[0], 1)), total[:, None]], axis=1),
-                             0.0, total[:, None]), axis=1)
-        g = np.sum(np.clip(bp[:, :, None], lo_ok[:, None, :], hi_ok[:, None, :]), axis=2)   # (m, 2n + 2)
-        k = np.clip(np.argmax(g >= total[:, None], axis=1), 1, bp.shape[1] - 1)
-        rows = np.arange(lo.shape[0])
-        g0, g1, t0, t1 = g[rows, k - 1], g[rows, k], bp[rows, k - 1], bp[rows, k]
-        slope = np.where(g1 > g0, (t1 - t0) / np.where(g1 > g0, g1 - g0, 1.0), 0.0)
-        t = t0 + (total - g0) * slope
+        hi_ok = np.where(ok[:, None], np.minimum(hi, total[:, None]), 1.0)
+        pos = np.concatenate([lo_ok, hi_ok], axis=1)
+        step = np.concatenate([np.ones((m, n)), -np.ones((m, n))], axis=1)
+        order = np.argsort(pos, axis=1, kind="stable")
+        p = np.take_along_axis(pos, order, axis=1)
+        slope = np.cumsum(np.take_along_axis(step, order, axis=1), axis=1)        # slope after each event
+        g = np.sum(lo_ok, axis=1)[:, None] + np.concatenate(
+            [np.zeros((m, 1)), np.cumsum(slope[:, :-1] * np.diff(p, axis=1), axis=1)], axis=1)
+        k = np.argmax(g >= total[:, None] - 1e-12 * np.maximum(total[:, None], 1.0), axis=1)
+        rows = np.arange(m)
+        km = np.maximum(k - 1, 0)
+        sl = slope[rows, km]
+        t = np.where((k > 0) & (sl > 0), p[rows, km] + (total - g[rows, km]) / np.where(sl > 0, sl, 1.0),
+                     p[rows, k])
         s = np.clip(t[:, None], lo_ok, hi_ok)
         # Exactly from the modules t leaves free, so that the lengths sum to total.
         free = (lo_ok < t[:, None]) & (t[:, None] < hi_ok)
