@@ -176,7 +176,7 @@ def solve_ik(base: Pose, goal: Pose, limits: Sequence[ModuleLimits], obstacles: 
     if len(lims) != 2 or not all(isinstance(x, ModuleLimits) for x in lims):
         raise ConfigurationError(
             f"the IK solves for exactly 2 modules: limits must be 2 ModuleLimits, got {len(lims)} "
-            f"item(s) of type {[type(x).__name__ for x in lims]}")
+            f"item(s) of type {[type(x).__name__ for x in lims]} (N modules: model.ik_chain.solve_ik_chain)")
     try:
         obs = tuple(obstacles)
     except TypeError:

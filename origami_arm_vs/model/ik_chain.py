@@ -1,4 +1,4 @@
-"""Image-space inverse kinematics of an arm of N modules in series (doc/design.md §4, "N modules").
+"""Image-space inverse kinematics of an arm of N modules in series (doc/design.md §4, "N modules in series").
 
 Same frame, units and results as :mod:`origami_arm_vs.model.ik` (image px, rad; ``u`` right, ``v``
 down, positive curvature turns towards +psi). For N = 2 :func:`solve_ik_chain` *is* the closed form
