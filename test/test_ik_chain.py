@@ -205,6 +205,17 @@ def test_too_far_because_the_bend_shortens_the_reach(n):
     assert err.reason == "too_far"
 
 
+def test_too_far_at_full_bending_is_found_in_a_feasible_set_narrower_than_the_scan():
+    # 6 rad in three rig modules: each must bend its full 2 rad, which its tendons allow only at
+    # exactly 224 px. Module 1 at 275 px is too long (l23 = 331 px > 280), and the shapes that
+    # reach this goal with the maximum length lifted are a single chord share of the grouped scan,
+    # between two samples: only the polish of the rescue finds them (else: "bending_limit").
+    goal = forward(BASE, [(275.0, 2.0 / 275.0), (224.0, 2.0 / 224.0), (220.0, 2.0 / 220.0)])
+    err = _reason(goal, [RIG] * 3)
+    assert err.reason == "too_far"
+    assert "280.0 px" in str(err)
+
+
 @pytest.mark.parametrize("ahead", [100.0, 250.0])
 def test_too_close_on_the_rig(ahead):
     # Fully shrunk, three modules are 336 px long and straight, and together they cannot bend

@@ -48,9 +48,10 @@ the search only decides which one; it never trades accuracy for speed. Two parts
    quarter of each range. It minimises the constraint violation first and the cost once
    feasible, so it also *rescues* goals with no feasible two-circle shape (narrow feasible sets,
    e.g. modules near shrunk that cannot bend): then it starts from the least-violating grouped
-   samples and from the best of ``RESCUE_SAMPLES`` prefixes spread over the limits (a Halton
-   sequence: deterministic), ``RESCUE_STARTS`` starts in all. Last, the last two modules' chord
-   share is zoomed in on (two dense rescans of its bracket).
+   samples, each polished by a golden section on its chord share (a feasible set narrower than a
+   grid step: a module exactly at a limit), and from the best of ``RESCUE_SAMPLES`` prefixes
+   spread over the limits (a Halton sequence: deterministic), ``RESCUE_STARTS`` starts in all.
+   Last, the last two modules' chord share is zoomed in on (two dense rescans of its bracket).
 
 Work per solve: the scan is (branches: at most 1 + 2 floor(sum theta_max / 2 pi), which grows with
 N only for arms that can curl into several loops, and usually 1 after pruning) x 2 splits x
@@ -75,8 +76,11 @@ cost (the search's intermediate shapes are not retried).
 Failures raise :class:`~origami_arm_vs.errors.UnreachableGoalError` with the 2-module reasons,
 found the same way, by solving again with constraints relaxed: feasible without obstacles ->
 ``blocked_by_obstacle``; feasible with the maximum lengths lifted -> ``too_far``, with the minimum
-lengths lowered to 0 -> ``too_close`` (both: the smaller relative length excess decides); neither
--> ``bending_limit``.
+lengths lowered to 0 -> ``too_close`` (both: the smaller relative length excess of the shape each
+relaxed solve found decides; neither: both relaxed at once, the larger excess names it); none ->
+``bending_limit``. (For N = 2 the excess is minimised over the scan; here it is that of the
+relaxed solve's least-cost shape, so in a goal needing one module too long and another too short
+the reason can differ from the 2-module rule.)
 """
 from __future__ import annotations
 
@@ -90,7 +94,7 @@ import numpy as np
 from origami_arm_vs.errors import ConfigurationError, UnreachableGoalError
 from origami_arm_vs.model.arc import MIN_CHORD, Pose, chain, sinc, wrap_angle
 from origami_arm_vs.model.ik import IKResult, IKSolution, _check_pose, solve_ik
-from origami_arm_vs.model.ik_scan import BODY_SPACING, Bounds, biarc
+from origami_arm_vs.model.ik_scan import BODY_SPACING, Bounds, biarc, golden_section
 from origami_arm_vs.model.limits import LIMIT_TOL, ModuleLimits, limit_violation
 from origami_arm_vs.model.sweep import sweep_clearance
 
@@ -297,12 +301,31 @@ class _Scan(NamedTuple):
     cost: np.ndarray
     clearance: np.ndarray
     row: np.ndarray        # (m,) index of the (split, branch) the sample belongs to
+    split: np.ndarray      # (m,) modules in the first group
+    phi: np.ndarray        # (m,) total bending (rad)
+    rho: np.ndarray        # (m,) chord share
+
+
+def _grouped(prob: _Chain, split: int, phi: float, rho: np.ndarray):
+    """Shapes ``(s, th, ok)`` (m, N) of the two-group family at chord shares ``rho`` (module docstring)."""
+    n = len(prob.bounds)
+    local = prob.base.to_local(prob.goal.position)
+    dist, beta = math.hypot(local[0], local[1]), math.atan2(local[1], local[0])
+    s1, s2, th1, th2, ok = biarc(dist, beta, phi, rho)
+    s = np.empty((rho.size, n))
+    th = np.empty((rho.size, n))
+    for (i0, i1), sg, tg in (((0, split), s1, th1), ((split, n), s2, th2)):
+        good = ok & (sg > 0)
+        kappa = np.where(good, tg / np.where(good, sg, 1.0), 0.0)
+        lo, hi = _length_interval(kappa, prob.bounds[i0:i1])
+        share = _share(np.where(good, sg, 0.0), lo, hi)
+        s[:, i0:i1], th[:, i0:i1] = share, kappa[:, None] * share
+        ok = good
+    return s, th, ok
 
 
 def _grouped_scan(prob: _Chain, samples: int = GROUP_SAMPLES) -> _Scan:
     n = len(prob.bounds)
-    local = prob.base.to_local(prob.goal.position)
-    dist, beta = math.hypot(local[0], local[1]), math.atan2(local[1], local[0])
     dpsi = float(wrap_angle(prob.goal.psi - prob.base.psi))
     rho = np.linspace(0.0, 1.0, int(samples))
     parts = []
@@ -314,25 +337,35 @@ def _grouped_scan(prob: _Chain, samples: int = GROUP_SAMPLES) -> _Scan:
         if phi * phi / n >= best:
             break
         for split in _splits(n):
-            s1, s2, th1, th2, ok = biarc(dist, beta, phi, rho)
-            s = np.empty((rho.size, n))
-            th = np.empty((rho.size, n))
-            for (i0, i1), sg, tg in (((0, split), s1, th1), ((split, n), s2, th2)):
-                good = ok & (sg > 0)
-                kappa = np.where(good, tg / np.where(good, sg, 1.0), 0.0)
-                lo, hi = _length_interval(kappa, prob.bounds[i0:i1])
-                share = _share(np.where(good, sg, 0.0), lo, hi)
-                s[:, i0:i1], th[:, i0:i1] = share, kappa[:, None] * share
-                ok = good
+            s, th, ok = _grouped(prob, split, phi, rho)
             viol, cost, clear = _score(prob, s, th, ok)
-            parts.append(_Scan(s, th, viol, cost, clear, np.full(rho.size, len(parts))))
+            m = rho.size
+            parts.append(_Scan(s, th, viol, cost, clear, np.full(m, len(parts)), np.full(m, split),
+                               np.full(m, phi), rho))
             feas = viol <= LIMIT_TOL
             if np.any(feas):
                 best = min(best, float(np.min(cost[feas])))
     if not parts:
-        empty = np.zeros((0, n))
-        return _Scan(empty, empty, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, dtype=int))
+        empty, none = np.zeros((0, n)), np.zeros(0)
+        return _Scan(empty, empty, none, none, none, none.astype(int), none.astype(int), none, none)
     return _Scan(*(np.concatenate(x) for x in zip(*parts)))
+
+
+def _polish(prob: _Chain, scan: _Scan, j: int) -> _Cand:
+    """The least-violating chord share near grouped sample ``j`` (golden section on its bracket):
+    a feasible set narrower than the grid step (a module exactly at a limit) is found this way."""
+    split, phi = int(scan.split[j]), float(scan.phi[j])
+    step = 1.0 / (GROUP_SAMPLES - 1)
+    lo, hi = max(0.0, float(scan.rho[j]) - step), min(1.0, float(scan.rho[j]) + step)
+
+    def at(r: float):
+        s, th, ok = _grouped(prob, split, phi, np.array([r]))
+        viol, cost, clear = _score(prob, s, th, ok)
+        return _Cand(s[0], th[0], float(viol[0]), float(cost[0]), float(clear[0]))
+
+    x, _ = golden_section(lambda r: at(r).violation, lo, hi)
+    got = at(x)
+    return got if got.key() < _cand(scan, j).key() else _cand(scan, j)
 
 
 def _cand(scan: _Scan, j: int) -> _Cand:
@@ -534,8 +567,11 @@ def _zoom(prob: _Chain, best: _Cand, tail: _Tail) -> _Cand:
 # The solve
 
 
-def _solve(prob: _Chain, rescue: bool = True) -> tuple[_Cand | None, _Scan]:
-    """The best feasible candidate (or None) and the grouped scan it started from."""
+def _solve(prob: _Chain, rescue: bool = True, ranges: Sequence[Bounds] | None = None) -> tuple[_Cand | None, _Scan]:
+    """The best feasible candidate (or None) and the grouped scan it started from.
+
+    ``ranges``: the limits whose length ranges set the search's steps (default ``prob.bounds``;
+    the relaxed re-solves of a refusal pass the real limits, as a relaxed range may be 0 to inf)."""
     scan = _grouped_scan(prob)
     n = len(prob.bounds)
     feas = scan.violation <= LIMIT_TOL
@@ -544,17 +580,16 @@ def _solve(prob: _Chain, rescue: bool = True) -> tuple[_Cand | None, _Scan]:
         if not np.any(feas):
             return None, scan
         return _cand(scan, int(np.argmin(np.where(feas, scan.cost, np.inf)))), scan
-    # Step scale per coordinate: the module's length range (its minimum when relaxed to no maximum)
-    # and its bending limit.
+    # Step scale per coordinate: the module's length range and its bending limit.
     pre = prob.bounds[:n - 2]
-    scale = np.array([(b.s_hi - b.s_lo) if math.isfinite(b.s_hi) else b.s_lo for b in pre]
-                     + [b.theta_max for b in pre])
+    real = (ranges if ranges is not None else prob.bounds)[:n - 2]
+    scale = np.array([b.s_hi - b.s_lo for b in real] + [b.theta_max for b in pre])
     if np.any(feas):
         starts = [_cand(scan, int(np.argmin(np.where(feas, scan.cost, np.inf))))]
     elif rescue:
         # No two-circle shape fits: start from the least-violating ones and from the best of
         # prefixes spread over the limits (all completed by the last two modules in one pass).
-        starts = [_cand(scan, j) for j in _least_violating(scan, RESCUE_STARTS // 2)]
+        starts = [_polish(prob, scan, j) for j in _least_violating(scan, RESCUE_STARTS // 2)]
         s, th = _sampled_prefixes(pre, scale[:n - 2], RESCUE_SAMPLES)
         tails = _tails(prob, s, th, np.linspace(0.0, 1.0, TAIL_SAMPLES), per_trial=True)
         if tails and tails[0].cand.feasible:
@@ -742,24 +777,35 @@ def _classify(prob: _Chain, lims) -> UnreachableGoalError:
             f"clearance of {prob.clearance:.1f} px to an obstacle; move the goal away from the obstacle, "
             "approach it from another heading, or reduce clearance_px")
     inf = math.inf
-    far, _ = _solve(free._replace(bounds=tuple(b._replace(s_hi=inf) for b in prob.bounds)))
-    close, _ = _solve(free._replace(bounds=tuple(b._replace(s_lo=0.0) for b in prob.bounds)))
+    far, _ = _solve(free._replace(bounds=tuple(b._replace(s_hi=inf) for b in prob.bounds)), ranges=prob.bounds)
+    close, _ = _solve(free._replace(bounds=tuple(b._replace(s_lo=0.0) for b in prob.bounds)), ranges=prob.bounds)
     up = _excess(far.s, far.th, lims, True) if far is not None else inf
     down = _excess(close.s, close.th, lims, False) if close is not None else inf
+    if far is None and close is None:
+        # Perhaps one module must be longer than allowed and another shorter: the larger excess decides.
+        both, _ = _solve(free._replace(bounds=tuple(b._replace(s_lo=0.0, s_hi=inf) for b in prob.bounds)),
+                         ranges=prob.bounds)
+        if both is not None:
+            up_b, down_b = _excess(both.s, both.th, lims, True), _excess(both.s, both.th, lims, False)
+            if up_b >= down_b:
+                far, up = both, up_b
+            else:
+                close, down = both, down_b
     if far is not None and up <= down:
         return UnreachableGoalError(
             "too_far",
-            f"{where}: within the bending limits the shape found needs module lengths ({_lengths(far)} px) or "
-            f"tendon lengths up to {100 * up:.0f} % beyond the longest ({max(lim.s_max for lim in lims):.1f} px); "
-            f"move the goal closer to the base (straight reach {sum(lim.s_max for lim in lims):.1f} px, less "
-            "when bent) or choose a heading closer to the base heading")
+            f"{where}: no shape within the bending limits fits the module lengths; the one found with the maximum "
+            f"length lifted has modules of {_lengths(far)} px, a module or tendon {100 * up:.0f} % longer than "
+            f"the longest allowed ({max(lim.s_max for lim in lims):.1f} px); move the goal closer to the base "
+            f"(straight reach {sum(lim.s_max for lim in lims):.1f} px, less when bent) or choose a heading "
+            "closer to the base heading")
     if close is not None:
         return UnreachableGoalError(
             "too_close",
-            f"{where}: within the bending limits the shape found needs module lengths ({_lengths(close)} px) or "
-            f"tendon lengths down to {100 * down:.0f} % below the shortest ({min(lim.s_min for lim in lims):.1f} "
-            f"px); move the goal farther from the base (the fully shrunk straight arm reaches "
-            f"{sum(lim.s_min for lim in lims):.1f} px)")
+            f"{where}: no shape within the bending limits fits the module lengths; the one found with the minimum "
+            f"length lowered has modules of {_lengths(close)} px, a module or tendon {100 * down:.0f} % shorter "
+            f"than the shortest allowed ({min(lim.s_min for lim in lims):.1f} px); move the goal farther from the "
+            f"base (the fully shrunk straight arm reaches {sum(lim.s_min for lim in lims):.1f} px)")
     limit_txt = ", ".join(f"{lim.theta_max:.2f}" for lim in lims)
     return UnreachableGoalError(
         "bending_limit",
