@@ -48,7 +48,7 @@ the search only decides which one; it never trades accuracy for speed. Two parts
    quarter of each range. It minimises the constraint violation first and the cost once
    feasible, so it also *rescues* goals with no feasible two-circle shape (narrow feasible sets,
    e.g. modules near shrunk that cannot bend): then it starts from the least-violating grouped
-   samples, each polished by a golden section on its chord share (a feasible set narrower than a
+   samples, each polished on its chord share (dense rescans) (a feasible set narrower than a
    grid step: a module exactly at a limit), and from the best of ``RESCUE_SAMPLES`` prefixes
    spread over the limits (a Halton sequence: deterministic), ``RESCUE_STARTS`` starts in all.
    Last, the last two modules' chord share is zoomed in on (two dense rescans of its bracket).
@@ -94,7 +94,7 @@ import numpy as np
 from origami_arm_vs.errors import ConfigurationError, UnreachableGoalError
 from origami_arm_vs.model.arc import MIN_CHORD, Pose, chain, sinc, wrap_angle
 from origami_arm_vs.model.ik import IKResult, IKSolution, _check_pose, solve_ik
-from origami_arm_vs.model.ik_scan import BODY_SPACING, Bounds, biarc, golden_section
+from origami_arm_vs.model.ik_scan import BODY_SPACING, Bounds, biarc
 from origami_arm_vs.model.limits import LIMIT_TOL, ModuleLimits, limit_violation
 from origami_arm_vs.model.sweep import sweep_clearance
 
@@ -108,6 +108,8 @@ SEARCH_LEVELS = 7
 #: grouped samples, half the best of ``RESCUE_SAMPLES`` prefixes spread over the limits.
 RESCUE_STARTS = 4
 RESCUE_SAMPLES = 256
+#: Dense rescans of a rescue start's chord-share bracket (resolution 64x finer each).
+POLISH_LEVELS = 6
 #: Grouped-scan samples tried, in order of cost, when the optimum's growth sweep is blocked.
 SWEEP_CANDIDATES = 48
 #: Feasible grouped-scan samples returned in ``IKResult.feasible`` (spread over the scan order).
@@ -352,20 +354,26 @@ def _grouped_scan(prob: _Chain, samples: int = GROUP_SAMPLES) -> _Scan:
 
 
 def _polish(prob: _Chain, scan: _Scan, j: int) -> _Cand:
-    """The least-violating chord share near grouped sample ``j`` (golden section on its bracket):
-    a feasible set narrower than the grid step (a module exactly at a limit) is found this way."""
+    """The least-violating (then cheapest) chord share near grouped sample ``j``: ``POLISH_LEVELS``
+    dense rescans, each of the bracket around the best of the one before (vectorised; the
+    bracket shrinks 64-fold per level). A feasible set narrower than the grid step (a module
+    exactly at a limit) is found this way."""
     split, phi = int(scan.split[j]), float(scan.phi[j])
-    step = 1.0 / (GROUP_SAMPLES - 1)
-    lo, hi = max(0.0, float(scan.rho[j]) - step), min(1.0, float(scan.rho[j]) + step)
-
-    def at(r: float):
-        s, th, ok = _grouped(prob, split, phi, np.array([r]))
+    best = _cand(scan, j)
+    r, step = float(scan.rho[j]), 1.0 / (GROUP_SAMPLES - 1)
+    for _ in range(POLISH_LEVELS):
+        rho = np.linspace(max(0.0, r - step), min(1.0, r + step), 129)
+        s, th, ok = _grouped(prob, split, phi, rho)
         viol, cost, clear = _score(prob, s, th, ok)
-        return _Cand(s[0], th[0], float(viol[0]), float(cost[0]), float(clear[0]))
-
-    x, _ = golden_section(lambda r: at(r).violation, lo, hi)
-    got = at(x)
-    return got if got.key() < _cand(scan, j).key() else _cand(scan, j)
+        feas = viol <= LIMIT_TOL
+        k = int(np.argmin(np.where(feas, cost, np.inf))) if np.any(feas) else int(np.argmin(viol))
+        got = _Cand(s[k], th[k], float(viol[k]), float(cost[k]), float(clear[k]))
+        if got.key() < best.key():
+            best = got
+        if best.feasible:
+            break
+        r, step = float(rho[k]), float(rho[1] - rho[0])
+    return best
 
 
 def _cand(scan: _Scan, j: int) -> _Cand:

@@ -215,7 +215,7 @@ def _scalar_eval(prob: Problem, phi: float, rho: float, all_obstacles: bool = Fa
     return viol, cost
 
 
-def golden_section(f: Callable[[float], float], lo: float, hi: float, xtol: float = 1e-12):
+def _golden_section(f: Callable[[float], float], lo: float, hi: float, xtol: float = 1e-12):
     """Minimise a unimodal ``f`` on ``[lo, hi]``; returns ``(x, f(x))``."""
     a, b = lo, hi
     c = b - _INV_GOLDEN * (b - a)
@@ -277,7 +277,7 @@ def _refine(prob: Problem, phi: float, grid: np.ndarray, j: int, seed: float) ->
         v, c = _scalar_eval(prob, phi, x)
         return c if v <= LIMIT_TOL else math.inf
 
-    x, _ = golden_section(cost, lo, hi)
+    x, _ = _golden_section(cost, lo, hi)
     e = _evaluate(prob, phi, x)
     # The feasible part of the bracket need not be one interval; never return worse than the seed.
     if e.feasible[0] and e.cost[0] <= start.cost[0]:
@@ -315,7 +315,7 @@ def scan(prob: Problem, grid: np.ndarray, refine: bool = True) -> Found:
     for _, b, j in candidates[:_RESCUE_TRIES]:
         phi = scans[b][0]
         lo, hi = float(grid[max(j - 1, 0)]), float(grid[min(j + 1, grid.size - 1)])
-        x, vx = golden_section(lambda r: _scalar_eval(prob, phi, r, all_obstacles=True)[0], lo, hi)
+        x, vx = _golden_section(lambda r: _scalar_eval(prob, phi, r, all_obstacles=True)[0], lo, hi)
         if vx <= LIMIT_TOL and _evaluate(prob, phi, x).feasible[0]:
             e = _refine(prob, phi, grid, j, x) if refine else _evaluate(prob, phi, x)
             found.append((float(e.cost[0]), phi, e))
