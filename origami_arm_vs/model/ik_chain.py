@@ -575,7 +575,7 @@ def _zoom(prob: _Chain, best: _Cand, tail: _Tail) -> _Cand:
 # The solve
 
 
-def _solve(prob: _Chain, rescue: bool = True, ranges: Sequence[Bounds] | None = None) -> tuple[_Cand | None, _Scan]:
+def _solve(prob: _Chain, ranges: Sequence[Bounds] | None = None) -> tuple[_Cand | None, _Scan]:
     """The best feasible candidate (or None) and the grouped scan it started from.
 
     ``ranges``: the limits whose length ranges set the search's steps (default ``prob.bounds``;
@@ -594,19 +594,15 @@ def _solve(prob: _Chain, rescue: bool = True, ranges: Sequence[Bounds] | None = 
     scale = np.array([b.s_hi - b.s_lo for b in real] + [b.theta_max for b in pre])
     if np.any(feas):
         starts = [_cand(scan, int(np.argmin(np.where(feas, scan.cost, np.inf))))]
-    elif rescue:
+    else:
         # No two-circle shape fits: start from the least-violating ones and from the best of
         # prefixes spread over the limits (all completed by the last two modules in one pass).
         starts = [_polish(prob, scan, j) for j in _least_violating(scan, RESCUE_STARTS // 2)]
         s, th = _sampled_prefixes(pre, scale[:n - 2], RESCUE_SAMPLES)
         tails = _tails(prob, s, th, np.linspace(0.0, 1.0, TAIL_SAMPLES), per_trial=True)
-        if tails and tails[0].cand.feasible:
-            starts = []
         starts += [tl.cand for tl in tails[:RESCUE_STARTS - len(starts)]]
         if not starts:
             return None, scan
-    else:
-        return None, scan
     found = []
     for start in starts:
         best, tail = _search(prob, start, scale)
