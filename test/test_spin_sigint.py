@@ -45,7 +45,7 @@ sys.exit(spin(Busy))
 """
 
 
-def _run_and_interrupt(n_sigint: int, executor: str = "events"):
+def _run_and_interrupt(n_sigint: int, executor: str = "single"):
     proc = subprocess.Popen([sys.executable, "-c", SCRIPT], env=ros_env(DOMAIN, ORIGAMI_ARM_VS_EXECUTOR=executor),
                             stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
@@ -88,7 +88,7 @@ def test_a_second_ctrl_c_does_not_break_the_teardown():
         assert "INTERRUPTED IN CALLBACK" not in out and "Traceback" not in out, out
 
 
-def test_the_default_executor_is_the_events_executor_and_single_can_be_chosen():
+def test_make_executor_gives_the_executor_asked_for():
     import rclpy
 
     from origami_arm_vs.nodes.common import make_executor

@@ -379,23 +379,24 @@ EXECUTOR_ENV = "ORIGAMI_ARM_VS_EXECUTOR"
 
 
 def executor_choice() -> str:
-    """``"events"`` (the default) or ``"single"``, from ``ORIGAMI_ARM_VS_EXECUTOR``; raises
+    """``"single"`` (the default) or ``"events"``, from ``ORIGAMI_ARM_VS_EXECUTOR``; raises
     :class:`ConfigurationError` for anything else."""
-    choice = os.environ.get(EXECUTOR_ENV, "events")
+    choice = os.environ.get(EXECUTOR_ENV, "single")
     if choice not in ("events", "single"):
-        raise ConfigurationError(f"{EXECUTOR_ENV}={choice!r}: use 'events' (the default) or 'single'")
+        raise ConfigurationError(f"{EXECUTOR_ENV}={choice!r}: use 'single' (the default) or 'events'")
     return choice
 
 
-def make_executor(choice: str = "events", context=None):
-    """The executor a node spins on: rclpy's events executor (``rclpy.experimental``, in Jazzy
-    since rclpy 7.1.4) when it is there, else the single-threaded one; ``choice`` ``"single"``
-    (:func:`executor_choice`) forces the latter. ``context``: rclpy's default one when None.
+def make_executor(choice: str = "single", context=None):
+    """The executor a node spins on: rclpy's single-threaded one, or with ``choice`` ``"events"``
+    (:func:`executor_choice`) rclpy's events executor (``rclpy.experimental``, in Jazzy since rclpy
+    7.1.4; the single-threaded one when it is missing). ``context``: rclpy's default one when None.
 
-    Why: the single-threaded executor rebuilds its wait set in Python on every wake-up, and that
-    was most of every node's CPU (py-spy on the sim graph: 55–70 % in ``_wait_for_ready_callbacks``).
-    The events executor dispatches from C++; the same graph and goal took half the CPU per node
-    (doc/design.md §5, Executor). Both run callbacks one at a time in this thread, so the nodes are the same.
+    Why the choice: the single-threaded executor rebuilds its wait set in Python on every wake-up,
+    which was most of every node's CPU (py-spy on the sim graph: 55–70 % in
+    ``_wait_for_ready_callbacks``); the events executor dispatches from C++ and the same graph and
+    goal took half the CPU per node. It is not the default yet: with it the browser test's live
+    image froze (doc/design.md §5, Executor). Both run callbacks one at a time in this thread.
     """
     from rclpy.executors import SingleThreadedExecutor  # noqa: PLC0415
 
