@@ -145,6 +145,23 @@ def _fast_solutions(base: Pose, rows: np.ndarray) -> list[IKSolution]:
     return out
 
 
+def checked_obstacles(obstacles, clearance_px) -> tuple:
+    """``obstacles`` as a tuple, each with a ``distance(points)`` method, and ``clearance_px`` >= 0
+    px; raises :class:`ConfigurationError` otherwise (both IKs take them alike)."""
+    try:
+        obs = tuple(obstacles)
+    except TypeError:
+        raise ConfigurationError(f"obstacles must be a sequence, got {obstacles!r}") from None
+    for i, o in enumerate(obs):
+        if not callable(getattr(o, "distance", None)):
+            raise ConfigurationError(
+                f"obstacle {i} ({type(o).__name__}) has no distance(points) method; use "
+                "CircleObstacle or PolygonObstacle")
+    if not (isinstance(clearance_px, numbers.Real) and math.isfinite(clearance_px) and clearance_px >= 0):
+        raise ConfigurationError(f"clearance_px must be >= 0 px, got {clearance_px!r}")
+    return obs
+
+
 def solve_ik(base: Pose, goal: Pose, limits: Sequence[ModuleLimits], obstacles: Sequence = (),
              clearance_px: float = 0.0, samples: int = 721, balance_weight: float = 0.1,
              shrunk_px: Sequence[float] | None = None) -> IKResult:
@@ -177,17 +194,7 @@ def solve_ik(base: Pose, goal: Pose, limits: Sequence[ModuleLimits], obstacles: 
         raise ConfigurationError(
             f"the IK solves for exactly 2 modules: limits must be 2 ModuleLimits, got {len(lims)} "
             f"item(s) of type {[type(x).__name__ for x in lims]} (N modules: model.ik_chain.solve_ik_chain)")
-    try:
-        obs = tuple(obstacles)
-    except TypeError:
-        raise ConfigurationError(f"obstacles must be a sequence, got {obstacles!r}") from None
-    for i, o in enumerate(obs):
-        if not callable(getattr(o, "distance", None)):
-            raise ConfigurationError(
-                f"obstacle {i} ({type(o).__name__}) has no distance(points) method; use "
-                "CircleObstacle or PolygonObstacle")
-    if not (isinstance(clearance_px, numbers.Real) and math.isfinite(clearance_px) and clearance_px >= 0):
-        raise ConfigurationError(f"clearance_px must be >= 0 px, got {clearance_px!r}")
+    obs = checked_obstacles(obstacles, clearance_px)
     if isinstance(samples, bool) or not isinstance(samples, numbers.Integral) or samples < 3:
         raise ConfigurationError(f"samples must be an integer >= 3, got {samples!r}")
     if not (isinstance(balance_weight, numbers.Real) and math.isfinite(balance_weight) and balance_weight >= 0):

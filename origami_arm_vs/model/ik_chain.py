@@ -93,8 +93,8 @@ import numpy as np
 
 from origami_arm_vs.errors import ConfigurationError, UnreachableGoalError
 from origami_arm_vs.model.arc import MIN_CHORD, Pose, chain, sinc, wrap_angle
-from origami_arm_vs.model.ik import IKResult, IKSolution, _check_pose, solve_ik
-from origami_arm_vs.model.ik_scan import BODY_SPACING, Bounds, biarc
+from origami_arm_vs.model.ik import IKResult, IKSolution, _check_pose, checked_obstacles, solve_ik
+from origami_arm_vs.model.ik_scan import BODY_SPACING, Bounds, biarc, nearest_obstacle
 from origami_arm_vs.model.limits import LIMIT_TOL, ModuleLimits, limit_violation
 from origami_arm_vs.model.sweep import sweep_clearance
 
@@ -203,14 +203,7 @@ def _clearance(obstacles, u0, v0, psi0, s: np.ndarray, th: np.ndarray):
     u0, v0, psi0 = (np.broadcast_to(np.asarray(x, dtype=float), (m,)) for x in (u0, v0, psi0))
     for start in range(0, m, rows):
         sl = slice(start, start + rows)
-        pts = _bodies(u0[sl], v0[sl], psi0[sl], s[sl], th[sl])
-        flat = pts.reshape(-1, 2)
-        for i, obs in enumerate(obstacles):
-            d = np.asarray(obs.distance(flat), dtype=float).reshape(pts.shape[:2]).min(axis=1)
-            d = np.where(np.isnan(d), -np.inf, d)   # an obstacle that cannot tell is not clear
-            closer = d < clear[sl]
-            clear[sl] = np.where(closer, d, clear[sl])
-            nearest[sl] = np.where(closer, i, nearest[sl])
+        nearest_obstacle(_bodies(u0[sl], v0[sl], psi0[sl], s[sl], th[sl]), obstacles, clear, nearest, sl)
     return clear, nearest
 
 
@@ -638,17 +631,7 @@ def _check_inputs(limits, obstacles, clearance_px, balance_weight):
         raise ConfigurationError(
             f"the chain IK needs at least 2 modules: limits must be >= 2 ModuleLimits, got {len(lims)} "
             f"item(s) of type {[type(x).__name__ for x in lims]}")
-    try:
-        obs = tuple(obstacles)
-    except TypeError:
-        raise ConfigurationError(f"obstacles must be a sequence, got {obstacles!r}") from None
-    for i, o in enumerate(obs):
-        if not callable(getattr(o, "distance", None)):
-            raise ConfigurationError(
-                f"obstacle {i} ({type(o).__name__}) has no distance(points) method; use "
-                "CircleObstacle or PolygonObstacle")
-    if not (isinstance(clearance_px, numbers.Real) and math.isfinite(clearance_px) and clearance_px >= 0):
-        raise ConfigurationError(f"clearance_px must be >= 0 px, got {clearance_px!r}")
+    obs = checked_obstacles(obstacles, clearance_px)
     if not (isinstance(balance_weight, numbers.Real) and math.isfinite(balance_weight) and balance_weight >= 0):
         raise ConfigurationError(f"balance_weight must be >= 0, got {balance_weight!r}")
     return lims, obs

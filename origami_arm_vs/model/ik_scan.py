@@ -141,14 +141,21 @@ def _body_clearance(prob: Problem, s1, th1, s2, th2):
         n1 = max(2, int(math.ceil(float(np.max(s1[sl])) / BODY_SPACING)) + 1)
         n2 = max(2, int(math.ceil(float(np.max(s2[sl])) / BODY_SPACING)) + 1)
         pts = _body_points(prob, s1[sl], th1[sl], s2[sl], th2[sl], n1, n2)
-        flat = pts.reshape(-1, 2)
-        for i, obs in enumerate(prob.obstacles):
-            d = np.asarray(obs.distance(flat), dtype=float).reshape(pts.shape[:2]).min(axis=1)
-            d = np.where(np.isnan(d), -np.inf, d)  # an obstacle that cannot tell is not clear
-            closer = d < clear[sl]
-            clear[sl] = np.where(closer, d, clear[sl])
-            nearest[sl] = np.where(closer, i, nearest[sl])
+        nearest_obstacle(pts, prob.obstacles, clear, nearest, sl)
     return clear, nearest
+
+
+def nearest_obstacle(pts: np.ndarray, obstacles, clear: np.ndarray, nearest: np.ndarray, rows: slice) -> None:
+    """Lower ``clear[rows]`` (px) to each body's smallest signed distance to ``obstacles`` and set
+    ``nearest[rows]`` to that obstacle's index; ``pts`` (bodies, points, 2) px are the bodies of
+    those rows. In place: the callers fill their arrays chunk by chunk."""
+    flat = pts.reshape(-1, 2)
+    for i, obs in enumerate(obstacles):
+        d = np.asarray(obs.distance(flat), dtype=float).reshape(pts.shape[:2]).min(axis=1)
+        d = np.where(np.isnan(d), -np.inf, d)  # an obstacle that cannot tell is not clear
+        closer = d < clear[rows]
+        clear[rows] = np.where(closer, d, clear[rows])
+        nearest[rows] = np.where(closer, i, nearest[rows])
 
 
 def _evaluate(prob: Problem, phi: float, rho, all_obstacles: bool = False) -> _Eval:
