@@ -145,13 +145,14 @@ class Monitor:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
 
-        from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, stamp_to_s
+        from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, GraphNode, make_executor, stamp_to_s
 
         self.rclpy = rclpy
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("soak_monitor", context=self.ctx)
-        from origami_arm_vs.nodes.common import make_executor
+        # The nodes' kind of node and executor (doc/design.md §5, Executor): the monitor shares the
+        # two cores with the graphs it watches, so it costs them what a node of theirs would.
+        self.node = GraphNode("soak_monitor", context=self.ctx)
         self.executor = make_executor(context=self.ctx)   # the nodes' executor (doc/design.md §5, Executor)
         self.executor.add_node(self.node)
         self.commands, self.states, self.controller, self.diags, self.fault_events = [], [], [], [], []

@@ -30,7 +30,6 @@ from collections import deque
 
 import numpy as np
 from geometry_msgs.msg import PointStamped
-from rclpy.node import Node
 from origami_arm_vs_msgs.msg import Features, MarkerPoses, ModuleArcs, Reference, TipOffsetStatus
 
 from origami_arm_vs.vision.tip_offset import load_tip_offsets, save_tip_offsets
@@ -41,7 +40,8 @@ from origami_arm_vs.control.sequencer import Phase
 from origami_arm_vs.diagnostics import WARN, Status
 from origami_arm_vs.vision.frame_check import FrameCheck
 from origami_arm_vs.vision.shape import FITTER_PARAMETERS, ShapeEstimator, calibrate_tip_offset
-from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, Diagnostics, declare_parameters,
+from origami_arm_vs.nodes.common import (GraphNode,
+                                         LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, Diagnostics, declare_parameters,
                                          decode_or_warn, encode, mounts, marker_frame_problem, now_s, spin,
                                          stamp_to_s)
 
@@ -49,7 +49,7 @@ from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, 
 GARBAGE_SHOWN_S = 2.0
 
 
-class ArcFitterNode(Node):
+class ArcFitterNode(GraphNode):
     def __init__(self):
         super().__init__("arc_fitter")
         prm = declare_parameters(self, FITTER_PARAMETERS)
@@ -79,8 +79,7 @@ class ArcFitterNode(Node):
         self.tip_answered = None  # (click key, the TipOffsetStatus sent): a re-sent click is answered alike
         self.check = FrameCheck(prm["max_future_stamp_s"], prm["frozen_frames"], prm["frame_timeout_s"])
         self.garbage_at = -1e9    # when a malformed message last arrived (monotonic s)
-        self.diag = Diagnostics(self, "markers")
-        self.create_timer(0.1, self.on_health)
+        self.diag = Diagnostics(self, "markers", tick=self.on_health)
         self.create_subscription(MarkerPoses, "markers", self.on_markers, SENSOR_QOS)
         self.create_subscription(PointStamped, "tip_click", self.on_click, RELIABLE_QOS)
         self.create_subscription(Reference, "reference", self.on_reference, RELIABLE_QOS)

@@ -48,7 +48,6 @@ import time
 import cv2
 import numpy as np
 from geometry_msgs.msg import PointStamped
-from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from origami_arm_vs_msgs.msg import MarkerPoses, ModuleArcs, SimFault, TipOffsetStatus
 from std_msgs.msg import Float64MultiArray
@@ -62,7 +61,7 @@ from origami_arm_vs.parameters import from_parameters
 from origami_arm_vs.vision.image import from_array
 from origami_arm_vs.sim.render import RenderConfig, render_frame
 from origami_arm_vs.sim.simulator import SIMULATOR_PARAMETERS, ArmSimulator, SimConfig
-from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, Diagnostics, camera_info_msg,
+from origami_arm_vs.nodes.common import (GraphNode, LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, Diagnostics, camera_info_msg,
                                          declare_parameters,
                                          obstacles,
                      encode, image_msg,
@@ -83,7 +82,7 @@ CLICK_RESEND_S = 0.5
 CLICK_SENDS = 40
 
 
-class ArmSimulatorNode(Node):
+class ArmSimulatorNode(GraphNode):
     def __init__(self):
         super().__init__("arm_simulator")
         prm = declare_parameters(self, SIMULATOR_PARAMETERS)
@@ -128,8 +127,11 @@ class ArmSimulatorNode(Node):
             self.create_subscription(JointState, "tendons/state", self.on_tendon_state, RELIABLE_QOS)
         else:
             self.create_subscription(Float64MultiArray, "tendons/command", self.on_command, RELIABLE_QOS)
+        # The state is published from the step (at most once per step), not from a timer of its own:
+        # every timer is one more executor wake-up, the cost that dominates a node (doc/design.md §5).
         self.create_timer(1.0 / self.step_rate, self.on_step)
-        self.create_timer(1.0 / state_rate, self.on_state)
+        self.state_period = 1.0 / state_rate
+        self.state_due = 0.0         # simulated time (s) the next tendons/state is due
         self.clicked = not self.auto_click
         self.click = None            # the click waiting for arc_fitter's answer, when its next send is due
         self.click_next = 0.0
@@ -141,8 +143,7 @@ class ArmSimulatorNode(Node):
         self.create_subscription(SimFault, "sim/fault", self.on_fault, RELIABLE_QOS)
         self.bad_command_at = -1e9
         self.commanded = False
-        self.diag = Diagnostics(self, "commands")
-        self.create_timer(0.1, self.on_health)
+        self.diag = Diagnostics(self, "commands", tick=self.on_health)
         self.get_logger().info(
             f"simulating {n} modules, camera tilt {cfg.camera_pose.tilt_deg}°, noise {cfg.pixel_noise_px} px, "
             f"latency {cfg.latency_s} s, tendon offset error {cfg.offset_error}")
@@ -210,6 +211,10 @@ class ArmSimulatorNode(Node):
             self.sim.follow(L, V, min(dt, 0.2))
         else:
             self.sim.step(cmd, min(dt, 0.2))
+        if self.sim.t >= self.state_due:
+            self.on_state()
+            # On the grid of state periods, without a burst after a late step.
+            self.state_due = max(self.state_due + self.state_period, self.sim.t)
         side = self.sim.config.marker_side_mm
         frames = self.sim.poll_frames()
         if self.render:

@@ -25,7 +25,6 @@ import time
 
 import numpy as np
 import rclpy
-from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 
@@ -33,13 +32,13 @@ from origami_arm_vs.vision.camera_info import load_camera_info, uncalibrated
 from origami_arm_vs.vision.capture import CAPTURE_PARAMETERS, Backoff, CaptureLoop, CaptureSettings, parse_source
 from origami_arm_vs.errors import CaptureError, OrigamiArmError
 from origami_arm_vs.vision.image import from_array
-from origami_arm_vs.nodes.common import camera_info_msg, declare_parameters, image_msg, now_s, spin
+from origami_arm_vs.nodes.common import GraphNode, camera_info_msg, declare_parameters, image_msg, now_s, spin
 from origami_arm_vs.parameters import from_parameters
 
 DRIVER_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1)
 
 
-class CameraCaptureNode(Node):
+class CameraCaptureNode(GraphNode):
     def __init__(self):
         super().__init__("camera_capture")
         prm = declare_parameters(self, CAPTURE_PARAMETERS)

@@ -16,7 +16,10 @@ import time
 
 import numpy as np
 import rclpy
+from rclpy.event_handler import (PublisherEventCallbacks, QoSRequestedIncompatibleQoSInfo,
+                                 SubscriptionEventCallbacks)
 from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
@@ -33,6 +36,48 @@ SENSOR_QOS = qos_profile_sensor_data
 RELIABLE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
 LATCHED_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+
+def _can_be_incompatible(qos: QoSProfile) -> bool:
+    """Whether a subscription with ``qos`` can be refused by some publisher: it requests reliable
+    delivery or transient-local durability (a best-effort, volatile reader matches every writer;
+    deadline, lifespan and liveliness stay at their defaults in this package)."""
+    return (qos.reliability == ReliabilityPolicy.RELIABLE or qos.durability == DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class GraphNode(Node):
+    """``rclpy.node.Node`` whose publishers and subscriptions carry only the QoS-event handlers
+    that can tell a user something.
+
+    Why: rclpy gives every publisher and subscription two default event handlers (incompatible QoS,
+    incompatible type), and its single-threaded executor walks each of them in Python on every
+    wake-up. A node with 10 publishers and 5 subscriptions has 30 of them; they doubled the CPU
+    a 100 Hz timer costs (measured: 13–16 % of a core against 9 % without; doc/design.md §5
+    "Executor"). What is kept: a subscription that can be refused (reliable or transient local,
+    :func:`_can_be_incompatible`) warns once per refusal, naming its topic and the offending policy;
+    that is the one mistake a user's node makes silently (e.g. a best-effort ``goal_pose``). A
+    publisher of ours that a user's reader refuses is reported by that reader's own handler.
+    An explicit ``event_callbacks`` argument is passed through unchanged."""
+
+    def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        kwargs.setdefault("event_callbacks", PublisherEventCallbacks(use_default_callbacks=False))
+        return super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        if "event_callbacks" not in kwargs:
+            qos = qos_profile if isinstance(qos_profile, QoSProfile) else QoSProfile(depth=int(qos_profile))
+            warn = (lambda info, t=topic: self._incompatible(t, info)) if _can_be_incompatible(qos) else None
+            kwargs["event_callbacks"] = SubscriptionEventCallbacks(incompatible_qos=warn, use_default_callbacks=False)
+        return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+
+    def _incompatible(self, topic: str, info: QoSRequestedIncompatibleQoSInfo) -> None:
+        from rclpy.qos import qos_policy_name_from_kind  # noqa: PLC0415
+
+        self.get_logger().warn(
+            f"a publisher of {topic!r} offers QoS this subscription cannot accept "
+            f"({qos_policy_name_from_kind(info.last_policy_kind)}; {info.total_count} refused so far): "
+            "nothing from it is received. Publish it reliable (and transient local where this node asks for it)")
 
 
 def message_class(name: str):
@@ -229,9 +274,12 @@ class Diagnostics:
     """A node's one status on ``/diagnostics`` (diagnostic_msgs/DiagnosticArray), named
     ``"<node>: <what>"``: sent at once when it changes (at most every 50 ms) and every second as a
     heartbeat (:class:`origami_arm_vs.diagnostics.Report`). ``update`` is cheap: call it whenever
-    the condition may have changed."""
+    the condition may have changed.
 
-    def __init__(self, node, what: str, period_s: float = 1.0, hardware_id: str = ""):
+    Its 10 Hz timer sends what is due; with ``tick`` it calls ``tick()`` instead, a node's own
+    health check that ends in ``update`` (one timer, not two: every timer is an executor wake-up)."""
+
+    def __init__(self, node, what: str, period_s: float = 1.0, hardware_id: str = "", tick=None):
         from diagnostic_msgs.msg import DiagnosticArray  # noqa: PLC0415
 
         from origami_arm_vs.diagnostics import Report  # noqa: PLC0415
@@ -241,7 +289,7 @@ class Diagnostics:
         self.hardware_id = hardware_id or node.get_name()
         self.report = Report(period_s)
         self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        node.create_timer(0.1, lambda: self.update(None))
+        node.create_timer(0.1, tick if tick is not None else lambda: self.update(None))
 
     def update(self, status) -> None:
         """Set ``status`` (:class:`~origami_arm_vs.diagnostics.Status`; ``None`` keeps the current

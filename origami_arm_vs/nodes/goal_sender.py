@@ -25,18 +25,17 @@ import rclpy
 from geometry_msgs.msg import PoseStamped
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 from origami_arm_vs_msgs.msg import GoalStatus
 
 from origami_arm_vs.errors import ProtocolError
 from origami_arm_vs.messages import constants
-from origami_arm_vs.nodes.common import RELIABLE_QOS, decode
+from origami_arm_vs.nodes.common import GraphNode, RELIABLE_QOS, decode
 from origami_arm_vs.runtime.lifeline import watch_parent
 from origami_arm_vs.runtime.profiles import GOAL_ACK_S, GOAL_WAIT_S
 from origami_arm_vs.tool.gesture import yaw_quaternion
 
 
-class GoalSenderNode(Node):
+class GoalSenderNode(GraphNode):
     """Publishes goals on ``goal_pose`` and keeps the ``goal_status`` verdicts it receives."""
 
     def __init__(self):

@@ -22,7 +22,6 @@ Frames
 from __future__ import annotations
 
 import numpy as np
-from rclpy.node import Node
 from sensor_msgs.msg import Image
 from origami_arm_vs_msgs.msg import MarkerPoses
 
@@ -32,7 +31,8 @@ from origami_arm_vs.parameters import from_parameters
 from origami_arm_vs.vision.image import ImageFields, from_array, to_array, to_bgr
 from origami_arm_vs.vision.marker import pose_from_corners
 from origami_arm_vs.vision.window_tracker import WindowConfig, WindowTracker
-from origami_arm_vs.nodes.common import (SENSOR_QOS, declare_parameters, encode, image_msg, marker_poses_values, spin,
+from origami_arm_vs.nodes.common import (GraphNode,
+                                         SENSOR_QOS, declare_parameters, encode, image_msg, marker_poses_values, spin,
                                          stamp_to_s)
 
 
@@ -49,7 +49,7 @@ def marker_values(found: dict, base_id: int, ee_id: int, side_mm: float, stamp: 
     return marker_poses_values(stamp, side_mm, det(base_id), det(ee_id))
 
 
-class MarkerTrackerNode(Node):
+class MarkerTrackerNode(GraphNode):
     def __init__(self):
         super().__init__("marker_tracker")
         prm = declare_parameters(self, TRACKER_PARAMETERS)

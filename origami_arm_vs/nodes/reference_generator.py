@@ -35,7 +35,6 @@ import math
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from origami_arm_vs_msgs.msg import (ControllerState, DesiredShape, Features, GoalStatus, MarkerPoses, ModuleArcs,
                                      Obstacles, Reference)
@@ -52,7 +51,8 @@ from origami_arm_vs.control.shrink import ShrinkRule
 from origami_arm_vs.vision.shape import ShapeEstimator
 from origami_arm_vs.model.tendon import TendonGeometry
 from origami_arm_vs.parameters import from_parameters
-from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, decode_or_warn,
+from origami_arm_vs.nodes.common import (GraphNode,
+                                         LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, decode_or_warn,
                                          encode, marker_frame_problem, mounts, now_s, obstacles, spin, tendon_lengths)
 
 REASONS = {"too_far": "REASON_TOO_FAR", "too_close": "REASON_TOO_CLOSE", "bending_limit": "REASON_BENDING_LIMIT",
@@ -75,7 +75,7 @@ def goal_from_pose_msg(msg: PoseStamped, width: float, height: float) -> Pose:
     return Pose(float(p.x), float(p.y), 2.0 * math.atan2(q.z, q.w))
 
 
-class ReferenceGeneratorNode(Node):
+class ReferenceGeneratorNode(GraphNode):
     def __init__(self):
         super().__init__("reference_generator")
         prm = declare_parameters(self, GENERATOR_PARAMETERS)

@@ -48,7 +48,6 @@ from collections import deque
 
 import numpy as np
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
-from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 from origami_arm_vs_msgs.msg import (ControllerState, DesiredShape, Features, GoalStatus, MarkerPoses, ModuleArcs,
@@ -67,7 +66,8 @@ from origami_arm_vs.tool.tip_ack import PendingTipClick, TipAnswer
 from origami_arm_vs.model.tendon import TendonGeometry
 from origami_arm_vs.tool.server import TOOL_PARAMETERS, App, FrameSlot, ToolServer, allowed_host_set
 from origami_arm_vs.parameters import from_parameters
-from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, mounts, obstacles,
+from origami_arm_vs.nodes.common import (GraphNode,
+                                         LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, declare_parameters, mounts, obstacles,
                      decode_or_warn,
                      encode, image_msg, now_s,
                      s_to_stamp, spin, stamp_to_s)
@@ -81,7 +81,7 @@ MAX_OBSTACLES = 8
 IDLE_S = 5.0
 
 
-class ReferenceToolNode(Node):
+class ReferenceToolNode(GraphNode):
     def __init__(self):
         super().__init__("reference_tool")
         prm = declare_parameters(self, TOOL_PARAMETERS)

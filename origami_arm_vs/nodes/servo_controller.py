@@ -39,7 +39,6 @@ import time
 
 import numpy as np
 from rclpy.duration import Duration
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from origami_arm_vs_msgs.msg import ControllerState, DesiredShape, Features, Reference
 from std_msgs.msg import Float64MultiArray
@@ -54,7 +53,8 @@ from origami_arm_vs.control.tip_align import TipAlignConfig, TipStage, pose_mean
 from origami_arm_vs.model.arc import Pose
 from origami_arm_vs.parameters import from_parameters
 from origami_arm_vs.diagnostics import OK, WARN, Status
-from origami_arm_vs.nodes.common import (LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, Diagnostics, declare_parameters,
+from origami_arm_vs.nodes.common import (GraphNode,
+                                         LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, Diagnostics, declare_parameters,
                                          decode_or_warn, encode, now_s, spin, tendon_lengths)
 
 STATUS = {"ok": "STATUS_OK", "stale": "STATUS_STALE", "invalid": "STATUS_INVALID",
@@ -71,7 +71,7 @@ WARN_TEXT = {"stale": "command zero: no fresh measurement",
 GARBAGE_SHOWN_S = 2.0
 
 
-class ServoControllerNode(Node):
+class ServoControllerNode(GraphNode):
     def __init__(self):
         super().__init__("servo_controller")
         prm = declare_parameters(self, SERVO_NODE_PARAMETERS)

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import time
 
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -42,11 +41,12 @@ from origami_arm_vs.errors import OrigamiArmError
 from origami_arm_vs.driver.serial_link import DRIVER_PARAMETERS, ERROR, WARN, LinkConfig, TendonLink
 from origami_arm_vs.driver.channels import ChannelMap
 from origami_arm_vs.diagnostics import Status
-from origami_arm_vs.nodes.common import RELIABLE_QOS, Diagnostics, declare_parameters, now_s, s_to_stamp, spin
+from origami_arm_vs.nodes.common import (GraphNode,
+                                         RELIABLE_QOS, Diagnostics, declare_parameters, now_s, s_to_stamp, spin)
 from origami_arm_vs.parameters import from_parameters
 
 
-class TendonDriverNode(Node):
+class TendonDriverNode(GraphNode):
     def __init__(self):
         super().__init__("tendon_driver")
         prm = declare_parameters(self, DRIVER_PARAMETERS)

@@ -26,16 +26,15 @@ from typing import Mapping, Optional
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 from origami_arm_vs_msgs.msg import ControllerState, Features, Reference
 
 from origami_arm_vs.errors import ProtocolError
-from origami_arm_vs.nodes.common import RELIABLE_QOS, SENSOR_QOS, decode
+from origami_arm_vs.nodes.common import GraphNode, RELIABLE_QOS, SENSOR_QOS, decode
 from origami_arm_vs.runtime.converge import HOLD_S, HoldDetector, convergence_summary, settled, tip_verdict
 from origami_arm_vs.runtime.lifeline import watch_parent
 
 
-class ConvergeWatcherNode(Node):
+class ConvergeWatcherNode(GraphNode):
     """Feeds the reference phase to a :class:`HoldDetector` and keeps what the summary needs."""
 
     def __init__(self, hold_s: float = HOLD_S):

@@ -138,7 +138,8 @@ class SimConfig:
 SIMULATOR_PARAMETERS: tuple[Param, ...] = (
     N_MODULES,
     Param("step_rate_hz", 100.0, "Hz", "how often the plant is advanced", low=1.0, high=10000.0),
-    Param("state_rate_hz", 20.0, "Hz", "tendons/state and ground-truth rate", low=0.1, high=10000.0),
+    Param("state_rate_hz", 20.0, "Hz", "tendons/state and ground-truth rate (at most one per plant step)",
+          low=0.1, high=10000.0),
     Param("command_timeout_s", 0.5, "s", "no command for this long: channels stop", low=0.0),
     Param("auto_tip_click", True, NOT_A_NUMBER, "publish the simulated tip click once"),
     Param("tip_click_delay_s", 1.5, "s", "delay of the simulated tip click after start", low=0.0),
