@@ -24,6 +24,7 @@ the nodes and plots work with: a ``std_msgs/Header`` becomes ``stamp`` (s) and `
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import re
 
@@ -42,9 +43,16 @@ _FIXED = re.compile(r"\[(\d+)\]$")
 def constants(msg_or_class) -> dict[str, int | float]:
     """The constants (``UPPER_CASE`` class attributes) of a message class or instance, by name."""
     cls = msg_or_class if isinstance(msg_or_class, type) else type(msg_or_class)
-    return {k: getattr(cls, k) for k in dir(cls)
-            if k.isupper() and not k.startswith("_") and k != "SLOT_TYPES"
-            and isinstance(getattr(cls, k), (int, float)) and not isinstance(getattr(cls, k), bool)}
+    return dict(_constants_of(cls))
+
+
+# Per class, not per message: ``dir()`` of a generated class and its field table cost more than
+# the checks themselves, and every node runs them on every message it receives.
+@functools.lru_cache(maxsize=None)
+def _constants_of(cls) -> tuple[tuple[str, int | float], ...]:
+    return tuple((k, getattr(cls, k)) for k in dir(cls)
+                 if k.isupper() and not k.startswith("_") and k != "SLOT_TYPES"
+                 and isinstance(getattr(cls, k), (int, float)) and not isinstance(getattr(cls, k), bool))
 
 
 def message_name(msg) -> str:
@@ -56,15 +64,33 @@ def message_name(msg) -> str:
     return f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
 
 
-def _fields(msg) -> list[tuple[str, str | None]]:
+def _fields(msg) -> tuple[tuple[str, str | None], ...]:
     """``(name, ROS type or None)`` of every field, in definition order."""
-    get = getattr(msg, "get_fields_and_field_types", None)
+    return _fields_of(type(msg))
+
+
+@functools.lru_cache(maxsize=None)
+def _fields_of(cls) -> tuple[tuple[str, str | None], ...]:
+    get = getattr(cls, "get_fields_and_field_types", None)
     if get is not None:
-        return list(get().items())
-    if dataclasses.is_dataclass(msg):
+        return tuple(get().items())
+    if dataclasses.is_dataclass(cls):
         # rosbags lists the constants (UPPER_CASE) and __msgtype__ among the dataclass fields
-        return [(f.name, None) for f in dataclasses.fields(msg) if f.name[:1].islower()]
-    raise ProtocolError(f"{type(msg).__name__} is not a ROS message")
+        return tuple((f.name, None) for f in dataclasses.fields(cls) if f.name[:1].islower())
+    raise ProtocolError(f"{cls.__name__} is not a ROS message")
+
+
+@functools.lru_cache(maxsize=None)
+def _rules_of(cls) -> tuple[tuple[str, int | None, tuple[tuple[str, int | float], ...]], ...]:
+    """Per field of ``cls``: its name, the length of a fixed array ``T[N]`` (else None) and the
+    constants ``FIELD_*`` its value must be one of (empty: any)."""
+    consts = _constants_of(cls)
+    rules = []
+    for f, ros_type in _fields_of(cls):
+        fixed = _FIXED.search(ros_type or "")
+        rules.append((f, int(fixed[1]) if fixed else None,
+                      tuple((c, x) for c, x in consts if c.startswith(f.upper() + "_"))))
+    return tuple(rules)
 
 
 def _is_time(v) -> bool:
@@ -97,9 +123,12 @@ def _value_problem(where: str, v) -> str | None:
     if _is_sequence(v):
         if len(v) > MAX_ARRAY_LEN:
             return f"{where} has {len(v)} elements, more than {MAX_ARRAY_LEN}"
-        x = np.asarray(v)
-        if x.dtype.kind == "f" and not np.all(np.isfinite(x)):
-            return f"{where} must be finite, got {x.tolist()}"
+        if isinstance(v, np.ndarray):
+            finite = v.dtype.kind != "f" or bool(np.all(np.isfinite(v)))
+        else:   # the few elements of these messages: a Python loop beats building an array
+            finite = all(math.isfinite(e) for e in v if isinstance(e, (float, np.floating)))
+        if not finite:
+            return f"{where} must be finite, got {list(v)}"
         return None
     if isinstance(v, (float, np.floating)) and not math.isfinite(v):
         return f"{where} must be finite, got {v}"
@@ -108,28 +137,26 @@ def _value_problem(where: str, v) -> str | None:
 
 def problem(msg) -> str | None:
     """Why ``msg`` must be rejected (the first reason found), or ``None`` if it may be used."""
-    name = type(msg).__name__
-    fields = _fields(msg)
-    consts = constants(msg)
-    values = {f: getattr(msg, f) for f, _ in fields}
-    for f, ros_type in fields:
+    cls = type(msg)
+    name = cls.__name__
+    rules = _rules_of(cls)
+    values = {f: getattr(msg, f) for f, _, _ in rules}
+    for f, fixed, allowed in rules:
         where = f"{name}.{f}"
         v = values[f]
         why = _value_problem(where, v)
         if why:
             return why
-        fixed = _FIXED.search(ros_type or "")
-        if fixed and len(v) != int(fixed[1]):
-            return f"{where} has {len(v)} elements, the definition {fixed[1]}"
-        allowed = {c: x for c, x in consts.items() if c.startswith(f.upper() + "_")}
-        if allowed and not _is_sequence(v) and v not in allowed.values():
+        if fixed is not None and len(v) != fixed:
+            return f"{where} has {len(v)} elements, the definition {fixed}"
+        if allowed and not _is_sequence(v) and v not in (x for _, x in allowed):
             return (f"{where} = {v} is none of "
-                    f"{', '.join(f'{c}={x}' for c, x in sorted(allowed.items(), key=lambda i: i[1]))}")
-    counts = [f for f, _ in fields if f.startswith("n_") and not _is_sequence(values[f])]
+                    f"{', '.join(f'{c}={x}' for c, x in sorted(allowed, key=lambda i: i[1]))}")
+    counts = [f for f, _, _ in rules if f.startswith("n_") and not _is_sequence(values[f])]
     if len(counts) == 1:
         n = int(values[counts[0]])
-        wrong = [f"{f} has {len(values[f])}" for f, t in fields
-                 if _is_sequence(values[f]) and not _FIXED.search(t or "") and len(values[f]) != n]
+        wrong = [f"{f} has {len(values[f])}" for f, fixed, _ in rules
+                 if _is_sequence(values[f]) and fixed is None and len(values[f]) != n]
         if wrong:
             return f"{name}: {counts[0]} = {n} but " + ", ".join(wrong)
     return None
