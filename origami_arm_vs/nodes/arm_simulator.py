@@ -293,6 +293,8 @@ class ArmSimulatorNode(GraphNode):
         js.velocity = [float(x) for x in self.sim.tendon_velocities().ravel()]
         if self.state_pub is not None:
             self.state_pub.publish(js)
+        if self.truth_pub.get_subscription_count() == 0:
+            return   # the truth is for tests and plots: its projection is not worth computing for nobody
         gt = self.sim.ground_truth()
         self.truth_pub.publish(encode("ModuleArcs", {
             "stamp": stamp, "frame_id": self.frame_id, "n_modules": self.n, "active": 0,
