@@ -100,6 +100,17 @@ def test_round_trip_with_different_limits_per_module(n, data):
     _assert_solution(solve_ik_chain(base, goal, limits), base, goal, limits)
 
 
+@pytest.mark.xfail(strict=True, raises=UnreachableGoalError, reason=(
+    "known IK gap (found by hypothesis in another test order, 2026-12-21): a feasible 3-module shape with "
+    "modules 1 and 3 at exactly their minimum length is refused as too close; the scan only finds shapes "
+    "0.3-0.6 px shorter than s_min, and no step projects them onto the bound"))
+def test_a_chain_with_modules_at_their_minimum_length_round_trips():
+    lim = ModuleLimits(s_min=80.0, s_max=200.0, theta_max=2.0, tendon_offset=40.0)
+    base, shapes = Pose(0.0, 0.0, 0.0), [(80.0, 0.0), (110.0, -0.013636363636363636), (80.0, 0.0)]
+    goal = forward(base, shapes)
+    _assert_solution(solve_ik_chain(base, goal, [lim] * 3), base, goal, [lim] * 3)
+
+
 def test_round_trips_of_the_bench_goals_all_solve_exactly():
     # The bench's goal generator (50 goals per N there; 15 here) with its own seeds.
     for row in bench_ik(goals=15, seed=3):

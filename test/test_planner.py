@@ -95,3 +95,21 @@ def test_an_obstacle_only_the_shrunk_arm_meets_is_refused_with_the_reason():
     with pytest.raises(UnreachableGoalError) as err:
         plan_shape(start, goal, GEOM, [0.08, 0.08], PlaneScale(), start.position, K, (disc,), 5.0)
     assert err.value.reason == "blocked_by_obstacle" and "while the arm grows" in str(err.value)
+
+
+@pytest.mark.parametrize("n", [3, 4])
+def test_more_than_two_modules_get_one_arc_each_ending_on_the_goal(n):
+    """The planner is the N-module IK's (model/ik_chain) for N > 2: one arc per module, chained
+    base to tip, the last tip on the goal pose, each inside its module's limits."""
+    start = Pose(640.0, 650.0, -math.pi / 2)
+    chain = [(0.6 * GEOM.length_max_mm * K, 0.0015)] * n
+    goal = start
+    for s, kappa in chain:
+        goal = Arc(goal, s, kappa).tip()
+    ik, scales = plan_shape(start, goal, GEOM, [0.08] * n, PlaneScale(), start.position, K)
+    arcs = ik.best.arcs
+    assert len(arcs) == n and len(scales) == n
+    assert np.linalg.norm(arcs[-1].tip().position - goal.position) < 0.5
+    assert abs(math.remainder(arcs[-1].tip().psi - goal.psi, 2 * math.pi)) < math.radians(0.2)
+    for a, b in zip(arcs, arcs[1:]):
+        assert np.linalg.norm(a.tip().position - b.base.position) < 1e-6

@@ -173,3 +173,13 @@ def test_the_family_bench_reports_a_rig_that_breaks_instead_of_dropping_it():
     assert out["family"]["target_along_mm"] == [5000.0, 5000.0]
     text = table(out["summary"], 1.0)
     assert "ee_err_px med/worst" in text and "x1" in text
+
+
+def test_the_family_bench_runs_rigs_of_three_modules_judged_on_their_true_tip():
+    from origami_arm_vs.evaluation.family_bench import run_family
+
+    out = run_family(1, 0, 1.0, workers=1, progress=lambda line: None, n_modules=3)
+    (r,) = out["rigs"]
+    assert out["n_modules"] == 3 and "error" not in r, r.get("traceback")
+    assert len(r["rig"]["offset_error"]) == 3 and len(r["rig"]["goal_lengths_mm"]) == 3, r["rig"]
+    assert r["converged"] is True and math.isfinite(r["ee_err_px"]) and r["ee_err_px"] >= 0.0, r

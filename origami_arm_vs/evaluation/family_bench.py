@@ -34,12 +34,13 @@ from origami_arm_vs.sim.simulator import ArmSimulator
 
 
 def run_rig(job: tuple) -> dict:
-    """Rig ``k`` of ``seed`` under ``ranges`` at ``speed``: its draw and its user metrics (JSON-ready),
-    and with ``corridor`` the metrics of a second run among discs beside the planned curve."""
-    ranges, seed, k, speed, corridor = job
+    """Rig ``k`` of ``seed`` under ``ranges`` at ``speed`` with ``n_modules``: its draw and its user
+    metrics (JSON-ready), and with ``corridor`` the metrics of a second run among discs beside the
+    planned curve."""
+    ranges, seed, k, speed, corridor, n_modules = job
     out: dict = {"index": k}
     try:
-        rig = draw_rig(ranges, seed, k)
+        rig = draw_rig(ranges, seed, k, n_modules=n_modules)
         out["rig"] = rig.describe()
         rec = run_closed_loop(ArmSimulator(rig.sim), rig.goal, variant_config(LoopConfig(), "ours", speed))
         m = user_metrics(rec, rig.sim)
@@ -96,11 +97,11 @@ def table(summary: dict, speed: float) -> str:
 
 
 def run_family(goals: int, seed: int, speed: float, workers: int = 2, ranges: FamilyRanges | None = None,
-               progress=print, corridors: int = 0) -> dict:
-    """Run ``goals`` rigs (the first ``corridors`` of them also in a corridor); returns
-    ``{"family", "seed", "speed", "summary", "rigs", "wall_time_s"}``."""
+               progress=print, corridors: int = 0, n_modules: int = 2) -> dict:
+    """Run ``goals`` rigs of ``n_modules`` modules (the first ``corridors`` of them also in a
+    corridor); returns ``{"family", "seed", "speed", "n_modules", "summary", "rigs", "wall_time_s"}``."""
     ranges = ranges or FamilyRanges()
-    jobs = [(ranges, seed, k, speed, k < corridors) for k in range(goals)]
+    jobs = [(ranges, seed, k, speed, k < corridors, n_modules) for k in range(goals)]
     t0 = time.perf_counter()
     results = []
     if workers > 1:
@@ -118,7 +119,8 @@ def run_family(goals: int, seed: int, speed: float, workers: int = 2, ranges: Fa
     summary["failures"] = sorted({r["failure"] for r in results if r.get("failure")})
     judged = [r["corridor"]["contacts"] for r in results if r.get("corridor") and r["corridor"]["contacts"] is not None]
     summary["corridor_runs"], summary["corridor_contacts"] = len(judged), int(sum(c > 0 for c in judged))
-    return {"family": ranges.to_json(), "seed": seed, "speed": speed, "summary": summary, "rigs": results,
+    return {"family": ranges.to_json(), "seed": seed, "speed": speed, "n_modules": n_modules, "summary": summary,
+            "rigs": results,
             "wall_time_s": time.perf_counter() - t0}
 
 
@@ -129,12 +131,15 @@ def main(argv=None) -> int:
     ap.add_argument("--speed", type=float, default=1.0, help="growth speed factor (default 1.0)")
     ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     ap.add_argument("--corridors", type=int, default=0, help="also run the first N rigs in an obstacle corridor")
+    ap.add_argument("--modules", type=int, default=2, help="modules of every rig's arm (default 2)")
     ap.add_argument("--json", help="write every number to this file")
     args = ap.parse_args(argv)
-    if args.goals < 1 or args.workers < 1 or not args.speed > 0:
-        ap.error("--goals and --workers must be >= 1 and --speed > 0")
-    out = run_family(args.goals, args.seed, args.speed, args.workers, corridors=args.corridors)
+    if args.goals < 1 or args.workers < 1 or not args.speed > 0 or not 1 <= args.modules <= 16:
+        ap.error("--goals and --workers must be >= 1, --speed > 0 and --modules 1..16")
+    out = run_family(args.goals, args.seed, args.speed, args.workers, corridors=args.corridors,
+                     n_modules=args.modules)
     print()
+    print(f"{args.modules} modules")
     print(table(out["summary"], args.speed))
     if args.corridors:
         s = out["summary"]

@@ -27,7 +27,8 @@ import numpy as np
 
 from origami_arm_vs.errors import DegenerateGeometryError, UnreachableGoalError
 from origami_arm_vs.model.arc import Arc, Pose, fit_arc
-from origami_arm_vs.model.ik import IKResult, IKSolution, solve_ik
+from origami_arm_vs.model.ik import IKResult, IKSolution
+from origami_arm_vs.model.ik_chain import solve_ik_chain
 from origami_arm_vs.model.limits import ModuleLimits
 from origami_arm_vs.model.sweep import sweep_clearance
 from origami_arm_vs.vision.perspective import PlaneScale
@@ -55,8 +56,8 @@ def plan_shape(start: Pose, goal: Pose, geometry: TendonGeometry, margins: Seque
     ik = None
     for _ in range(iterations + 1):
         limits = [ModuleLimits.from_tendon_geometry(geometry, k, mg) for k, mg in zip(scales, margins)]
-        ik = solve_ik(start, goal, limits, obstacles=obstacles, clearance_px=clearance_px,
-                      shrunk_px=shrunk)
+        ik = solve_ik_chain(start, goal, limits, obstacles=obstacles, clearance_px=clearance_px,
+                            shrunk_px=shrunk)   # N = 2: the closed form (solve_ik) itself
         scales = [px_per_mm_ref * plane.relative_scale(a.point(0.5 * a.s), p_ref) for a in ik.best.arcs]
     return ik, [float(x) for x in scales]
 
