@@ -45,3 +45,23 @@ def test_env_domain_id():
     assert env["ROS_DOMAIN_ID"] == "3"
     with pytest.raises(LaunchError):
         environment.build_env("sim", {}, domain_id=500)
+
+
+def test_n_modules_comes_from_the_params_files_later_ones_winning(tmp_path):
+    first, second = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    first.write_text("/**:\n  ros__parameters:\n    n_modules: 3\n")
+    second.write_text("arm_simulator:\n  ros__parameters:\n    seed: 4\n")
+    assert environment.n_modules([environment.default_params()]) == 2
+    assert environment.n_modules([environment.default_params(), first, second]) == 3
+    over = environment.modules_overlay(5, tmp_path)
+    assert environment.n_modules([first, over]) == 5
+
+
+@pytest.mark.parametrize("bad", [0, 17, "3", 2.5, True])
+def test_a_bad_module_count_is_a_launch_error_naming_the_range(tmp_path, bad):
+    with pytest.raises(LaunchError, match=r"\[1, 16\]"):
+        environment.modules_overlay(bad, tmp_path)
+    path = tmp_path / "bad.yaml"
+    path.write_text(f"/**:\n  ros__parameters:\n    n_modules: {bad!r}\n")
+    with pytest.raises(LaunchError, match=r"n_modules in the params files"):
+        environment.n_modules([path])

@@ -15,7 +15,8 @@ def test_hil_setup_starts_the_emulator_first_and_points_driver_and_simulator_at_
     out = profiles.hil_setup(specs, tmp_path)
     assert out[0].name == profiles.EMULATOR_CHILD
     assert out[0].argv[1:] == ("-m", "origami_arm_vs.driver.emulator", "--link", str(tmp_path / "tendon_board"),
-                               "--state-file", str(tmp_path / "tendon_board_state.json"))
+                               "--state-file", str(tmp_path / "tendon_board_state.json"), "--channels", "4")
+    assert profiles.hil_setup(specs, tmp_path, channels=6)[0].argv[-2:] == ("--channels", "6")   # 3 modules
     assert not out[0].respawn
     assert profiles.hil_setup(specs, tmp_path, respawn_emulator=True)[0].respawn
     overlay = yaml.safe_load((tmp_path / "hil_params.yaml").read_text())

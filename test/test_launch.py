@@ -64,3 +64,9 @@ def test_respawn_of_a_node_not_started_is_a_usage_error(capsys):
 
     assert main(["--only", "arc_fitter", "--respawn", "servo_controller"]) == 2
     assert "servo_controller" in capsys.readouterr().err
+
+
+def test_a_bad_module_count_is_a_usage_error(capsys):
+    assert launch.main(["--modules", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--modules" in err and "[1, 16]" in err and "Traceback" not in err

@@ -24,12 +24,13 @@ DOMAIN = claim_domain()
 PERIOD = 0.1   # the controller's command period (10 Hz)
 
 
-def start_driver(tmp, port):
+def start_driver(tmp, port, **overrides):
     import yaml
 
     params = yaml.safe_load((ROOT / "config" / "params.yaml").read_text())
     params.setdefault("tendon_driver", {"ros__parameters": {}})["ros__parameters"].update(serial_port=str(port),
-                                                                                            telemetry_period_ms=5)
+                                                                                            telemetry_period_ms=5,
+                                                                                            **overrides)
     path = tmp / "driver_params.yaml"
     path.write_text(yaml.safe_dump(params))
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN),
@@ -165,3 +166,49 @@ def test_driver_lifecycle_over_a_pty(tmp_path):
     assert "Traceback" not in text
     assert text.count("cannot open") == 2           # one clear line per outage (start, kill), not one per retry
     assert "link lost" in text and "connected to tendon board" in text
+
+
+def test_a_three_module_driver_runs_six_channels_named_per_module(tmp_path):
+    """n_modules 3 (the one shared parameter) makes the driver a 6-channel one: it connects to a
+    6-channel board, names the joints per module and moves every channel as commanded."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from origami_arm_vs.nodes.common import RELIABLE_QOS
+
+    link = tmp_path / "tendon_board"
+    em = Emulator(link, "--channels", "6", "--initial-mm", *["40"] * 6)
+    proc, log = start_driver(tmp_path, link, n_modules=3)
+    obs = Observer(DOMAIN, "driver6_probe")
+    states = []
+    obs.node.create_subscription(JointState, "tendons/state", states.append, RELIABLE_QOS)
+    pub = obs.node.create_publisher(Float64MultiArray, "tendons/command", RELIABLE_QOS)
+    command = [1.5, -1.5, 1.5, -1.5, 1.5, -1.5]
+    try:
+        assert obs.spin_until(lambda: len(states) >= 5 or proc.poll() is not None, 20.0), \
+            (tmp_path / "driver.log").read_text()[-3000:]
+        assert list(states[-1].name) == [f"m{i}_{c}" for i in (1, 2, 3) for c in ("tendon1", "tendons23")]
+        start = np.array(states[-1].position)
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            pub.publish(Float64MultiArray(data=command))
+            obs.spin_for(PERIOD)
+        moved = np.array(states[-1].position) - start
+        assert np.all(np.sign(moved) == np.sign(command)) and np.all(np.abs(moved) > 0.5), moved
+    finally:
+        obs.close()
+        stop_group(proc)
+        log.close()
+        em.stop()
+
+
+def test_a_two_module_channel_list_on_a_three_module_arm_is_refused_in_one_line(tmp_path):
+    proc, log = start_driver(tmp_path, tmp_path / "nothing", n_modules=3, tendon_min_mm=[80.0, 80.0, 80.0, 80.0])
+    try:
+        rc = proc.wait(timeout=30)
+    finally:
+        stop_group(proc)
+        log.close()
+    text = (tmp_path / "driver.log").read_text()
+    assert rc == 2 and "Traceback" not in text, text[-3000:]
+    assert "6 tendon channels" in text and "tendon_min_mm" in text, text[-3000:]

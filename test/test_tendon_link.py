@@ -9,9 +9,9 @@ from hypothesis import given, settings, strategies as st
 
 from origami_arm_vs.driver import wire
 from origami_arm_vs.driver.emulator import DeviceConfig, Firmware, build_parser
-from origami_arm_vs.errors import InvalidInputError
+from origami_arm_vs.errors import ConfigurationError, InvalidInputError
 from origami_arm_vs.driver.serial_link import ERROR, OK, WARN, LinkConfig, TendonLink
-from origami_arm_vs.driver.channels import ChannelMap
+from origami_arm_vs.driver.channels import ChannelMap, channel_names
 
 CPM = 100.0
 
@@ -51,7 +51,7 @@ class FakePort:
         self.closed = True
 
 
-def rig(channels=ChannelMap(), dev=DeviceConfig(), **link_kw):
+def rig(channels=ChannelMap().for_channels(4), dev=DeviceConfig(), **link_kw):
     clock = Clock()
     fw = Firmware(dev)
     port = FakePort(fw, clock)
@@ -251,7 +251,8 @@ def test_missing_port_is_one_error_line_and_retries_with_backoff():
         attempts.append(clock.t)
         raise OSError(2, f"could not open port {port}: No such file or directory")
     clock = Clock()
-    link = TendonLink(LinkConfig(port="/dev/nothing", retry_min_s=0.25, retry_max_s=2.0), ChannelMap(), opener)
+    link = TendonLink(LinkConfig(port="/dev/nothing", retry_min_s=0.25, retry_max_s=2.0), ChannelMap().for_channels(4),
+                      opener)
     ev = []
     run(clock, link, 10.0, events=ev)
     assert len(ev) == 1 and ev[0][0] == ERROR and "/dev/nothing" in ev[0][1] and "retrying" in ev[0][1]
@@ -279,7 +280,7 @@ def test_silent_device_handshake_gives_up_and_retries():
             pass
     clock = Clock()
     opens = []
-    link = TendonLink(LinkConfig(), ChannelMap(), lambda p, b: opens.append(clock.t) or Mute())
+    link = TendonLink(LinkConfig(), ChannelMap().for_channels(4), lambda p, b: opens.append(clock.t) or Mute())
     ev = []
     run(clock, link, 4.0, events=ev)
     assert link.state != "connected" and len(opens) >= 2
@@ -331,3 +332,21 @@ def test_state_is_stamped_with_the_board_sample_time_not_the_arrival():
     assert link.telemetry_time - 0.0101 <= sample <= link.telemetry_time
     board_t = link.telemetry.time_ms / 1000.0   # the firmware booted at clock 0: board time = clock time
     assert sample == pytest.approx(board_t, abs=0.0011)
+
+
+def test_one_value_for_every_channel_or_one_per_channel():
+    six = ChannelMap(gain=(2.0,), min_mm=(85.0,) * 6).for_channels(6)
+    assert six.n == 6 and six.gain == (2.0,) * 6 and six.min_mm == (85.0,) * 6 and six.max_mm == (200.0,) * 6
+    assert ChannelMap().for_channels(4) == ChannelMap(gain=(1.0,) * 4, sign=(1,) * 4, zero_length_mm=(80.0,) * 4,
+                                                      min_mm=(80.0,) * 4, max_mm=(200.0,) * 4)
+    with pytest.raises(ConfigurationError, match="6 tendon channels.*channel_gain"):
+        ChannelMap(gain=(1.0,) * 4).for_channels(6)            # a 2-module list on a 3-module arm
+    with pytest.raises(ConfigurationError, match="channel_sign needs 1 value"):
+        ChannelMap(gain=(1.0,) * 4, sign=(1, 1))               # neither one nor one per channel
+    with pytest.raises(ConfigurationError, match="min_mm < max_mm"):
+        ChannelMap(min_mm=(80.0, 250.0), max_mm=(200.0,))      # the one-for-all limit checked per channel
+
+
+def test_channel_names_follow_the_module_order():
+    assert channel_names(3) == ["m1_tendon1", "m1_tendons23", "m2_tendon1", "m2_tendons23",
+                                "m3_tendon1", "m3_tendons23"]

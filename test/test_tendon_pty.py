@@ -83,7 +83,7 @@ def pump(link, seconds, until=lambda: False, command=None, period=0.1, events=No
 def test_commands_reach_the_emulator_and_telemetry_comes_back(emulator):
     start, path = emulator
     em = start()
-    link = TendonLink(LinkConfig(port=str(path)), ChannelMap())
+    link = TendonLink(LinkConfig(port=str(path)), ChannelMap().for_channels(4))
     try:
         pump(link, 10.0, lambda: link.connected)
         assert link.connected and link.info.n_channels == 4
@@ -111,10 +111,43 @@ def test_commands_reach_the_emulator_and_telemetry_comes_back(emulator):
         link.close()
 
 
+@pytest.mark.parametrize("channels", [6, 10])
+def test_three_and_five_module_boards_talk_over_the_same_protocol(emulator, channels):
+    """2 channels per module: a board of 6 or 10 channels (10 is the most a frame holds, spec §1)
+    connects, every channel moves as commanded and its telemetry comes back."""
+    start, path = emulator
+    start("--channels", str(channels), "--initial-mm", *["40"] * channels)   # motor mm: tendons at 80 + 40 mm
+    link = TendonLink(LinkConfig(port=str(path)), ChannelMap().for_channels(channels))
+    try:
+        pump(link, 10.0, lambda: link.connected)
+        assert link.connected and link.info.n_channels == channels
+        command = [2.0 if k % 2 else -2.0 for k in range(channels)]
+        pump(link, 1.0, command=lambda t: command)
+        assert link.velocities_mm_s.shape == (channels,)
+        assert np.allclose(link.velocities_mm_s, command, atol=0.05), link.velocities_mm_s
+        assert np.all(np.sign(link.lengths_mm - 120.0) == np.sign(command)), link.lengths_mm
+        assert link.crc_errors == 0 and not link.refused.any()
+    finally:
+        link.close()
+
+
+def test_a_driver_for_more_channels_than_the_board_has_says_so(emulator):
+    start, path = emulator
+    start("--channels", "4")
+    link = TendonLink(LinkConfig(port=str(path)), ChannelMap().for_channels(6))
+    events = []
+    try:
+        pump(link, 3.0, events=events)
+        assert not link.connected
+        assert any("6" in text and "4" in text for _, text in events), events
+    finally:
+        link.close()
+
+
 def test_noisy_line_costs_frames_not_the_link(emulator):
     start, path = emulator
     start("--corrupt-every", "4")
-    link = TendonLink(LinkConfig(port=str(path)), ChannelMap())
+    link = TendonLink(LinkConfig(port=str(path)), ChannelMap().for_channels(4))
     try:
         pump(link, 10.0, lambda: link.connected)
         n0, e0, t0 = link.telemetry_count, link.crc_errors, time.monotonic()
@@ -132,7 +165,7 @@ def test_noisy_line_costs_frames_not_the_link(emulator):
 def test_emulator_killed_is_detected_and_a_restart_on_the_same_path_reconnects(emulator):
     start, path = emulator
     em = start()
-    link = TendonLink(LinkConfig(port=str(path)), ChannelMap())
+    link = TendonLink(LinkConfig(port=str(path)), ChannelMap().for_channels(4))
     try:
         pump(link, 10.0, lambda: link.connected)
         assert link.connected
@@ -169,7 +202,7 @@ def test_with_a_state_file_a_restarted_emulator_finds_the_tendons_where_they_wer
     start, path = emulator
     state = tmp_path / "board_state.json"
     em = start("--state-file", str(state))
-    link = TendonLink(LinkConfig(port=str(path)), ChannelMap())
+    link = TendonLink(LinkConfig(port=str(path)), ChannelMap().for_channels(4))
     try:
         pump(link, 10.0, lambda: link.connected and link.lengths_mm is not None)
         start_mm = np.array(link.lengths_mm)
@@ -216,8 +249,8 @@ def test_a_state_file_of_another_board_is_refused_with_a_reason(tmp_path):
 def test_busy_port_is_a_clear_error_and_retried(emulator):
     start, path = emulator
     start()
-    first = TendonLink(LinkConfig(port=str(path)), ChannelMap())
-    second = TendonLink(LinkConfig(port=str(path)), ChannelMap())
+    first = TendonLink(LinkConfig(port=str(path)), ChannelMap().for_channels(4))
+    second = TendonLink(LinkConfig(port=str(path)), ChannelMap().for_channels(4))
     try:
         pump(first, 10.0, lambda: first.connected)
         ev = []
@@ -283,7 +316,7 @@ def test_a_latched_board_watchdog_is_cleared_by_the_next_motion_command(emulator
 
     start, path = emulator
     start("--watchdog-ms", "200")
-    link = TendonLink(LinkConfig(port=str(path)), ChannelMap())
+    link = TendonLink(LinkConfig(port=str(path)), ChannelMap().for_channels(4))
     try:
         pump(link, 10.0, lambda: link.connected)
         assert link.connected

@@ -180,3 +180,20 @@ def test_any_single_corrupted_byte_costs_at_most_that_frame(msgs, data):
     assert [g for g in got if g != msgs[k]] == [m for m in others if m != msgs[k]]
     assert msgs[k] not in got or others.count(msgs[k]) >= 1
     assert dec.error_count >= 1
+
+
+@pytest.mark.parametrize("n", [6, 10])
+def test_six_and_ten_channel_frames_round_trip_within_the_frame_limit(n):
+    """2 channels per module: 3 and 5 modules. TELEMETRY is the longest frame (15 + 8 n bytes)."""
+    msgs = [(wire.SetVelocity(tuple(range(-n, 0))), 1),
+            (wire.Telemetry(7, 2, 1, 0, 0, tuple(range(n)), tuple(range(n, 2 * n))), 2),
+            (wire.Info(1, 1, 0, 0, n, 200, 100000, 1200, 0, 12000), 3)]
+    dec = wire.FrameDecoder()
+    stream = b"".join(wire.encode_frame(m, s) for m, s in msgs)
+    assert dec.feed(stream) == msgs and dec.error_count == 0
+    assert len(wire.encode_frame(msgs[1][0], 2)) - 2 <= wire.MAX_FRAME + 1   # + the COBS overhead byte
+
+
+def test_eleven_channels_do_not_fit_a_frame():
+    with pytest.raises(ProtocolError):
+        wire.encode_frame(wire.Telemetry(7, 2, 1, 0, 0, (0,) * 11, (0,) * 11), 2)

@@ -35,7 +35,7 @@ from origami_arm_vs.diagnostics import ERROR, OK, STALE, WARN  # re-exported: th
 from origami_arm_vs.driver import wire
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
 from origami_arm_vs.driver.channels import ChannelMap
-from origami_arm_vs.parameters import NOT_A_NUMBER, Param, param, params_of
+from origami_arm_vs.parameters import N_MODULES, NOT_A_NUMBER, Param, param, params_of
 
 
 
@@ -74,8 +74,9 @@ class LinkConfig:
 DRIVER_PARAMETERS: tuple[Param, ...] = (
     *params_of(LinkConfig),
     *params_of(ChannelMap),
-    Param("joint_names", ("m1_tendon1", "m1_tendons23", "m2_tendon1", "m2_tendons23"), NOT_A_NUMBER,
-          "JointState names of the 4 channels"),
+    N_MODULES,
+    Param("joint_names", ("auto",), NOT_A_NUMBER,
+          "JointState names of the 2*n_modules channels in order; auto: m<i>_tendon1, m<i>_tendons23 per module"),
     Param("poll_rate_hz", 100.0, "Hz", "how often the port is read", gt=0.0),
     Param("diagnostics_rate_hz", 5.0, "Hz", "diagnostics rate", gt=0.0),
 )
@@ -99,7 +100,8 @@ def _port_errors():
 class TendonLink:
     def __init__(self, cfg: LinkConfig, channels: ChannelMap,
                  opener: Callable[[str, int], object] = serial_opener):
-        self.cfg, self.channels, self._opener = cfg, channels, opener
+        # Every per-channel field spelled out: a map built with one value for all and n for others.
+        self.cfg, self.channels, self._opener = cfg, channels.for_channels(channels.n), opener
         self._errors = _port_errors()
         self.port = None
         self.state = "disconnected"

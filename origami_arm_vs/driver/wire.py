@@ -24,8 +24,9 @@ PROTOCOL_VERSION = 1
 DELIMITER = 0x00
 #: Largest decoded frame (type + seq + payload + CRC) either side may send; longer is garbage.
 MAX_FRAME = 96
-#: Largest number of channels a frame can carry within MAX_FRAME.
-MAX_CHANNELS = 8
+#: Largest number of channels a frame can carry within MAX_FRAME: TELEMETRY, the longest, is
+#: 15 + 8·n bytes (type, seq, 11-byte head, two int32 per channel, CRC), 95 for 10 channels (5 modules).
+MAX_CHANNELS = 10
 
 # Status bits (TELEMETRY.status): the device's state now.
 STATUS_ENABLED = 0x01      #: SET_VELOCITY is accepted (no blocking fault latched)

@@ -5,8 +5,8 @@ keep-alive): :class:`origami_arm_vs.driver.serial_link.TendonLink`; this node on
 port is read without blocking from a timer (``poll_rate_hz``).
 
 Subscribes
-  ``tendons/command``  std_msgs/Float64MultiArray, reliable: 4 tendon-length velocities (mm/s),
-                       [m1 tendon 1, m1 tendons 2+3, m2 tendon 1, m2 tendons 2+3]; + = lengthen.
+  ``tendons/command``  std_msgs/Float64MultiArray, reliable: 2·n_modules tendon-length velocities
+                       (mm/s), [m1 tendon 1, m1 tendons 2+3, m2 tendon 1, …]; + = lengthen.
                        None for ``command_timeout_s`` → the motors are stopped.
 Publishes
   ``tendons/state``    sensor_msgs/JointState, reliable: one joint per channel (``joint_names``),
@@ -39,7 +39,7 @@ from std_srvs.srv import Trigger
 
 from origami_arm_vs.errors import OrigamiArmError
 from origami_arm_vs.driver.serial_link import DRIVER_PARAMETERS, ERROR, WARN, LinkConfig, TendonLink
-from origami_arm_vs.driver.channels import ChannelMap
+from origami_arm_vs.driver.channels import ChannelMap, channel_names
 from origami_arm_vs.diagnostics import Status
 from origami_arm_vs.nodes.common import (GraphNode,
                                          RELIABLE_QOS, Diagnostics, declare_parameters, now_s, s_to_stamp, spin)
@@ -52,18 +52,18 @@ class TendonDriverNode(GraphNode):
         prm = declare_parameters(self, DRIVER_PARAMETERS)
         try:
             cfg = from_parameters(LinkConfig, prm)
-            n = 4
-            channels = from_parameters(ChannelMap, prm)
-            if channels.n != n:
-                raise OrigamiArmError(f"need {n} channels, got {channels.n}")
+            n = 2 * prm["n_modules"]          # two tendon channels per module
+            channels = from_parameters(ChannelMap, prm).for_channels(n)
         except OrigamiArmError as exc:
             self.get_logger().fatal(f"bad tendon_driver parameters: {exc}")
             raise SystemExit(2)
-        self.joint_names = list(prm["joint_names"])
+        names = list(prm["joint_names"])
+        self.joint_names = channel_names(prm["n_modules"]) if names == ["auto"] else names
         poll_rate = prm["poll_rate_hz"]
         diag_rate = prm["diagnostics_rate_hz"]
-        if len(self.joint_names) != n or not poll_rate > 0 or not diag_rate > 0:
-            self.get_logger().fatal("joint_names needs 4 names; poll_rate_hz and diagnostics_rate_hz must be > 0")
+        if len(self.joint_names) != n or len(set(self.joint_names)) != n or not poll_rate > 0 or not diag_rate > 0:
+            self.get_logger().fatal(f"joint_names needs {n} distinct names (2 per module, or auto), got {names}; "
+                                    "poll_rate_hz and diagnostics_rate_hz must be > 0")
             raise SystemExit(2)
         self.link = TendonLink(cfg, channels)
         self._published = -1

@@ -3,7 +3,9 @@
 :func:`build_env` gives the children their environment and the notes the launcher prints about it
 (doc/design.md §6); :func:`config_file` finds ``config/<name>`` in a source checkout or the
 installed share directory; :func:`resolve_params` lays the user's parameter files over the
-package's; :func:`tool_url` reads the reference tool's address from them. No ROS is needed.
+package's; :func:`tool_url` reads the reference tool's address from them, :func:`n_modules` the
+arm's module count, and :func:`modules_overlay` writes the file that sets it for every node. No
+ROS is needed.
 """
 
 from __future__ import annotations
@@ -140,3 +142,36 @@ def resolve_params(paths) -> list[Path]:
         if p.resolve() not in out:
             out.append(p.resolve())
     return out
+
+
+def n_modules(params) -> int:
+    """The arm's module count as the params file(s) set it for every node (``/**``; later files
+    win), else the parameter's default: the one place the launcher reads it from (the emulator's
+    channel count, 2 per module, follows it)."""
+    import yaml
+
+    from origami_arm_vs.parameters import N_MODULES
+
+    n = N_MODULES.default
+    for path in ([params] if isinstance(params, (str, Path)) else params):
+        try:
+            sect = (yaml.safe_load(Path(path).read_text()) or {}).get("/**", {}) or {}
+            n = (sect.get("ros__parameters", {}) or {}).get("n_modules", n)
+        except (OSError, yaml.YAMLError, AttributeError):
+            continue
+    if isinstance(n, bool) or not isinstance(n, int) or N_MODULES.problem(n):
+        raise LaunchError(f"n_modules in the params files must be an integer {N_MODULES.allowed_text()}, got {n!r}")
+    return n
+
+
+def modules_overlay(n: int, directory: Path) -> Path:
+    """A params file setting ``n_modules`` for every node (``/**``), written in ``directory``:
+    laid over the others, it is what ``--modules`` changes and nothing else."""
+    from origami_arm_vs.parameters import N_MODULES
+
+    if isinstance(n, bool) or not isinstance(n, int) or N_MODULES.problem(n):
+        raise LaunchError(f"--modules must be an integer {N_MODULES.allowed_text()}, got {n!r}")
+    path = Path(directory) / "modules.yaml"
+    path.write_text(f"# written by origami_arm_vs_launch --modules {n}\n/**:\n  ros__parameters:\n"
+                    f"    n_modules: {n}\n")
+    return path

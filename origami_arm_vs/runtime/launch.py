@@ -61,7 +61,7 @@ from pathlib import Path
 from typing import Optional, Sequence
 
 from origami_arm_vs.runtime.converge import HOLD_S
-from origami_arm_vs.runtime.environment import build_env, resolve_params, tool_url
+from origami_arm_vs.runtime.environment import build_env, modules_overlay, n_modules, resolve_params, tool_url
 from origami_arm_vs.runtime.profiles import (EMULATOR_CHILD, GOAL_WAIT_S, PROFILES, WATCH_CHILD, LaunchError,
                                              build_specs, hil_setup, missing_nodes, module_available, name_list,
                                              node_module, record_spec, select_nodes)
@@ -109,6 +109,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--params", metavar="FILE", action="append",
                     help="ROS parameter file laid over the package's config/params.yaml for every "
                          "node (repeatable; later files win), e.g. config/external.yaml")
+    ap.add_argument("--modules", metavar="N", type=int,
+                    help="modules of the arm, for every node (n_modules; default: the params files', "
+                         "2 in config/params.yaml); hil: the board emulator gets 2*N channels")
     ap.add_argument("--goal", metavar="U,V,YAW_DEG", type=_goal_arg,
                     help="publish this goal pose (pixels, degrees) once the graph is up; "
                          "use --goal=-1,... when u is negative")
@@ -209,6 +212,11 @@ def _main(argv: Optional[Sequence[str]]) -> int:
             raise LaunchError(f"rclpy is not importable by {sys.executable}; install the ROS "
                               "wheels (doc/design.md §6) or run with the Python that has them")
         params = resolve_params(args.params)
+        if args.modules is not None:
+            import tempfile
+
+            params.append(modules_overlay(args.modules, Path(tempfile.mkdtemp(prefix="origami_arm_vs_modules_"))))
+        modules = n_modules(params)
         if args.record_images < 0:
             raise LaunchError(f"--record-images must be >= 0, got {args.record_images}")
         if args.record and Path(args.record).exists():
@@ -232,9 +240,9 @@ def _main(argv: Optional[Sequence[str]]) -> int:
         import tempfile
 
         hil_dir = Path(tempfile.mkdtemp(prefix="origami_arm_vs_hil_"))
-        specs = hil_setup(specs, hil_dir, respawn_emulator=EMULATOR_CHILD in respawn)
+        specs = hil_setup(specs, hil_dir, respawn_emulator=EMULATOR_CHILD in respawn, channels=2 * modules)
     sup = Supervisor(specs, env=env, log_dir=args.log_dir)
-    sup.note(f"profile {args.profile}: {', '.join(nodes)}")
+    sup.note(f"profile {args.profile}: {', '.join(nodes)}; {modules} module(s)")
     sup.note("params: " + " + ".join(str(p) for p in params))
     for line in notes:
         sup.note(line)

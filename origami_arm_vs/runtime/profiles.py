@@ -132,7 +132,7 @@ def record_spec(directory: str, image_every: int = 0, python: str = sys.executab
 
 
 def hil_setup(specs: Sequence[NodeSpec], directory: Path, python: str = sys.executable,
-              respawn_emulator: bool = False) -> list[NodeSpec]:
+              respawn_emulator: bool = False, channels: int = 4) -> list[NodeSpec]:
     """The hil profile's loop: tendon_driver → serial → emulator → simulated arm → camera → ….
 
     Starts the board emulator (``origami_arm_vs.driver.emulator``) first, with its pty linked at
@@ -141,14 +141,16 @@ def hil_setup(specs: Sequence[NodeSpec], directory: Path, python: str = sys.exec
     ``tendon_source: state``, so the arm follows the emulated actuators instead of its own. The
     emulator keeps its motor positions in ``directory/tendon_board_state.json`` (absolute encoders),
     so one restarted (``respawn_emulator``: a board power cycle) finds the tendons where they were:
-    the simulated arm follows those lengths and must not jump."""
+    the simulated arm follows those lengths and must not jump. ``channels``: the emulated board's
+    motor count, 2 per module (the launcher's n_modules)."""
     link = directory / "tendon_board"
     overlay = directory / "hil_params.yaml"
     overlay.write_text("# written by origami_arm_vs_launch --profile hil\n"
                        f"tendon_driver:\n  ros__parameters:\n    serial_port: {str(link)!r}\n"
                        "arm_simulator:\n  ros__parameters:\n    tendon_source: state\n")
     emulator = NodeSpec(name=EMULATOR_CHILD, argv=(python, "-m", f"{PACKAGE}.driver.emulator", "--link", str(link),
-                                                   "--state-file", str(directory / "tendon_board_state.json")),
+                                                   "--state-file", str(directory / "tendon_board_state.json"),
+                                                   "--channels", str(int(channels))),
                         respawn=respawn_emulator)
     out = [emulator]
     for spec in specs:
