@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from origami_arm_vs.model.arc import (Arc, Pose, chain, chain_points, distance_to_arc, fit_arc,
+from origami_arm_vs.model.arc import (Arc, Pose, chain, chain_points, chain_tip, distance_to_arc, fit_arc,
                                 local_displacement, wrap_angle)
 from origami_arm_vs.errors import DegenerateGeometryError, InvalidInputError
 
@@ -108,3 +108,10 @@ def test_chain_points_spacing_and_wrap():
     assert np.max(np.hypot(*np.diff(pts, axis=0).T)) <= 2.0 + 1e-9
     assert wrap_angle(3 * math.pi) == pytest.approx(math.pi)
     assert wrap_angle(-math.pi) == pytest.approx(math.pi)
+
+
+@given(coords, coords, headings, st.lists(st.tuples(lengths, st.floats(-0.01, 0.01)), min_size=1, max_size=4))
+def test_chain_tip_is_the_last_arcs_tip(u, v, psi, shapes):
+    """chain_tip (the simulator's per-frame path) gives the same bits as building the chain."""
+    tip = chain(Pose(u, v, psi), shapes)[-1].tip()
+    assert chain_tip(Pose(u, v, psi), shapes) == (tip.u, tip.v, tip.psi)

@@ -170,3 +170,17 @@ def test_matches_cv2_project_points(pose, dist, pts):
     cam_frame = p @ cam.R.T + cam.t
     ref, _ = cv2.projectPoints(cam_frame.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), k.matrix(), np.array(k.dist))
     np.testing.assert_allclose(cam.project(p), ref.reshape(-1, 2), rtol=1e-9, atol=1e-6)
+
+
+@given(poses, dists, st.floats(-300, 300), st.floats(-100, 500))
+def test_float_paths_match_the_array_ones(pose, dist, x, y):
+    """project_xy / jacobian_xy (the simulator's per-frame path) are project / jacobian in floats."""
+    cam = PinholeCamera(Intrinsics(dist=dist), pose)
+    try:
+        ref = cam.project(np.array([[x, y]]))[0]
+    except InvalidInputError:
+        with pytest.raises(InvalidInputError):
+            cam.project_xy([(x, y)])
+        return
+    assert cam.project_xy([(x, y)])[0] == pytest.approx(tuple(ref), rel=1e-12, abs=1e-9)
+    assert np.allclose(cam.jacobian_xy(x, y), cam.jacobian(np.array([[x, y]]))[0], rtol=1e-12, atol=1e-12)

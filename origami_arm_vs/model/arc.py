@@ -196,6 +196,25 @@ def chain(base: Pose, shapes: Iterable[Sequence[float]]) -> tuple[Arc, ...]:
     return tuple(arcs)
 
 
+def chain_tip(base: Pose, shapes: Iterable[Sequence[float]]) -> tuple[float, float, float]:
+    """Tip pose ``(u, v, psi)`` of the last arc of :func:`chain` ``(base, shapes)``, in floats and
+    without building the arcs: the same operations as :meth:`Arc.tip`, so the same bits.
+
+    Why: the simulator places the end-effector marker at every camera frame (30 Hz), but needs the
+    arcs themselves only for the ground truth (10 Hz)."""
+    u, v, psi = base.u, base.v, base.psi
+    for s, kappa in shapes:
+        s, kappa = float(s), float(kappa)
+        _require_finite("arc", s, kappa)
+        if s < 0:
+            raise InvalidInputError(f"arc length must be >= 0, got {s}")
+        dx, dy = _displacement_xy(s, kappa)
+        c, sn = math.cos(psi), math.sin(psi)
+        u, v, psi = u + (dx * c - dy * sn), v + (dx * sn + dy * c), psi + kappa * s
+        _require_finite("pose", u, v, psi)
+    return u, v, psi
+
+
 def chain_points(arcs: Sequence[Arc], spacing: float = 2.0) -> np.ndarray:
     """Points along a chain, about ``spacing`` apart (same unit as the arcs), shape (n, 2)."""
     if spacing <= 0 or not math.isfinite(spacing):

@@ -144,6 +144,9 @@ class PinholeCamera:
             a.setflags(write=False)
         self._dist = np.array(intrinsics.dist)
         self._distorted = bool(np.any(self._dist != 0.0))
+        # The same numbers as floats for :meth:`project_xy` / :meth:`jacobian_xy`.
+        self._R_list = self._R.tolist()
+        self._t_list = self._t.tolist()
 
     @property
     def R(self) -> np.ndarray:
@@ -191,6 +194,54 @@ class PinholeCamera:
         out[:, 0] = k.fx * a + k.cx
         out[:, 1] = k.fy * b + k.cy
         return out
+
+    def _normalised_xy(self, x: float, y: float) -> tuple[float, float, float]:
+        # X_C = R [x, y, 0] + t, summed in the order of the matmul in _normalised.
+        (r00, r01, _), (r10, r11, _), (r20, r21, _) = self._R_list
+        t0, t1, t2 = self._t_list
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise InvalidInputError("points to project must be finite")
+        z = (x * r20 + y * r21) + t2
+        if not z > MIN_DEPTH_MM:
+            raise InvalidInputError(
+                f"point {(x, y)} (mm) is behind the camera or on its image plane: cannot project it")
+        return ((x * r00 + y * r01) + t0) / z, ((x * r10 + y * r11) + t1) / z, z
+
+    def project_xy(self, points_xy) -> list[tuple[float, float]]:
+        """:meth:`project` of a few points ``(x, y)`` on the plane ``z = 0`` (mm), in floats: the
+        same formulas, equal to round-off. Why: the simulator projects four marker corners at every
+        frame and four ends of the arcs at every control cycle, where numpy's per-call overhead was
+        most of the cost. Raises :class:`InvalidInputError` as :meth:`project` does."""
+        k = self.intrinsics
+        fx, fy, cx, cy = k.fx, k.fy, k.cx, k.cy
+        out = []
+        for x, y in points_xy:
+            a, b, _ = self._normalised_xy(float(x), float(y))
+            if self._distorted:
+                a, b = self._distort(a, b)
+            out.append((fx * a + cx, fy * b + cy))
+        return out
+
+    def jacobian_xy(self, x: float, y: float) -> tuple[tuple[float, float], tuple[float, float]]:
+        """:meth:`jacobian` at one point ``(x, y)`` on the plane (mm) as floats ``((du/dx, du/dy),
+        (dv/dx, dv/dy))`` px/mm (see :meth:`project_xy` for why)."""
+        a, b, z = self._normalised_xy(float(x), float(y))
+        R = self._R_list
+        da = [(R[0][j] - a * R[2][j]) / z for j in (0, 1)]
+        db = [(R[1][j] - b * R[2][j]) / z for j in (0, 1)]
+        if self._distorted:
+            k1, k2, p1, p2, k3 = self.intrinsics.dist
+            r2 = a * a + b * b
+            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
+            d00 = radial + 2.0 * a * a * dradial + 2.0 * p1 * b + 6.0 * p2 * a
+            d01 = d10 = 2.0 * a * b * dradial + 2.0 * p1 * a + 2.0 * p2 * b
+            d11 = radial + 2.0 * b * b * dradial + 6.0 * p1 * b + 2.0 * p2 * a
+        else:
+            d00, d01, d10, d11 = 1.0, 0.0, 0.0, 1.0
+        fx, fy = self.intrinsics.fx, self.intrinsics.fy
+        return (tuple(fx * (d00 * da[j] + d01 * db[j]) for j in (0, 1)),
+                tuple(fy * (d10 * da[j] + d11 * db[j]) for j in (0, 1)))
 
     def jacobian(self, points_mm) -> np.ndarray:
         """``∂(u, v)/∂(x, y[, z])`` (px/mm) at each point, shape (n, 2, 2) for planar input, (n, 2, 3) for 3-D.

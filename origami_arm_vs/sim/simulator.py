@@ -40,10 +40,10 @@ from typing import Optional
 
 import numpy as np
 
-from origami_arm_vs.model.arc import Arc, Pose, chain, chain_points, fit_arc
+from origami_arm_vs.model.arc import Arc, Pose, chain, chain_points, chain_tip, fit_arc
 from origami_arm_vs.sim.pinhole import CameraPose, Intrinsics, PinholeCamera
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
-from origami_arm_vs.vision.marker import MarkerMount, MarkerPose, marker_corners, pose_from_corners
+from origami_arm_vs.vision.marker import MarkerMount, MarkerPose, marker_corners, marker_corners_xy, pose_from_corners
 from origami_arm_vs.model.tendon import TendonGeometry, shape_from_lengths
 from origami_arm_vs.parameters import DIMENSIONLESS, N_MODULES, NOT_A_NUMBER, OBSTACLES, Param, param, params_of
 from origami_arm_vs.sim.render import RenderConfig
@@ -225,15 +225,17 @@ class ArmSimulator:
         self._next_capture = 0
         w, h = config.intrinsics.width, config.intrinsics.height
         # Pixel centres are integer coordinates, so the image covers [-0.5, size - 0.5).
-        self._box_lo, self._box_hi = np.array([-0.5, -0.5]), np.array([w - 0.5, h - 0.5])
+        self._box = (-0.5, -0.5, float(w) - 0.5, float(h) - 0.5)   # (u_lo, v_lo, u_hi, v_hi)
         # The base never moves: its marker's world corners are a constant of the rig.
         mb = config.base_mount.marker_pose_world(self._base_pose)
         self._base_corners_mm = marker_corners(mb.position, mb.psi, config.marker_side_mm)
         self._base_corners_px = self.camera.project(self._base_corners_mm)
+        self._base_corners_px_list = self._base_corners_px.tolist()
         # The shape and the true marker corners are functions of the tendon lengths alone, and the
         # same lengths are asked for several times (a capture and the ground truth at a control
-        # tick, every frame of an arm at rest): kept for the last lengths seen.
-        self._shape_of: tuple[bytes, tuple[Arc, ...], np.ndarray] | None = None
+        # tick, every frame of an arm at rest): kept for the last lengths seen, as
+        # [lengths, (s, kappa) per module, corners (2, 4, 2) px, arcs or None until asked for].
+        self._shape_of: list | None = None
         self._capture()
 
     # ----------------------------------------------------------------------------------- time
@@ -388,25 +390,31 @@ class ArmSimulator:
         """True actuator velocities (n_modules, 2), mm/s."""
         return self._V.reshape(-1, 2).copy()
 
-    def _shape(self) -> tuple[tuple[Arc, ...], np.ndarray]:
-        """The true arcs (mm) and the noise-free marker corners (2, 4, 2) px for the current lengths."""
-        key = self._L.tobytes()
+    def _shape(self) -> list:
+        """``self._shape_of`` for the current lengths: the true (s, kappa) of each module (mm) and the
+        noise-free marker corners (2, 4, 2) px.
+
+        In floats from the lengths to the corners' pixels (:func:`chain_tip`,
+        :meth:`PinholeCamera.project_xy`): this runs at every camera frame, on a handful of numbers,
+        where numpy's and the frozen dataclasses' per-call costs were a quarter of the loop's time.
+        The arcs are built only when asked for (:meth:`_arcs`)."""
+        key = self._L.tolist()
         if self._shape_of is None or self._shape_of[0] != key:
-            L = self._L.reshape(-1, 2).tolist()
-            arcs = chain(self._base_pose, [shape_from_lengths(l1, l23, d) for (l1, l23), d in zip(L, self._offsets)])
-            ee_mm = self._marker_corners_world(arcs)[4:]
-            corners = np.stack([self._base_corners_px, self.camera.project(ee_mm)])  # the base's are a constant
+            cfg = self.config
+            shapes = [shape_from_lengths(key[2 * m], key[2 * m + 1], d) for m, d in enumerate(self._offsets.tolist())]
+            x, y, heading = cfg.ee_mount.marker_xy_world(*chain_tip(self._base_pose, shapes))
+            ee_px = self.camera.project_xy(marker_corners_xy(x, y, heading, cfg.marker_side_mm))
+            corners = np.array([self._base_corners_px_list, ee_px])  # the base's are a constant
             corners.setflags(write=False)
-            self._shape_of = (key, arcs, corners)
-        return self._shape_of[1], self._shape_of[2]
+            self._shape_of = [key, shapes, corners, None]
+        return self._shape_of
 
     def _arcs(self) -> tuple[Arc, ...]:
-        return self._shape()[0]
-
-    def _marker_corners_world(self, arcs) -> np.ndarray:
-        cfg = self.config
-        me = cfg.ee_mount.marker_pose_world(arcs[-1].tip())
-        return np.vstack([self._base_corners_mm, marker_corners(me.position, me.psi, cfg.marker_side_mm)])
+        """The true arcs (mm) for the current lengths."""
+        shape = self._shape()
+        if shape[3] is None:
+            shape[3] = chain(self._base_pose, shape[1])
+        return shape[3]
 
     def project(self, points_mm) -> np.ndarray:
         """World points (mm) to pixels with the simulated camera."""
@@ -420,24 +428,25 @@ class ArmSimulator:
 
     def ground_truth(self) -> GroundTruth:
         """The true state now (see :class:`GroundTruth`)."""
-        arcs, corners = self._shape()
-        bases = np.array([(a.base.u, a.base.v) for a in arcs])
-        tangents = np.array([(math.cos(a.base.psi), math.sin(a.base.psi)) for a in arcs])
-        tips = np.array([a.point_xy(a.s) for a in arcs])
+        arcs, corners = self._arcs(), self._shape()[2]
+        # Floats: a few points, every control cycle (see _shape).
+        bases = [(a.base.u, a.base.v) for a in arcs]
         n = len(arcs)
-        ends_px = self.camera.project(np.vstack([bases, tips]))  # one call for both: this runs every cycle
+        ends_px = self.camera.project_xy(bases + [a.point_xy(a.s) for a in arcs])
         base_px, tips_px = ends_px[:n], ends_px[n:]
-        tangent_px = np.einsum("nij,nj->ni", self.camera.jacobian(bases), tangents)
-        base_poses = tuple(Pose(float(p[0]), float(p[1]), math.atan2(d[1], d[0]))
-                           for p, d in zip(base_px, tangent_px))
-        features = np.array([fit_arc(b, tp).features() for b, tp in zip(base_poses, tips_px)])
+        base_poses = []
+        for a, (x, y), (u, v) in zip(arcs, bases, base_px):
+            (j00, j01), (j10, j11) = self.camera.jacobian_xy(x, y)
+            c, s = math.cos(a.base.psi), math.sin(a.base.psi)
+            base_poses.append(Pose(u, v, math.atan2(j10 * c + j11 * s, j00 * c + j01 * s)))
+        fits = [fit_arc(b, tp) for b, tp in zip(base_poses, tips_px)]
         return GroundTruth(
             stamp=self._t,
             tendon_lengths_mm=self.tendon_lengths(),
             arcs_mm=arcs,
-            module_tips_px=tips_px,
-            module_bases_pose_px=base_poses,
-            features_px=features,
+            module_tips_px=np.array(tips_px),
+            module_bases_pose_px=tuple(base_poses),
+            features_px=np.array([(f.s, f.kappa) for f in fits]),
             base_marker_corners_px=corners[0].copy(),
             ee_marker_corners_px=corners[1].copy(),
             camera=self.camera,
@@ -448,11 +457,17 @@ class ArmSimulator:
         cfg = self.config
         stamp = self._next_capture / cfg.camera_rate_hz
         self._next_capture += 1
-        true_px = self._shape()[1]
-        latency = self._rng.uniform(cfg.latency_s[0], cfg.latency_s[1])
-        dropped = (self._rng.random(2) < cfg.drop_probability).tolist()
+        true_px = self._shape()[2]
+        # One draw of three for the latency and the two drops: what uniform(lo, hi) and random(2)
+        # draw one after the other (uniform is lo + (hi - lo) u), in one call.
+        u_lat, u_drop0, u_drop1 = self._rng.random(3).tolist()
+        lat_lo, lat_hi = cfg.latency_s
+        latency = lat_lo + (lat_hi - lat_lo) * u_lat
+        dropped = (u_drop0 < cfg.drop_probability, u_drop1 < cfg.drop_probability)
         measured = true_px + cfg.pixel_noise_px * self._rng.standard_normal((2, 4, 2))
-        inside = ((measured >= self._box_lo) & (measured < self._box_hi)).all(axis=(1, 2)).tolist()
+        box_u0, box_v0, box_u1, box_v1 = self._box
+        inside = [all(box_u0 <= u < box_u1 and box_v0 <= v < box_v1 for u, v in marker)
+                  for marker in measured.tolist()]
         poses: list[Optional[MarkerPose]] = [None, None]
         corners: list[Optional[np.ndarray]] = [None, None]
         for i in (0, 1):

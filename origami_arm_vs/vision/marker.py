@@ -62,11 +62,16 @@ def marker_corners(centre_xy, heading: float, side: float) -> np.ndarray:
         raise InvalidInputError(f"marker centre must be a finite 2-vector, got {centre_xy!r}")
     if not (math.isfinite(heading) and math.isfinite(side)) or side <= 0:
         raise InvalidInputError(f"need a finite heading and side > 0, got {heading}, {side}")
-    # Floats, not a 4x2 matmul: the simulator places a marker at every frame.
     cx, cy = c.tolist()
+    return np.array(marker_corners_xy(cx, cy, heading, side))
+
+
+def marker_corners_xy(cx: float, cy: float, heading: float, side: float) -> list[tuple[float, float]]:
+    """:func:`marker_corners` in floats, unchecked: four ``(x, y)`` in ArUco order.
+
+    Floats, not a 4x2 matmul: the simulator places a marker at every frame."""
     co, si = math.cos(heading), math.sin(heading)
-    return np.array([(cx + (side * x * co - side * y * si), cy + (side * x * si + side * y * co))
-                     for x, y in _UNIT_CORNERS_LIST])
+    return [(cx + (side * x * co - side * y * si), cy + (side * x * si + side * y * co)) for x, y in _UNIT_CORNERS_LIST]
 
 
 def pose_from_corners(corners_px, side_mm: float) -> MarkerPose:
@@ -141,7 +146,12 @@ class MarkerMount:
         Input and output in world mm, so the returned scale is 1 (mm per mm). The simulator places
         the marker's corners with ``marker_corners(m.position, m.psi, side_mm)``.
         """
-        psi = backbone.psi + self.angle_rad
+        return MarkerPose(*self.marker_xy_world(backbone.u, backbone.v, backbone.psi), 1.0)
+
+    def marker_xy_world(self, u: float, v: float, psi: float) -> tuple[float, float, float]:
+        """:meth:`marker_pose_world` of the backbone pose ``(u, v, psi)`` as floats ``(x, y, heading)``,
+        unchecked (the simulator's per-frame path)."""
+        psi = psi + self.angle_rad
         co, si = math.cos(psi), math.sin(psi)
         ox, oy = self.offset_mm
-        return MarkerPose(backbone.u - (co * ox - si * oy), backbone.v - (si * ox + co * oy), wrap_angle(psi), 1.0)
+        return u - (co * ox - si * oy), v - (si * ox + co * oy), wrap_angle(psi)
