@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from origami_arm_vs.model.arc import (Arc, Pose, chain, chain_points, chain_tip, distance_to_arc, fit_arc,
+from origami_arm_vs.model.arc import (Arc, Pose, arcs_points, chain, chain_points, chain_tip, distance_to_arc, fit_arc,
                                 local_displacement, wrap_angle)
 from origami_arm_vs.errors import DegenerateGeometryError, InvalidInputError
 
@@ -115,3 +115,12 @@ def test_chain_tip_is_the_last_arcs_tip(u, v, psi, shapes):
     """chain_tip (the simulator's per-frame path) gives the same bits as building the chain."""
     tip = chain(Pose(u, v, psi), shapes)[-1].tip()
     assert chain_tip(Pose(u, v, psi), shapes) == (tip.u, tip.v, tip.psi)
+
+
+@given(st.lists(st.tuples(coords, coords, headings, lengths, thetas), min_size=1, max_size=5))
+def test_arcs_points_is_points_of_each_arc(rows):
+    arcs = [Arc(Pose(u, v, psi), s, theta / s) for u, v, psi, s, theta in rows]
+    batch = arcs_points(arcs, 17)
+    assert batch.shape == (len(arcs), 17, 2)
+    for a, pts in zip(arcs, batch):
+        assert np.allclose(pts, a.points(17), rtol=1e-12, atol=1e-9)

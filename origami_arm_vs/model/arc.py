@@ -228,6 +228,24 @@ def chain_points(arcs: Sequence[Arc], spacing: float = 2.0) -> np.ndarray:
     return np.vstack(parts)
 
 
+def arcs_points(arcs: Sequence[Arc], n: int = 32) -> np.ndarray:
+    """:meth:`Arc.points` ``(n)`` of many arcs at once, shape (len(arcs), n, 2).
+
+    Why: the closed loop records the grown body's distance to the desired shape at every control
+    cycle; evaluating all cycles' arcs in one go costs a few numpy calls instead of a dozen per arc.
+    The same formulas, elementwise, as :meth:`Arc.points`."""
+    n = max(int(n), 2)
+    if not arcs:
+        return np.zeros((0, n, 2))
+    u, v, psi, s, kappa = (np.array(col, dtype=float)[:, None] for col in
+                           zip(*((a.base.u, a.base.v, a.base.psi, a.s, a.kappa) for a in arcs)))
+    sigma = np.linspace(0.0, s[:, 0], n, axis=1)   # (k, n), each row that arc's linspace
+    t = kappa * sigma
+    dx, dy = sigma * sinc(t), sigma * np.sin(0.5 * t) * sinc(0.5 * t)
+    c, sn = np.cos(psi), np.sin(psi)
+    return np.stack([u + (dx * c - dy * sn), v + (dx * sn + dy * c)], axis=-1)
+
+
 def distance_to_arc(points, arc: Arc) -> np.ndarray:
     """Exact Euclidean distance from each point (shape (n, 2)) to the arc (a curve, not a disc)."""
     q = np.atleast_2d(np.asarray(points, dtype=float))

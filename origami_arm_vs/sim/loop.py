@@ -13,13 +13,14 @@ Time base: simulated seconds from the start of the run. Image quantities in px; 
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from origami_arm_vs.model.arc import Arc, Pose, distance_to_chain
+from origami_arm_vs.model.arc import Arc, Pose, arcs_points, distance_to_chain
 from origami_arm_vs.errors import OrigamiArmError, UnreachableGoalError
 from origami_arm_vs.model.planner import plan_shape
 from origami_arm_vs.control.grow import CoastRule, JacobianRestart, SERVOING, StallRule
@@ -216,6 +217,7 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
     seq.start(t0, first.s)
 
     rows = []
+    grown_vs_desired = []   # per cycle: (true arcs of modules 1..active, desired shape), see _deviations
     last_arc = first
     next_snapshot = t0
     stalled_for = 0.0
@@ -314,13 +316,12 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
             cmd[2 * i:2 * i + 2] = out.v
 
         gt = sim.ground_truth()
-        grown = sim.project(np.vstack([gt.arcs_mm[m].points(64) for m in range(i + 1)]))  # one call: per cycle
-        dev = float(np.max(distance_to_chain(grown, record.desired)))
+        grown_vs_desired.append((gt.arcs_mm[:i + 1], record.desired))
         rows.append(LoopRow(
             t=t, active=i, f_meas=meas.f if meas is not None else (np.nan, np.nan), f_ref=state.f_ref,
             fdot_ref=state.fdot_ref, error=out.error, v=cmd, jacobian=out.jacobian, updated=out.updated,
             saturated=out.saturated, status=out.status, growing=state.phase == Phase.GROWING,
-            true_features=gt.features_px, deviation_px=dev, tendon_mm=gt.tendon_lengths_mm,
+            true_features=gt.features_px, deviation_px=math.nan, tendon_mm=gt.tendon_lengths_mm,
             noise=ctl.servo.noise(), clearance_px=_clearance(sim, gt.arcs_mm, obstacles),
             clearance_grown_px=_clearance(sim, gt.arcs_mm[:i + 1], obstacles),
             meas_stamp=meas.stamp if meas is not None else np.nan,
@@ -335,7 +336,35 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
     record.snapshots.append((sim.t, [g.tolist() for g in _all_modules_px(sim, gt)]))
     if record.done_time is None and record.failure is None:
         record.failure = f"did not converge within {cfg.max_time_s} s (module {seq.active + 1} active)"
+    rows = [row._replace(deviation_px=d) for row, d in zip(rows, _deviations(sim, grown_vs_desired))]
     return _finish(record, rows, wall0)
+
+
+#: True backbone points per grown module for ``RunRecord.deviation_px``.
+DEVIATION_POINTS = 64
+
+
+def _deviations(sim: ArmSimulator, grown_vs_desired: list) -> list[float]:
+    """``deviation_px`` of every cycle: the largest distance (px) of the true grown body
+    (``DEVIATION_POINTS`` per module, projected) to that cycle's desired shape.
+
+    Ground truth for the record only, nothing in the loop reads it, so it is evaluated once after
+    the run: the cycles that share a desired shape and a number of grown modules in one batch of
+    numpy calls (per cycle it was a fifth of the loop's time). Same points and distances as per cycle."""
+    out: list[float] = []
+    k = 0
+    while k < len(grown_vs_desired):
+        arcs, desired = grown_vs_desired[k]
+        end = k + 1
+        while end < len(grown_vs_desired) and grown_vs_desired[end][1] is desired \
+                and len(grown_vs_desired[end][0]) == len(arcs):
+            end += 1
+        batch = [a for grown, _ in grown_vs_desired[k:end] for a in grown]
+        points = sim.project(arcs_points(batch, DEVIATION_POINTS).reshape(-1, 2))
+        dist = distance_to_chain(points, desired).reshape(end - k, -1)
+        out += np.max(dist, axis=1).tolist()
+        k = end
+    return out
 
 
 def _replan_from_measured_tip(ctl: GrowToShape, record: RunRecord, seq: GrowSequencer, goal: Pose, base_v,
