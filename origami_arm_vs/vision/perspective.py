@@ -103,7 +103,12 @@ class PlaneScale:
         """Check one marker observation and return its sample ``(centre px, w)`` without adding it.
 
         Raises :class:`DegenerateGeometryError` for a quad without area or an outlier."""
-        q = checked_corners(corners)
+        px, py, y = self.sample_checked(checked_corners(corners), side_mm)
+        return np.array([px, py]), y
+
+    def sample_checked(self, q: np.ndarray, side_mm: float) -> tuple[float, float, float]:
+        """:meth:`sample` of corners ``q`` that :func:`checked_corners` already passed, as floats
+        ``(centre u, centre v, w)``: the per-frame path, each frame's corners checked once."""
         area = quad_area(q)
         if not area > 0:
             raise DegenerateGeometryError("marker quad has no positive area")
@@ -117,7 +122,7 @@ class PlaneScale:
             if not abs(y - predicted) <= self.outlier_fraction * abs(predicted):
                 raise DegenerateGeometryError(
                     f"marker scale sample {y:.4g} is {abs(y / predicted - 1):.0%} off the plane fit: not used")
-        return np.array([px, py]), y
+        return px, py, y
 
     def add_sample(self, p, y: float) -> None:
         px, py = float(p[0]), float(p[1])
@@ -213,6 +218,10 @@ class MetricField:
     def add(self, p, G) -> None:
         px, py = np.asarray(p, dtype=float).reshape(2).tolist()
         (g11, g12), (_, g22) = np.asarray(G, dtype=float).tolist()
+        self.add_xy(px, py, g11, g12, g22)
+
+    def add_xy(self, px: float, py: float, g11: float, g12: float, g22: float) -> None:
+        """:meth:`add` of the shape ``[[g11, g12], [g12, g22]]`` seen at ``(px, py)``, in floats."""
         if self._ref is None:
             self._ref = (px, py)
         phi = (1.0, px - self._ref[0], py - self._ref[1])
@@ -223,9 +232,13 @@ class MetricField:
         self._n = f * self._n + 1.0
 
     def __call__(self, p) -> np.ndarray:
+        g11, g12, g22 = self.at_xy(*np.asarray(p, dtype=float).reshape(2).tolist())
+        return np.array([[g11, g12], [g12, g22]])
+
+    def at_xy(self, px: float, py: float) -> tuple[float, float, float]:
+        """The fitted shape ``(g11, g12, g22)`` at ``(px, py)``, in floats (see :meth:`__call__`)."""
         if self._ref is None:
             raise DegenerateGeometryError("no marker shape has been seen yet")
-        px, py = np.asarray(p, dtype=float).reshape(2).tolist()
         ridge = self._n * self.spread_px ** 2
         A = list(self._A)
         A[4] += ridge
@@ -234,8 +247,7 @@ class MetricField:
         # in floats (a frame's only 3×3 system; np.linalg.solve's overhead was most of its cost).
         z0, z1, z2 = _solve3((A[0:3], A[3:6], A[6:9]), (1.0, px - self._ref[0], py - self._ref[1]))
         B = self._B
-        g11, g12, g22 = (z0 * B[j] + z1 * B[3 + j] + z2 * B[6 + j] for j in range(3))
-        return np.array([[g11, g12], [g12, g22]])
+        return tuple(z0 * B[j] + z1 * B[3 + j] + z2 * B[6 + j] for j in range(3))
 
 
 def _solve3(A: list, r: tuple) -> tuple[float, float, float]:
@@ -267,13 +279,23 @@ def _diagonal_centre(q: np.ndarray) -> tuple[float, float]:
 PlaneMap = tuple[float, float, float, float, float, float]
 
 
+def _means(P: list, Y: list) -> tuple[float, float, float, float]:
+    """``(p̄x, p̄y, ȳx, ȳy)``: the sums in list order (as ``sum()`` adds them), over ``len(P)``."""
+    spx = spy = syx = syy = 0.0
+    for (px, py), (yx, yy) in zip(P, Y):
+        spx += px
+        spy += py
+        syx += yx
+        syy += yy
+    n = len(P)
+    return spx / n, spy / n, syx / n, syy / n
+
+
 def _centred_sums(P: list, Y: list) -> tuple[float, ...]:
     """The means of the points ``P`` and ``Y`` and their centred cross sums, what both corner fits
     are built on: ``(p̄x, p̄y, ȳx, ȳy, Σ dx ex, Σ dx ey, Σ dy ex, Σ dy ey)`` with ``(dx, dy) = P_i - P̄``
-    and ``(ex, ey) = Y_i - Ȳ``."""
-    n = len(P)
-    pmx, pmy = sum(p[0] for p in P) / n, sum(p[1] for p in P) / n
-    ymx, ymy = sum(y[0] for y in Y) / n, sum(y[1] for y in Y) / n
+    and ``(ex, ey) = Y_i - Ȳ``. Plain loops, no generators: twice a marker, three markers a frame."""
+    pmx, pmy, ymx, ymy = _means(P, Y)
     h00 = h01 = h10 = h11 = 0.0
     for (px, py), (yx, yy) in zip(P, Y):
         dx, dy, ex, ey = px - pmx, py - pmy, yx - ymx, yy - ymy
@@ -287,9 +309,21 @@ def _centred_sums(P: list, Y: list) -> tuple[float, ...]:
 def _free_fit(q: list, Y: list) -> PlaneMap:
     """``(M, m0)`` of ``Y_i = M p_i + m0`` by least squares over the four corners (8 equations, 6
     unknowns): the two rows of ``M`` share the design ``[p, 1]``, so they are the 2×2 centred normal
-    equations ``M = (Σ Yc pcᵀ)(Σ pc pcᵀ)⁻¹``, ``m0 = Ȳ - M p̄``."""
-    px, py, yx, yy, ax, bx, ay, by = _centred_sums(q, Y)   # Σ Ycx pc = (ax, ay), Σ Ycy pc = (bx, by)
-    sxx, sxy, _, syy = _centred_sums(q, q)[4:]
+    equations ``M = (Σ Yc pcᵀ)(Σ pc pcᵀ)⁻¹``, ``m0 = Ȳ - M p̄``.
+
+    The cross sums with ``Y`` and of ``q`` with itself in one pass: the same terms in the same order
+    as two :func:`_centred_sums` calls."""
+    px, py, yx, yy = _means(q, Y)
+    ax = bx = ay = by = sxx = sxy = syy = 0.0   # Σ Ycx pc = (ax, ay), Σ Ycy pc = (bx, by), Σ pc pcᵀ
+    for (qx, qy), (wx, wy) in zip(q, Y):
+        dx, dy, ex, ey = qx - px, qy - py, wx - yx, wy - yy
+        ax += dx * ex
+        bx += dx * ey
+        ay += dy * ex
+        by += dy * ey
+        sxx += dx * dx
+        sxy += dx * dy
+        syy += dy * dy
     det = sxx * syy - sxy * sxy
     if not det > 1e-12 * (sxx + syy) ** 2:
         raise DegenerateGeometryError("marker corners do not define a plane map")
@@ -300,9 +334,15 @@ def _free_fit(q: list, Y: list) -> PlaneMap:
 
 def _checked_metric(metric) -> tuple[float, float, float, float]:
     G = np.asarray(metric, dtype=float)
-    if G.shape != (2, 2) or not all(map(math.isfinite, G.ravel().tolist())):
+    if G.shape != (2, 2):
         raise InvalidInputError("marker metric must be a finite, symmetric, positive definite 2x2 array")
     (g00, g01), (g10, g11) = G.tolist()
+    return _checked_metric_values(g00, g01, g10, g11)
+
+
+def _checked_metric_values(g00: float, g01: float, g10: float, g11: float) -> tuple[float, float, float, float]:
+    if not all(map(math.isfinite, (g00, g01, g10, g11))):
+        raise InvalidInputError("marker metric must be a finite, symmetric, positive definite 2x2 array")
     # np.allclose(G, G.T)'s test (rtol 1e-5, atol 1e-8), both ways round.
     symmetric = abs(g01 - g10) <= 1e-8 + 1e-5 * abs(g10) and abs(g10 - g01) <= 1e-8 + 1e-5 * abs(g01)
     if not symmetric or not g00 * g11 - g01 * g10 > 0:
@@ -310,14 +350,15 @@ def _checked_metric(metric) -> tuple[float, float, float, float]:
     return g00, g01, g10, g11
 
 
-def _rigid_fit(q: list, Y: list, metric, handed: float) -> PlaneMap:
+def _rigid_fit(q: list, Y: list, metric: tuple[float, float, float, float], handed: float) -> PlaneMap:
     """``(M, m0)`` with ``M = R G`` for the given metric ``G``: only ``R`` (orthogonal, ``det R =
     handed``) and ``m0`` are fitted — a Procrustes problem from ``G p_i`` to ``Y_i``.
 
     In 2-D its optimum has a closed form: with ``H = Σ (G p_i - mean)(Y_i - mean)ᵀ``, a rotation by
     ``atan2(H01 - H10, H00 + H11)`` or, mirrored, the reflection ``[[c, s], [s, -c]]`` at
-    ``atan2(H01 + H10, H00 - H11)`` maximises ``tr(R H)`` (what the SVD solution does)."""
-    g00, g01, g10, g11 = _checked_metric(metric)
+    ``atan2(H01 + H10, H00 - H11)`` maximises ``tr(R H)`` (what the SVD solution does).
+    ``metric``: ``(g00, g01, g10, g11)`` that passed :func:`_checked_metric_values`."""
+    g00, g01, g10, g11 = metric
     P = [(g00 * x + g01 * y, g10 * x + g11 * y) for x, y in q]
     pmx, pmy, ymx, ymy, h00, h01, h10, h11 = _centred_sums(P, Y)
     if handed > 0:
@@ -333,14 +374,15 @@ def _rigid_fit(q: list, Y: list, metric, handed: float) -> PlaneMap:
     return m00, m01, m10, m11, ymx - (r00 * pmx + r01 * pmy), ymy - (r10 * pmx + r11 * pmy)
 
 
-def _symmetric_metric(m: PlaneMap) -> np.ndarray:
-    """``G`` of the polar decomposition ``M = R G`` (``R`` orthogonal, ``G`` symmetric positive):
-    ``G = sqrt(MᵀM)``, for 2×2 in closed form ``(MᵀM + |det M| I) / sqrt(tr MᵀM + 2 |det M|)``."""
+def _symmetric_metric(m: PlaneMap) -> tuple[float, float, float]:
+    """``G`` of the polar decomposition ``M = R G`` (``R`` orthogonal, ``G`` symmetric positive) as
+    ``(g00, g01, g11)``: ``G = sqrt(MᵀM)``, for 2×2 in closed form
+    ``(MᵀM + |det M| I) / sqrt(tr MᵀM + 2 |det M|)``."""
     m00, m01, m10, m11 = m[:4]
     a00, a01, a11 = m00 * m00 + m10 * m10, m00 * m01 + m10 * m11, m01 * m01 + m11 * m11
     d = abs(m00 * m11 - m01 * m10)
     k = 1.0 / math.sqrt(a00 + a11 + 2.0 * d)
-    return np.array([[(a00 + d) * k, a01 * k], [a01 * k, (a11 + d) * k]])
+    return (a00 + d) * k, a01 * k, (a11 + d) * k
 
 
 class MarkerView:
@@ -358,7 +400,19 @@ class MarkerView:
     """
 
     def __init__(self, corners, side_mm: float, scale: PlaneScale | None = None, metric=None):
-        q = checked_corners(corners)
+        self._fit_corners(checked_corners(corners), side_mm, scale)
+        if metric is not None:
+            self._map = self._rigid(_checked_metric(metric))
+
+    @classmethod
+    def of_checked(cls, q: np.ndarray, side_mm: float, scale: PlaneScale | None = None) -> "MarkerView":
+        """``MarkerView(q, side_mm, scale)`` of corners ``q`` that :func:`checked_corners` already
+        passed (the per-frame path: each frame's corners checked once, not at every use)."""
+        view = object.__new__(cls)
+        view._fit_corners(q, side_mm, scale)
+        return view
+
+    def _fit_corners(self, q: np.ndarray, side_mm: float, scale: PlaneScale | None) -> None:
         if not (math.isfinite(side_mm) and side_mm > 0):
             raise InvalidInputError(f"marker side must be > 0 mm, got {side_mm}")
         self.corners = q
@@ -374,10 +428,8 @@ class MarkerView:
         m00, m01, m10, m11 = self._map[:4]
         if abs(m00 * m11 - m01 * m10) < 1e-12 * max(1.0, abs(m00), abs(m01), abs(m10), abs(m11)) ** 2:
             raise DegenerateGeometryError("marker corners do not define a plane map")
-        if metric is not None:
-            self._map = self._rigid(metric)
 
-    def _rigid(self, metric) -> PlaneMap:
+    def _rigid(self, metric: tuple[float, float, float, float]) -> PlaneMap:
         m00, m01, m10, m11 = self._map[:4]
         handed = 1.0 if m00 * m11 - m01 * m10 > 0 else -1.0  # a mirrored image stays mirrored
         return _rigid_fit(self._q, self._Y, metric, handed)
@@ -385,6 +437,14 @@ class MarkerView:
     def with_metric(self, metric) -> "MarkerView":
         """This view with the map's shape ``metric``: only rotation and position refitted to the
         corners, without a second free fit (what ``MarkerView(..., metric=metric)`` gives)."""
+        return self._with_metric_values(_checked_metric(metric))
+
+    def with_metric_xy(self, g11: float, g12: float, g22: float) -> "MarkerView":
+        """:meth:`with_metric` of ``[[g11, g12], [g12, g22]]`` given as floats
+        (:meth:`MetricField.at_xy`)."""
+        return self._with_metric_values(_checked_metric_values(g11, g12, g12, g22))
+
+    def _with_metric_values(self, metric: tuple[float, float, float, float]) -> "MarkerView":
         view = object.__new__(MarkerView)   # a shallow copy, without copy.copy's generic machinery
         view.__dict__.update(self.__dict__)
         view._map = self._rigid(metric)
@@ -393,13 +453,22 @@ class MarkerView:
     @property
     def centre_px(self) -> np.ndarray:
         """Mean of the four corners (px)."""
+        return np.array(self.centre_xy())
+
+    def centre_xy(self) -> tuple[float, float]:
+        """:attr:`centre_px` as two floats."""
         q = self._q
-        return np.array([(((q[0][0] + q[1][0]) + q[2][0]) + q[3][0]) / 4.0,
-                         (((q[0][1] + q[1][1]) + q[2][1]) + q[3][1]) / 4.0])
+        return ((((q[0][0] + q[1][0]) + q[2][0]) + q[3][0]) / 4.0,
+                (((q[0][1] + q[1][1]) + q[2][1]) + q[3][1]) / 4.0)
 
     @property
     def metric(self) -> np.ndarray:
         """The local shape of the map: ``G`` of ``M = R G`` (symmetric positive; units of ``w``·mm/px)."""
+        g00, g01, g11 = _symmetric_metric(self._map)
+        return np.array([[g00, g01], [g01, g11]])
+
+    def metric_xy(self) -> tuple[float, float, float]:
+        """:attr:`metric` as floats ``(g00, g01, g11)``."""
         return _symmetric_metric(self._map)
 
     def to_marker(self, p) -> np.ndarray:
@@ -428,7 +497,10 @@ class MarkerView:
     def pose_at(self, offset_mm, angle_rad: float = 0.0) -> Pose:
         """Image pose of the marker-frame point ``offset_mm`` with a tangent at ``-angle_rad`` from
         the marker x-axis (the :class:`~origami_arm_vs.vision.marker.MarkerMount` convention)."""
-        X0, X1 = np.asarray(offset_mm, dtype=float).reshape(2).tolist()
+        if type(offset_mm) is tuple and len(offset_mm) == 2:
+            X0, X1 = float(offset_mm[0]), float(offset_mm[1])   # a mount's offset, three times a frame
+        else:
+            X0, X1 = np.asarray(offset_mm, dtype=float).reshape(2).tolist()
         dx, dy = math.cos(-angle_rad), math.sin(-angle_rad)
         u0, v0 = self._to_image_xy(X0, X1)
         u1, v1 = self._to_image_xy(X0 + dx, X1 + dy)

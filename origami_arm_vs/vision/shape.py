@@ -106,9 +106,11 @@ class ShapeEstimator:
         ~0.02 rad of bending noise). A base that jumps by more than ``base_jump_px`` (the rig was
         bumped) restarts the average.
         """
-        # Validate both before any state changes: a bad frame must not poison the averages.
+        # Validate both before any state changes: a bad frame must not poison the averages. Checked
+        # once here; the views and samples below take the checked corners as they are.
         base, ee_corners = checked_corners(base_corners), checked_corners(ee_corners)
-        samples = (self.plane.sample(base, self.marker_side_mm), self.plane.sample(ee_corners, self.marker_side_mm))
+        samples = (self.plane.sample_checked(base, self.marker_side_mm),
+                   self.plane.sample_checked(ee_corners, self.marker_side_mm))
         # The running sum of the base corners in floats (eight numbers a frame).
         corners = base.ravel().tolist()
         n = self._base_n
@@ -116,16 +118,16 @@ class ShapeEstimator:
             self._base_sum, self._base_n = [0.0] * 8, 0
         self._base_sum = [s + q for s, q in zip(self._base_sum, corners)]
         self._base_n += 1
-        for sample in samples:
-            self.plane.add_sample(*sample)
-        mean = [s / self._base_n for s in self._base_sum]
-        base_view = MarkerView(np.array(mean).reshape(4, 2), self.marker_side_mm, self.plane)
-        free = MarkerView(ee_corners, self.marker_side_mm, self.plane)
+        for px, py, w in samples:
+            self.plane.add_sample((px, py), w)
+        mean = [s / self._base_n for s in self._base_sum]   # a mean of checked corners is one too
+        base_view = MarkerView.of_checked(np.array(mean).reshape(4, 2), self.marker_side_mm, self.plane)
+        free = MarkerView.of_checked(ee_corners, self.marker_side_mm, self.plane)
         if self._metric is not None:
             # Noise of the fit is left in every tip as a slowly varying error; on 80 random goals
             # a 100-frame memory gave lower steady-state and overshoot errors than 30 frames or
             # none (test/test_loop.py's set and 60 more).
-            self._metric.add(free.centre_px, free.metric)
+            self._metric.add_xy(*free.centre_xy(), *free.metric_xy())
         return base_view, self.ee_view(ee_corners, free)
 
     def ee_view(self, ee_corners, free: MarkerView | None = None) -> MarkerView:
@@ -134,7 +136,7 @@ class ShapeEstimator:
         free = free or MarkerView(ee_corners, self.marker_side_mm, self.plane)
         if self._metric is None or self._metric.samples < min(5.0, self.metric_average_frames):
             return free
-        return free.with_metric(self._metric(free.centre_px))
+        return free.with_metric_xy(*self._metric.at_xy(*free.centre_xy()))
 
     def set_tip_offset(self, offset: TipOffset) -> None:
         self.tip_offsets[offset.module] = offset
