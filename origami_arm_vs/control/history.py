@@ -33,7 +33,7 @@ class CommandHistory:
         self.max_items = int(max_items)
         self.keep_items = self.max_items if keep_items is None else int(keep_items)
         self._times: list[float] = []
-        self._values: list[np.ndarray] = []
+        self._values: list[tuple[float, ...]] = []   # as floats: the integral sums them in Python
         self._ordered = True
 
     def __len__(self) -> int:
@@ -42,7 +42,7 @@ class CommandHistory:
     @property
     def items(self) -> list[tuple[float, np.ndarray]]:
         """``[(t, v), ...]`` oldest first (a copy)."""
-        return list(zip(self._times, self._values))
+        return [(t, np.array(v)) for t, v in zip(self._times, self._values)]
 
     def push(self, t: float, v) -> None:
         """Command ``v`` applies from ``t`` on (a copy of ``v`` is kept)."""
@@ -50,16 +50,16 @@ class CommandHistory:
         if self._times and t < self._times[-1]:
             self._ordered = False
         self._times.append(t)
-        self._values.append(np.array(v, dtype=float))
+        self._values.append(tuple(np.asarray(v, dtype=float).reshape(-1).tolist()))
         if len(self._times) > self.max_items:
             del self._times[:-self.keep_items]
             del self._values[:-self.keep_items]
 
     def integral(self, t0: float, t1: float, size: int) -> np.ndarray:
         """``∫ v dt`` over ``[t0, t1]`` (zeros of length ``size`` when ``t1 <= t0`` or nothing overlaps)."""
-        total = np.zeros(size)
+        total = [0.0] * size
         if t1 <= t0:
-            return total
+            return np.array(total)
         times, values = self._times, self._values
         n = len(times)
         # Commands before the last one starting at or before t0 end by t0: they add nothing.
@@ -71,5 +71,7 @@ class CommandHistory:
             te = times[k + 1] if k + 1 < n else math.inf
             a, b = max(ts, t0), min(te, t1)
             if b > a:
-                total += values[k] * (b - a)
-        return total
+                # Elementwise as numpy's total += v * (b - a): same products, same order of sums.
+                d = b - a
+                total = [x + y * d for x, y in zip(total, values[k])]
+        return np.array(total)

@@ -234,11 +234,12 @@ class TipAligner:
             return np.zeros(self._J.shape[1]), np.zeros(3)
         e = self._error(self._x + self._J @ self._integral(self._stamp, t))
         u = -cfg.gain * e - cfg.integral_gain * self._integral_e
-        slow = float(np.max(np.abs(damped_pinv(self._J, self._rho) @ (-cfg.gain * e)))) < cfg.integral_below_mm_s
+        pinv = damped_pinv(self._J, self._rho)   # one inverse for both uses: the same matrix
+        slow = float(np.max(np.abs(pinv @ (-cfg.gain * e)))) < cfg.integral_below_mm_s
         L = np.asarray(lengths_mm, dtype=float).reshape(-1)
         lo = (cfg.tendon_min_mm + cfg.limit_margin_mm - L) / dt_s
         hi = (cfg.tendon_max_mm - cfg.limit_margin_mm - L) / dt_s
-        v = damped_pinv(self._J, self._rho) @ u
+        v = pinv @ u
         # A channel held at a tendon limit that the law pushes further is dropped, and the pose is
         # solved with the others: with 2N >= 4 channels for 3 numbers there is one to spare.
         blocked = ((v > 0) & (hi < cfg.v_max_mm_s * 0.05)) | ((v < 0) & (lo > -cfg.v_max_mm_s * 0.05))

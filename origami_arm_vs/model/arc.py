@@ -74,7 +74,9 @@ class Pose:
     psi: float
 
     def __post_init__(self):
-        _require_finite("pose", self.u, self.v, self.psi)
+        # One expression first: poses are made ~10^4 times a run, a failure is rare.
+        if not (math.isfinite(self.u) and math.isfinite(self.v) and math.isfinite(self.psi)):
+            _require_finite("pose", self.u, self.v, self.psi)
 
     @property
     def position(self) -> np.ndarray:
@@ -117,7 +119,8 @@ class Arc:
     kappa: float
 
     def __post_init__(self):
-        _require_finite("arc", self.s, self.kappa)
+        if not (math.isfinite(self.s) and math.isfinite(self.kappa)):
+            _require_finite("arc", self.s, self.kappa)
         if self.s < 0:
             raise InvalidInputError(f"arc length must be >= 0, got {self.s}")
 

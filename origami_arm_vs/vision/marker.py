@@ -45,7 +45,7 @@ class MarkerPose:
 
     def __post_init__(self):
         vals = (self.u, self.v, self.psi, self.px_per_mm)
-        if not all(math.isfinite(x) for x in vals):
+        if not all(map(math.isfinite, vals)):
             raise InvalidInputError(f"marker pose must be finite, got {vals}")
         if self.px_per_mm <= 0:
             raise InvalidInputError(f"marker scale must be > 0 px/mm, got {self.px_per_mm}")
@@ -92,8 +92,8 @@ def pose_from_corners(corners_px, side_mm: float) -> MarkerPose:
     if q.shape != (4, 2):
         raise InvalidInputError(f"marker corners must have shape (4, 2), got {np.shape(corners_px)}")
     # Plain floats: four points are far below numpy's per-call overhead (this runs per frame).
-    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = pts = q.tolist()
-    if not all(math.isfinite(x) and math.isfinite(y) for x, y in pts):
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = q.tolist()
+    if not all(map(math.isfinite, (x0, y0, x1, y1, x2, y2, x3, y3))):
         raise InvalidInputError("marker corners must be finite")
     if not (math.isfinite(side_mm) and side_mm > 0):
         raise InvalidInputError(f"marker side must be finite and > 0 mm, got {side_mm}")
