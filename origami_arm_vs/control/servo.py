@@ -316,7 +316,8 @@ class AdaptiveServo:
         # noisy frame alone must not trigger an update (on the acceptance set a measured-change
         # gate let kappa outliers through and bent 8 of 38 modules > 7 % past their targets; 2
         # with this gate, both within 0.014 rad, i.e. at the noise level).
-        if np.all(np.abs(predicted) < noise):
+        (p0, p1), (n0, n1) = predicted.tolist(), noise.tolist()
+        if abs(p0) < n0 and abs(p1) < n1:
             return False
         self._last_pair = m
         if float(np.linalg.norm(v_mean)) < cfg.min_update_speed_mm_s:
@@ -338,7 +339,9 @@ class AdaptiveServo:
         fdot_ref = np.asarray(fdot_ref, dtype=float)
         if not self._active:
             return self._stop(t, "inactive", f_ref)
-        if not (np.all(np.isfinite(f_ref)) and np.all(np.isfinite(fdot_ref))):
+        # Checks of 2-vectors in floats (numpy's per-call cost is most of a control step's).
+        fdot_ref_list = fdot_ref.ravel().tolist()
+        if not all(map(math.isfinite, f_ref.ravel().tolist() + fdot_ref_list)):
             raise InvalidInputError("reference features must be finite")
 
         updated = False
@@ -364,7 +367,7 @@ class AdaptiveServo:
         lengths = None
         if tendon_lengths_mm is not None:
             lengths = np.asarray(tendon_lengths_mm, dtype=float).reshape(-1)
-            if lengths.shape != (2,) or not np.all(np.isfinite(lengths)):
+            if lengths.shape != (2,) or not all(map(math.isfinite, lengths.tolist())):
                 return self._stop(t, "no_tendon_state", f_ref)
         elif cfg.require_tendon_state:
             return self._stop(t, "no_tendon_state", f_ref)
@@ -381,32 +384,37 @@ class AdaptiveServo:
         # 1.96 / 7.97 px with).
         u = -cfg.gain * e - cfg.integral_gain * self._integral + self._to_scaled(fdot_ref)
         v = damped_pinv(self._J, self._rho) @ u
-        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(e))):
+        v_list = v.tolist()
+        if not all(map(math.isfinite, v_list + e.tolist())):
             # Absurd but finite inputs can overflow; never pass a NaN on to the actuators.
             return self._stop(t, "invalid", f_ref)
 
-        saturated = np.zeros(2, dtype=bool)
-        peak = float(np.max(np.abs(v)))
+        # Saturation and the limit clip per channel in floats: the same comparisons and products.
+        saturated = [False] * len(v_list)
+        peak = max(map(abs, v_list))
         if peak > cfg.v_max_mm_s:
-            v = v * (cfg.v_max_mm_s / peak)
-            saturated[np.abs(v) >= cfg.v_max_mm_s * (1 - 1e-12)] = True
+            v_list = [x * (cfg.v_max_mm_s / peak) for x in v_list]
+            saturated = [abs(x) >= cfg.v_max_mm_s * (1 - 1e-12) for x in v_list]
         if lengths is not None:
-            lo = (cfg.tendon_min_mm + cfg.limit_margin_mm - lengths) / dt_s
-            hi = (cfg.tendon_max_mm - cfg.limit_margin_mm - lengths) / dt_s
-            clipped = np.clip(v, np.minimum(lo, 0.0), np.maximum(hi, 0.0))
-            at_limit = clipped != v
-            saturated |= at_limit
-            v = clipped
+            at_limit = []
+            for k, L in enumerate(lengths.tolist()):
+                lo = (cfg.tendon_min_mm + cfg.limit_margin_mm - L) / dt_s
+                hi = (cfg.tendon_max_mm - cfg.limit_margin_mm - L) / dt_s
+                clipped = min(max(v_list[k], min(lo, 0.0)), max(hi, 0.0))
+                at_limit.append(clipped != v_list[k])
+                saturated[k] = saturated[k] or at_limit[-1]
+                v_list[k] = clipped
         else:
-            at_limit = np.zeros(2, dtype=bool)
+            at_limit = [False] * len(v_list)
+        v = np.array(v_list)
 
         # The integral is there for the dead band at the end, not for tracking: it runs only
         # while the reference holds still (fdot* = 0), on fresh frames and unsaturated — so it
         # cannot wind up during growth (that is an overshoot of kappa when the module arrives),
         # against a limit, or while the arm is blind.
-        if fresh and not saturated.any() and not np.any(fdot_ref):
+        if fresh and not any(saturated) and not any(fdot_ref_list):
             self._integral = np.clip(self._integral + e * dt_s, -cfg.integral_limit, cfg.integral_limit)
 
         self._history.push(t, v)
         error = e / self._scale
-        return ServoOutput(v, error, e, self.jacobian, updated, saturated, "ok", at_limit)
+        return ServoOutput(v, error, e, self.jacobian, updated, np.array(saturated), "ok", np.array(at_limit))
