@@ -64,6 +64,18 @@ def damped_pinv(J: np.ndarray, rho: float) -> np.ndarray:
     if not np.all(np.isfinite(J)):
         raise InvalidInputError("Jacobian must be finite")
     m = J.shape[0]
+    if J.shape == (2, 2):
+        # The module servo's case, every control cycle: J^T (J J^T + rho^2 I)^-1 in closed form, in
+        # floats (numpy's and LAPACK's per-call costs were more than the arithmetic; equal to round-off).
+        (j00, j01), (j10, j11) = J.tolist()
+        r2 = rho * rho
+        a00, a01, a11 = j00 * j00 + j01 * j01 + r2, j00 * j10 + j01 * j11, j10 * j10 + j11 * j11 + r2
+        det = a00 * a11 - a01 * a01
+        if det == 0.0:
+            raise InvalidInputError("Jacobian is singular and rho = 0: give a damping rho > 0")
+        i00, i01, i11 = a11 / det, -a01 / det, a00 / det   # the symmetric inverse
+        return np.array([[j00 * i00 + j10 * i01, j00 * i01 + j10 * i11],
+                         [j01 * i00 + j11 * i01, j01 * i01 + j11 * i11]])
     try:
         return J.T @ np.linalg.inv(J @ J.T + (rho * rho) * np.eye(m))
     except np.linalg.LinAlgError:
