@@ -166,11 +166,14 @@ def fit_arc(base: Pose, tip_xy) -> Arc:
     Raises :class:`DegenerateGeometryError` when the tip coincides with the base or lies straight
     behind it (a full circle), :class:`InvalidInputError` on non-finite input.
     """
-    tip = np.asarray(tip_xy, dtype=float).reshape(-1)
-    if tip.shape != (2,):
-        raise InvalidInputError(f"tip must be a 2-vector (u, v), got shape {tip.shape}")
-    # Plain floats from here: this runs on every frame, on 2-vectors.
-    tu, tv = tip.tolist()
+    if type(tip_xy) is tuple and len(tip_xy) == 2:
+        tu, tv = float(tip_xy[0]), float(tip_xy[1])   # the per-frame callers' (u, v)
+    else:
+        tip = np.asarray(tip_xy, dtype=float).reshape(-1)
+        if tip.shape != (2,):
+            raise InvalidInputError(f"tip must be a 2-vector (u, v), got shape {tip.shape}")
+        # Plain floats from here: this runs on every frame, on 2-vectors.
+        tu, tv = tip.tolist()
     _require_finite("tip", tu, tv)
     cu, cv = tu - base.u, tv - base.v
     l1 = math.hypot(cu, cv)

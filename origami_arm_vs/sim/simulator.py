@@ -43,7 +43,8 @@ import numpy as np
 from origami_arm_vs.model.arc import Arc, Pose, chain, chain_points, chain_tip, fit_arc
 from origami_arm_vs.sim.pinhole import CameraPose, Intrinsics, PinholeCamera
 from origami_arm_vs.errors import ConfigurationError, InvalidInputError
-from origami_arm_vs.vision.marker import MarkerMount, MarkerPose, marker_corners, marker_corners_xy, pose_from_corners
+from origami_arm_vs.vision.marker import (MarkerMount, MarkerPose, marker_corners, marker_corners_xy,
+                                          pose_from_corner_list)
 from origami_arm_vs.model.tendon import TendonGeometry, shape_from_lengths
 from origami_arm_vs.parameters import DIMENSIONLESS, N_MODULES, NOT_A_NUMBER, OBSTACLES, Param, param, params_of
 from origami_arm_vs.sim.render import RenderConfig
@@ -466,16 +467,14 @@ class ArmSimulator:
         dropped = (u_drop0 < cfg.drop_probability, u_drop1 < cfg.drop_probability)
         measured = true_px + cfg.pixel_noise_px * self._rng.standard_normal((2, 4, 2))
         box_u0, box_v0, box_u1, box_v1 = self._box
-        inside = [all(box_u0 <= u < box_u1 and box_v0 <= v < box_v1 for u, v in marker)
-                  for marker in measured.tolist()]
         poses: list[Optional[MarkerPose]] = [None, None]
         corners: list[Optional[np.ndarray]] = [None, None]
-        for i in (0, 1):
-            if dropped[i] or not inside[i]:
+        for i, marker in enumerate(measured.tolist()):
+            if dropped[i] or not all(box_u0 <= u < box_u1 and box_v0 <= v < box_v1 for u, v in marker):
                 continue
             q = measured[i]
             try:
-                poses[i] = pose_from_corners(q, cfg.marker_side_mm)
+                poses[i] = pose_from_corner_list(marker, cfg.marker_side_mm)
             except InvalidInputError:
                 continue
             q.setflags(write=False)

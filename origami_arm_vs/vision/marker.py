@@ -91,8 +91,14 @@ def pose_from_corners(corners_px, side_mm: float) -> MarkerPose:
     q = np.asarray(corners_px, dtype=float)
     if q.shape != (4, 2):
         raise InvalidInputError(f"marker corners must have shape (4, 2), got {np.shape(corners_px)}")
+    return pose_from_corner_list(q.tolist(), side_mm)
+
+
+def pose_from_corner_list(corners: list, side_mm: float) -> MarkerPose:
+    """:func:`pose_from_corners` of the corners as four ``[u, v]`` lists of floats (px): the
+    simulator's per-frame path, which has them so already."""
     # Plain floats: four points are far below numpy's per-call overhead (this runs per frame).
-    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = q.tolist()
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = corners
     if not all(map(math.isfinite, (x0, y0, x1, y1, x2, y2, x3, y3))):
         raise InvalidInputError("marker corners must be finite")
     if not (math.isfinite(side_mm) and side_mm > 0):
@@ -101,17 +107,17 @@ def pose_from_corners(corners_px, side_mm: float) -> MarkerPose:
     n1, n2 = math.hypot(d1x, d1y), math.hypot(d2x, d2y)
     den = d1x * d2y - d1y * d2x
     if n1 == 0.0 or n2 == 0.0 or abs(den) <= MIN_DIAGONAL_SINE * n1 * n2:
-        raise DegenerateGeometryError(f"marker corners {q.tolist()} form a degenerate quad (collapsed diagonals)")
+        raise DegenerateGeometryError(f"marker corners {corners} form a degenerate quad (collapsed diagonals)")
     wx, wy = x1 - x0, y1 - y0
     s = (wx * d2y - wy * d2x) / den  # q0 + s d1 = q1 + r d2
     r = (wx * d1y - wy * d1x) / den
     lo, hi = MIN_DIAGONAL_FRACTION, 1.0 - MIN_DIAGONAL_FRACTION
     if not (lo < s < hi and lo < r < hi):
         raise InvalidInputError(
-            f"marker corners {q.tolist()} form a self-intersecting or concave quad (corners out of order?)")
+            f"marker corners {corners} form a self-intersecting or concave quad (corners out of order?)")
     if den < 0:
         raise InvalidInputError(
-            f"marker corners {q.tolist()} are mirrored (counter-clockwise on screen): not an ArUco corner order")
+            f"marker corners {corners} are mirrored (counter-clockwise on screen): not an ArUco corner order")
     psi = math.atan2((y1 - y0) + (y2 - y3), (x1 - x0) + (x2 - x3))
     mean_side = 0.25 * (math.hypot(x1 - x0, y1 - y0) + math.hypot(x2 - x1, y2 - y1)
                         + math.hypot(x3 - x2, y3 - y2) + math.hypot(x0 - x3, y0 - y3))

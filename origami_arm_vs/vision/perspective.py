@@ -420,10 +420,13 @@ class MarkerView:
         self._a, self._bx, self._by = scale._fit() if scale is not None else (1.0, 0.0, 0.0)
         self._q = q.tolist()
         # The marker's own corners (mm, ArUco order: x = corner 0 → 1, y = corner 0 → 3), each
-        # scaled by w at its image corner.
+        # scaled by w at its image corner (written out: three markers a frame; -h w is (-h) w exactly).
         h = 0.5 * self.side_mm
-        self._Y = [(X * w, Y * w) for (X, Y), w in zip(((-h, -h), (h, -h), (h, h), (-h, h)),
-                                                       (self._a + (u * self._bx + v * self._by) for u, v in self._q))]
+        a, bx, by = self._a, self._bx, self._by
+        (u0, v0), (u1, v1), (u2, v2), (u3, v3) = self._q
+        w0, w1 = a + (u0 * bx + v0 * by), a + (u1 * bx + v1 * by)
+        w2, w3 = a + (u2 * bx + v2 * by), a + (u3 * bx + v3 * by)
+        self._Y = [(-h * w0, -h * w0), (h * w1, -h * w1), (h * w2, h * w2), (-h * w3, h * w3)]
         self._map = _free_fit(self._q, self._Y)
         m00, m01, m10, m11 = self._map[:4]
         if abs(m00 * m11 - m01 * m10) < 1e-12 * max(1.0, abs(m00), abs(m01), abs(m10), abs(m11)) ** 2:

@@ -204,7 +204,7 @@ class ShapeEstimator:
             if i not in self.tip_offsets:
                 self.check_calibrated()
             tip = ee.pose_at(self.tip_offsets[i].offset_mm, self.ee_mount.angle_rad)
-        arc = fit_arc(self.active_base(base), tip.position)
+        arc = fit_arc(self.active_base(base), (tip.u, tip.v))
         self._recent_tips.append(tip)
         return arc
 
