@@ -211,13 +211,13 @@ def chain_tip(base: Pose, shapes: Iterable[Sequence[float]]) -> tuple[float, flo
     u, v, psi = base.u, base.v, base.psi
     for s, kappa in shapes:
         s, kappa = float(s), float(kappa)
-        _require_finite("arc", s, kappa)
-        if s < 0:
-            raise InvalidInputError(f"arc length must be >= 0, got {s}")
+        if not (math.isfinite(s) and math.isfinite(kappa) and s >= 0):
+            Arc(Pose(u, v, psi), s, kappa)   # raises what chain() would
         dx, dy = _displacement_xy(s, kappa)
         c, sn = math.cos(psi), math.sin(psi)
         u, v, psi = u + (dx * c - dy * sn), v + (dx * sn + dy * c), psi + kappa * s
-        _require_finite("pose", u, v, psi)
+        if not (math.isfinite(u) and math.isfinite(v) and math.isfinite(psi)):
+            Pose(u, v, psi)
     return u, v, psi
 
 

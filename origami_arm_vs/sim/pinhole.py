@@ -144,9 +144,10 @@ class PinholeCamera:
             a.setflags(write=False)
         self._dist = np.array(intrinsics.dist)
         self._distorted = bool(np.any(self._dist != 0.0))
-        # The same numbers as floats for :meth:`project_xy` / :meth:`jacobian_xy`.
-        self._R_list = self._R.tolist()
-        self._t_list = self._t.tolist()
+        # The numbers a point on the plane needs, as floats for :meth:`project_xy` / :meth:`jacobian_xy`:
+        # R's first two columns row by row, then t.
+        (r00, r01, _), (r10, r11, _), (r20, r21, _) = self._R.tolist()
+        self._plane_rt = (r00, r01, r10, r11, r20, r21, *self._t.tolist())
 
     @property
     def R(self) -> np.ndarray:
@@ -197,8 +198,7 @@ class PinholeCamera:
 
     def _normalised_xy(self, x: float, y: float) -> tuple[float, float, float]:
         # X_C = R [x, y, 0] + t, summed in the order of the matmul in _normalised.
-        (r00, r01, _), (r10, r11, _), (r20, r21, _) = self._R_list
-        t0, t1, t2 = self._t_list
+        r00, r01, r10, r11, r20, r21, t0, t1, t2 = self._plane_rt
         if not (math.isfinite(x) and math.isfinite(y)):
             raise InvalidInputError("points to project must be finite")
         z = (x * r20 + y * r21) + t2
@@ -214,9 +214,14 @@ class PinholeCamera:
         most of the cost. Raises :class:`InvalidInputError` as :meth:`project` does."""
         k = self.intrinsics
         fx, fy, cx, cy = k.fx, k.fy, k.cx, k.cy
+        r00, r01, r10, r11, r20, r21, t0, t1, t2 = self._plane_rt
         out = []
         for x, y in points_xy:
-            a, b, _ = self._normalised_xy(float(x), float(y))
+            x, y = float(x), float(y)
+            z = (x * r20 + y * r21) + t2
+            if not (math.isfinite(z) and z > MIN_DEPTH_MM):
+                self._normalised_xy(x, y)   # raises the error that fits
+            a, b = ((x * r00 + y * r01) + t0) / z, ((x * r10 + y * r11) + t1) / z
             if self._distorted:
                 a, b = self._distort(a, b)
             out.append((fx * a + cx, fy * b + cy))
@@ -226,9 +231,9 @@ class PinholeCamera:
         """:meth:`jacobian` at one point ``(x, y)`` on the plane (mm) as floats ``((du/dx, du/dy),
         (dv/dx, dv/dy))`` px/mm (see :meth:`project_xy` for why)."""
         a, b, z = self._normalised_xy(float(x), float(y))
-        R = self._R_list
-        da = [(R[0][j] - a * R[2][j]) / z for j in (0, 1)]
-        db = [(R[1][j] - b * R[2][j]) / z for j in (0, 1)]
+        r00, r01, r10, r11, r20, r21 = self._plane_rt[:6]
+        da0, da1 = (r00 - a * r20) / z, (r01 - a * r21) / z
+        db0, db1 = (r10 - b * r20) / z, (r11 - b * r21) / z
         if self._distorted:
             k1, k2, p1, p2, k3 = self.intrinsics.dist
             r2 = a * a + b * b
@@ -240,8 +245,8 @@ class PinholeCamera:
         else:
             d00, d01, d10, d11 = 1.0, 0.0, 0.0, 1.0
         fx, fy = self.intrinsics.fx, self.intrinsics.fy
-        return (tuple(fx * (d00 * da[j] + d01 * db[j]) for j in (0, 1)),
-                tuple(fy * (d10 * da[j] + d11 * db[j]) for j in (0, 1)))
+        return ((fx * (d00 * da0 + d01 * db0), fx * (d00 * da1 + d01 * db1)),
+                (fy * (d10 * da0 + d11 * db0), fy * (d10 * da1 + d11 * db1)))
 
     def jacobian(self, points_mm) -> np.ndarray:
         """``∂(u, v)/∂(x, y[, z])`` (px/mm) at each point, shape (n, 2, 2) for planar input, (n, 2, 3) for 3-D.
