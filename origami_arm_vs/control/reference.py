@@ -130,10 +130,10 @@ class GrowingReference:
         lead = self.config.bend_lead_rad
         if lead <= 0 or f_measured is None:
             return self._rate if lead > 0 else 1.0
-        f = np.asarray(f_measured, dtype=float)
-        if f.shape != (2,) or not np.all(np.isfinite(f)):
+        f = _features(f_measured)
+        if f is None:
             return self._rate
-        bend_error = abs(f[1] - self.targets[self.active][1]) * abs(f[0])
+        bend_error = abs(f[1] - float(self.targets[self.active][1])) * abs(f[0])
         slow = min(1.0, max(0.0, bend_error / lead - 1.0))
         return 1.0 - slow * (1.0 - self.config.min_growth_fraction)
 
@@ -197,14 +197,16 @@ class GrowingReference:
             self._rate = self._growth_rate(f_measured)
         _, _, growing = self.reference(t)
         if f_measured is not None and not self.done:
-            f = np.asarray(f_measured, dtype=float)
+            f = _features(f_measured)
             if growing:
                 self._errors.clear()  # the window counts only frames after the reference stopped
-            elif f.shape == (2,) and np.all(np.isfinite(f)):
-                s_star, k_star = self.targets[self.active]
+            elif f is not None:
+                s_star, k_star = self.targets[self.active].tolist()
                 self._errors.append(((f[0] - s_star) / s_star, (f[1] - k_star) * s_star))
             if not growing and len(self._errors) == self._errors.maxlen:
-                es, et = np.abs(np.mean(np.asarray(self._errors), axis=0))
+                # sum / n: what np.mean over the window's rows adds, in the same order.
+                n = len(self._errors)
+                es, et = abs(sum(e[0] for e in self._errors) / n), abs(sum(e[1] for e in self._errors) / n)
                 if es < self.config.tol_s and et < self.config.tol_theta_rad:
                     if self.active + 1 < len(self.targets):
                         switch_due = True
@@ -212,3 +214,12 @@ class GrowingReference:
                         self.done = True
         f_ref, fdot_ref, growing = self.reference(t)
         return ReferenceState(self.active, f_ref, fdot_ref, growing, switch_due, self.done)
+
+
+def _features(f_measured) -> tuple[float, float] | None:
+    """``(s, kappa)`` as floats, or ``None`` unless they are two finite numbers."""
+    f = np.asarray(f_measured, dtype=float)
+    if f.shape != (2,):
+        return None
+    s, kappa = f.tolist()
+    return (s, kappa) if math.isfinite(s) and math.isfinite(kappa) else None

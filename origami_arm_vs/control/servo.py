@@ -260,22 +260,26 @@ class AdaptiveServo:
 
     def noise(self) -> np.ndarray:
         """Feature noise σ (scaled units): the running estimate, never below the configured floor."""
-        floor = np.array([self.config.noise_s_px * self._scale[0], self.config.noise_theta_rad])
-        return np.maximum(floor, np.sqrt(self._noise_var))
+        var_s, var_theta = self._noise_var.tolist()
+        return np.array([max(self.config.noise_s_px * float(self._scale[0]), math.sqrt(var_s)),
+                         max(self.config.noise_theta_rad, math.sqrt(var_theta))])
 
     def _track_noise(self, f_scaled: np.ndarray) -> None:
         # Second differences of successive frames: a smooth motion nearly cancels, white noise of
         # variance σ² gives 6σ². An exponential average forgets old lengths (noise grows as the
         # module shortens the chord).
-        self._raw.append(f_scaled)
+        # Per component in floats: the same operations as on the 2-vectors, numpy's overhead apart.
+        self._raw.append(f_scaled.tolist())
         if len(self._raw) == 3:
-            d2 = self._raw[2] - 2.0 * self._raw[1] + self._raw[0]
-            sample = d2 * d2 / 6.0
+            (a0, a1), (b0, b1), (c0, c1) = self._raw
+            d0, d1 = c0 - 2.0 * b0 + a0, c1 - 2.0 * b1 + a1
+            sample = (d0 * d0 / 6.0, d1 * d1 / 6.0)
             self._noise_samples += 1
-            if not np.any(self._noise_var):
-                self._noise_var = sample
+            v0, v1 = self._noise_var.tolist()
+            if not (v0 or v1):
+                self._noise_var = np.array(sample)
             else:
-                self._noise_var = 0.95 * self._noise_var + 0.05 * sample
+                self._noise_var = np.array([0.95 * v0 + 0.05 * sample[0], 0.95 * v1 + 0.05 * sample[1]])
 
     def _observe(self, m: Measurement) -> None:
         """Fold a frame into the feature estimate: predict with J and the applied commands from the
