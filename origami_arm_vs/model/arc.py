@@ -98,7 +98,12 @@ class Pose:
 def _displacement_xy(sigma: float, kappa: float) -> tuple[float, float]:
     """:func:`local_displacement` of one arc length, in plain floats (per-frame scalar path)."""
     t = kappa * sigma
-    return sigma * sinc(t), sigma * math.sin(0.5 * t) * sinc(0.5 * t)
+    h = 0.5 * t
+    if h != 0.0 and math.isfinite(t):
+        # sinc written out (the usual case, ~10^5 times a run): the same quotients as sinc().
+        sh = math.sin(h)
+        return sigma * (math.sin(t) / t), sigma * sh * (sh / h)
+    return sigma * sinc(t), sigma * math.sin(h) * sinc(h)
 
 
 def local_displacement(sigma, kappa: float) -> np.ndarray:

@@ -235,7 +235,8 @@ class ArmSimulator:
         # The shape and the true marker corners are functions of the tendon lengths alone, and the
         # same lengths are asked for several times (a capture and the ground truth at a control
         # tick, every frame of an arm at rest): kept for the last lengths seen, as
-        # [lengths, (s, kappa) per module, corners (2, 4, 2) px, arcs or None until asked for].
+        # [lengths, (s, kappa) per module, corners (2, 4, 2) px, arcs or None until asked for,
+        #  the last module's tip pose (u, v, psi) mm].
         self._shape_of: list | None = None
         self._capture()
 
@@ -403,11 +404,12 @@ class ArmSimulator:
         if self._shape_of is None or self._shape_of[0] != key:
             cfg = self.config
             shapes = [shape_from_lengths(key[2 * m], key[2 * m + 1], d) for m, d in enumerate(self._offsets.tolist())]
-            x, y, heading = cfg.ee_mount.marker_xy_world(*chain_tip(self._base_pose, shapes))
+            tip = chain_tip(self._base_pose, shapes)
+            x, y, heading = cfg.ee_mount.marker_xy_world(*tip)
             ee_px = self.camera.project_xy(marker_corners_xy(x, y, heading, cfg.marker_side_mm))
             corners = np.array([self._base_corners_px_list, ee_px])  # the base's are a constant
             corners.setflags(write=False)
-            self._shape_of = [key, shapes, corners, None]
+            self._shape_of = [key, shapes, corners, None, tip]
         return self._shape_of
 
     def _arcs(self) -> tuple[Arc, ...]:
@@ -429,11 +431,13 @@ class ArmSimulator:
 
     def ground_truth(self) -> GroundTruth:
         """The true state now (see :class:`GroundTruth`)."""
-        arcs, corners = self._arcs(), self._shape()[2]
-        # Floats: a few points, every control cycle (see _shape).
+        arcs, shape = self._arcs(), self._shape()
+        corners = shape[2]
+        # Floats: a few points, every control cycle (see _shape). Each module's tip is the next
+        # one's base (chain() made it so), the last one's is the one _shape placed the marker at.
         bases = [(a.base.u, a.base.v) for a in arcs]
         n = len(arcs)
-        ends_px = self.camera.project_xy(bases + [a.point_xy(a.s) for a in arcs])
+        ends_px = self.camera.project_xy(bases + bases[1:] + [shape[4][:2]])
         base_px, tips_px = ends_px[:n], ends_px[n:]
         base_poses = []
         for a, (x, y), (u, v) in zip(arcs, bases, base_px):
