@@ -224,7 +224,9 @@ class TipAligner:
             # Magnitudes, not the error vectors: a tip sweeping across the goal has a small mean error.
             self._errors.append((math.hypot(e_meas[0], e_meas[1]), abs(e_meas[2])))
             if len(self._errors) == self._errors.maxlen and not self.done:
-                m = np.mean(np.asarray(self._errors), axis=0)
+                # sum / n: what np.mean over the window's rows adds, in the same order (a float pair a cycle).
+                n = len(self._errors)
+                m = (sum(e[0] for e in self._errors) / n, sum(e[1] for e in self._errors) / n)
                 if m[0] < cfg.tol_px and m[1] < cfg.tol_rad:
                     self.done = self.aligned = True
         if not self.done and t - self._t0 >= cfg.max_time_s:

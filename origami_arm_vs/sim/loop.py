@@ -283,8 +283,9 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
         cmd = np.zeros(2 * n)
         if ctl.tip.aligner.active:
             # Growth is done: every channel servos the measured end-effector pose (doc/design.md §3).
-            v_tip, _ = ctl.tip.aligner.step(t, None if ee_meas is None else float(np.mean([m.stamp for m in fresh])),
-                                            ee_meas, lengths, dt)
+            # The mean stamp as sum / len, as Measurement.mean takes it (a few frames: numpy's order).
+            mean_stamp = None if ee_meas is None else sum(m.stamp for m in fresh) / len(fresh)
+            v_tip, _ = ctl.tip.aligner.step(t, mean_stamp, ee_meas, lengths, dt)
             out = ctl.servo.hold(t, "aligning" if not ctl.tip.aligner.done else "hold")
             cmd = v_tip
         elif state.phase in SERVOING:

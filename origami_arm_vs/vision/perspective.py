@@ -400,25 +400,30 @@ class MarkerView:
     """
 
     def __init__(self, corners, side_mm: float, scale: PlaneScale | None = None, metric=None):
-        self._fit_corners(checked_corners(corners), side_mm, scale)
+        self._fit_corners(checked_corners(corners).tolist(), side_mm, scale)
         if metric is not None:
             self._map = self._rigid(_checked_metric(metric))
 
     @classmethod
-    def of_checked(cls, q: np.ndarray, side_mm: float, scale: PlaneScale | None = None) -> "MarkerView":
+    def of_checked(cls, q, side_mm: float, scale: PlaneScale | None = None) -> "MarkerView":
         """``MarkerView(q, side_mm, scale)`` of corners ``q`` that :func:`checked_corners` already
-        passed (the per-frame path: each frame's corners checked once, not at every use)."""
+        passed, as a (4, 2) array or four ``[u, v]`` lists (the per-frame path: each frame's
+        corners checked once, not at every use)."""
         view = object.__new__(cls)
-        view._fit_corners(q, side_mm, scale)
+        view._fit_corners(q if isinstance(q, list) else q.tolist(), side_mm, scale)
         return view
 
-    def _fit_corners(self, q: np.ndarray, side_mm: float, scale: PlaneScale | None) -> None:
+    @property
+    def corners(self) -> np.ndarray:
+        """The four corners (4, 2) px, ArUco order."""
+        return np.array(self._q)
+
+    def _fit_corners(self, q: list, side_mm: float, scale: PlaneScale | None) -> None:
         if not (math.isfinite(side_mm) and side_mm > 0):
             raise InvalidInputError(f"marker side must be > 0 mm, got {side_mm}")
-        self.corners = q
         self.side_mm = float(side_mm)
         self._a, self._bx, self._by = scale._fit() if scale is not None else (1.0, 0.0, 0.0)
-        self._q = q.tolist()
+        self._q = q
         # The marker's own corners (mm, ArUco order: x = corner 0 → 1, y = corner 0 → 3), each
         # scaled by w at its image corner (written out: three markers a frame; -h w is (-h) w exactly).
         h = 0.5 * self.side_mm

@@ -121,7 +121,7 @@ class ShapeEstimator:
         for px, py, w in samples:
             self.plane.add_sample((px, py), w)
         mean = [s / self._base_n for s in self._base_sum]   # a mean of checked corners is one too
-        base_view = MarkerView.of_checked(np.array(mean).reshape(4, 2), self.marker_side_mm, self.plane)
+        base_view = MarkerView.of_checked([mean[0:2], mean[2:4], mean[4:6], mean[6:8]], self.marker_side_mm, self.plane)
         free = MarkerView.of_checked(ee_corners, self.marker_side_mm, self.plane)
         if self._metric is not None:
             # Noise of the fit is left in every tip as a slowly varying error; on 80 random goals
