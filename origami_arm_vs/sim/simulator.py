@@ -213,7 +213,7 @@ class ArmSimulator:
         g = config.geometry
         self._lo, self._hi = g.length_min_mm, g.length_max_mm
         self._offsets = config.true_offsets_mm
-        self._gain = np.repeat(1.0 + np.asarray(config.actuator_gain_error), 2)
+        self._gain = np.repeat(1.0 + np.asarray(config.actuator_gain_error), 2).tolist()   # per channel
         if config.initial_lengths_mm is None:
             self._L = np.full(2 * n, g.length_min_mm)
         else:
@@ -256,8 +256,9 @@ class ArmSimulator:
         v = np.asarray(v_cmd_mm_s, dtype=float)
         if v.shape != (c,):
             raise InvalidInputError(f"tendon command needs {c} channels (mm/s), got shape {v.shape}")
-        if not np.all(np.isfinite(v)):
-            raise InvalidInputError(f"tendon command must be finite, got {v.tolist()}")
+        v = v.tolist()
+        if not all(map(math.isfinite, v)):
+            raise InvalidInputError(f"tendon command must be finite, got {v}")
         dt = float(dt_s)
         if not math.isfinite(dt) or dt < 0:
             raise InvalidInputError(f"dt_s must be finite and >= 0, got {dt_s}")
@@ -299,12 +300,18 @@ class ArmSimulator:
             self._capture()
         self._L, self._V, self._t = L1, V1.copy(), t_end
 
-    def _actuator_target(self, v: np.ndarray) -> np.ndarray:
+    def _actuator_target(self, v: list[float]) -> list[float]:
+        """Per channel: dead zone, gain, saturation (module doc), in floats: np.sign, np.maximum and
+        np.clip's operations on a few channels, 10 times a simulated second."""
         cfg = self.config
-        dead_zoned = np.sign(v) * np.maximum(np.abs(v) - cfg.dead_band_mm_s, 0.0)
-        return np.clip(self._gain * dead_zoned, -cfg.actuator_vmax_mm_s, cfg.actuator_vmax_mm_s)
+        db, vmax = cfg.dead_band_mm_s, cfg.actuator_vmax_mm_s
+        out = []
+        for x, g in zip(v, self._gain):
+            sign = 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+            out.append(min(max(g * (sign * max(abs(x) - db, 0.0)), -vmax), vmax))
+        return out
 
-    def _advance(self, vt: np.ndarray, duration: float) -> None:
+    def _advance(self, vt: list[float], duration: float) -> None:
         """Integrate ``duration`` s at constant actuator targets ``vt`` on the physics_dt grid.
 
         The lag has a closed form, so all substeps are evaluated at once; the loop only restarts
@@ -316,6 +323,7 @@ class ArmSimulator:
         h = duration / m
         if self._advance_clear_of_stops(vt, m * h):
             return
+        vt = np.array(vt)
         tau = self.config.actuator_tau_s
         lo, hi = self._lo, self._hi
         L, V = self._L, self._V
@@ -347,7 +355,7 @@ class ArmSimulator:
         V = np.where(((L >= hi) & (V > 0)) | ((L <= lo) & (V < 0)), 0.0, V)
         self._L, self._V = L, V
 
-    def _advance_clear_of_stops(self, vt: np.ndarray, duration: float) -> bool:
+    def _advance_clear_of_stops(self, vt: list[float], duration: float) -> bool:
         """:meth:`_advance` in closed form at its last substep, when no channel can reach a stop
         during ``duration`` s (the usual case); ``False``, state untouched, when one might.
 
@@ -361,7 +369,7 @@ class ArmSimulator:
         tau = self.config.actuator_tau_s
         lo, hi = self._lo + STOP_CLEARANCE_MM, self._hi - STOP_CLEARANCE_MM
         lengths, velocities = [], []
-        for L, V, target in zip(self._L.tolist(), self._V.tolist(), vt.tolist()):
+        for L, V, target in zip(self._L.tolist(), self._V.tolist(), vt):
             if (L >= self._hi and target >= 0 and V >= 0) or (L <= self._lo and target <= 0 and V <= 0):
                 lengths.append(L)
                 velocities.append(0.0)
