@@ -238,24 +238,29 @@ class TipAligner:
         u = -cfg.gain * e - cfg.integral_gain * self._integral_e
         pinv = damped_pinv(self._J, self._rho)   # one inverse for both uses: the same matrix
         slow = float(np.max(np.abs(pinv @ (-cfg.gain * e)))) < cfg.integral_below_mm_s
-        L = np.asarray(lengths_mm, dtype=float).reshape(-1)
-        lo = (cfg.tendon_min_mm + cfg.limit_margin_mm - L) / dt_s
-        hi = (cfg.tendon_max_mm - cfg.limit_margin_mm - L) / dt_s
+        # The per-channel limits, blocking, saturation and clip in floats: the same comparisons and
+        # products as on the (2N,) arrays, without numpy's per-call cost (~20 calls a cycle).
+        L = np.asarray(lengths_mm, dtype=float).reshape(-1).tolist()
+        lo = [(cfg.tendon_min_mm + cfg.limit_margin_mm - x) / dt_s for x in L]
+        hi = [(cfg.tendon_max_mm - cfg.limit_margin_mm - x) / dt_s for x in L]
         v = pinv @ u
+        vl = v.tolist()
         # A channel held at a tendon limit that the law pushes further is dropped, and the pose is
         # solved with the others: with 2N >= 4 channels for 3 numbers there is one to spare.
-        blocked = ((v > 0) & (hi < cfg.v_max_mm_s * 0.05)) | ((v < 0) & (lo > -cfg.v_max_mm_s * 0.05))
-        if blocked.any() and not blocked.all():
-            free = ~blocked
+        near_limit = cfg.v_max_mm_s * 0.05
+        blocked = [(x > 0 and h < near_limit) or (x < 0 and lo_k > -near_limit) for x, lo_k, h in zip(vl, lo, hi)]
+        if any(blocked) and not all(blocked):
+            free = ~np.array(blocked)
             v = np.zeros_like(v)
             v[free] = damped_pinv(self._J[:, free], self._rho) @ u
-        peak = float(np.max(np.abs(v)))
+            vl = v.tolist()
+        peak = max(map(abs, vl))
         saturated = peak > cfg.v_max_mm_s
         if saturated:
-            v = v * (cfg.v_max_mm_s / peak)
-        clipped = np.clip(v, np.minimum(lo, 0.0), np.maximum(hi, 0.0))
-        saturated = saturated or bool(np.any(clipped != v))
-        v = clipped
+            vl = [x * (cfg.v_max_mm_s / peak) for x in vl]
+        clipped = [min(max(x, min(lo_k, 0.0)), max(h, 0.0)) for x, lo_k, h in zip(vl, lo, hi)]
+        saturated = saturated or any(c != x for c, x in zip(clipped, vl))
+        v = np.array(clipped)
         e_px = e / self._scale
         near = math.hypot(e_px[0], e_px[1]) < cfg.integral_zone_px and abs(e_px[2]) < cfg.integral_zone_rad
         if stamp is not None and not saturated and (near or slow):
@@ -275,8 +280,9 @@ class TipAligner:
         t0, x0 = self._pair
         dt = stamp - t0
         v_mean = self._integral(t0, stamp) / dt
-        noise = 3.0 * math.sqrt(2.0) * np.array([cfg.noise_px * self._scale[0]] * 2 + [cfg.noise_rad])
-        if np.all(np.abs(self._J @ v_mean * dt) < noise):
+        k = 3.0 * math.sqrt(2.0)
+        noise = (k * (cfg.noise_px * float(self._scale[0])),) * 2 + (k * cfg.noise_rad,)
+        if all(abs(d) < n for d, n in zip((self._J @ v_mean * dt).tolist(), noise)):
             return
         self._pair = (stamp, x)
         if float(np.linalg.norm(v_mean)) < cfg.min_update_speed_mm_s:
