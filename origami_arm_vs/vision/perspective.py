@@ -64,11 +64,14 @@ def checked_corners(corners) -> np.ndarray:
 
 def quad_area(corners) -> float:
     """Signed area (px²) of a quad, positive for ArUco corner order in an unmirrored image."""
-    pts = np.asarray(corners, dtype=float).tolist()
-    twice = 0.0
-    for (xa, ya), (xb, yb) in zip(pts, pts[1:] + pts[:1]):  # shoelace
-        twice += xa * yb - xb * ya
-    return 0.5 * twice
+    return _quad_area_list(np.asarray(corners, dtype=float).tolist())
+
+
+def _quad_area_list(pts: list) -> float:
+    """:func:`quad_area` of four ``[u, v]`` lists."""
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = pts
+    # Shoelace, the terms summed from 0.0 in corner order.
+    return 0.5 * ((((0.0 + (x0 * y1 - x1 * y0)) + (x1 * y2 - x2 * y1)) + (x2 * y3 - x3 * y2)) + (x3 * y0 - x0 * y3))
 
 
 class PlaneScale:
@@ -106,10 +109,13 @@ class PlaneScale:
         px, py, y = self.sample_checked(checked_corners(corners), side_mm)
         return np.array([px, py]), y
 
-    def sample_checked(self, q: np.ndarray, side_mm: float) -> tuple[float, float, float]:
-        """:meth:`sample` of corners ``q`` that :func:`checked_corners` already passed, as floats
-        ``(centre u, centre v, w)``: the per-frame path, each frame's corners checked once."""
-        area = quad_area(q)
+    def sample_checked(self, q, side_mm: float) -> tuple[float, float, float]:
+        """:meth:`sample` of corners ``q`` that :func:`checked_corners` already passed, as a (4, 2)
+        array or four ``[u, v]`` lists, returned as floats ``(centre u, centre v, w)``: the
+        per-frame path, each frame's corners checked and unpacked once."""
+        if not isinstance(q, list):
+            q = q.tolist()
+        area = _quad_area_list(q)
         if not area > 0:
             raise DegenerateGeometryError("marker quad has no positive area")
         y = (area / (side_mm * side_mm)) ** (1.0 / 3.0)
@@ -264,8 +270,8 @@ def _solve3(A: list, r: tuple) -> tuple[float, float, float]:
     return x0, x1, x2
 
 
-def _diagonal_centre(q: np.ndarray) -> tuple[float, float]:
-    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = q.tolist()
+def _diagonal_centre(q: list) -> tuple[float, float]:
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = q
     d1x, d1y, d2x, d2y = x2 - x0, y2 - y0, x3 - x1, y3 - y1
     den = d1x * d2y - d1y * d2x
     if abs(den) < 1e-12:

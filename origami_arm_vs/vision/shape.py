@@ -109,10 +109,11 @@ class ShapeEstimator:
         # Validate both before any state changes: a bad frame must not poison the averages. Checked
         # once here; the views and samples below take the checked corners as they are.
         base, ee_corners = checked_corners(base_corners), checked_corners(ee_corners)
-        samples = (self.plane.sample_checked(base, self.marker_side_mm),
-                   self.plane.sample_checked(ee_corners, self.marker_side_mm))
+        base_q, ee_q = base.tolist(), ee_corners.tolist()   # unpacked once for all the fits below
+        samples = (self.plane.sample_checked(base_q, self.marker_side_mm),
+                   self.plane.sample_checked(ee_q, self.marker_side_mm))
         # The running sum of the base corners in floats (eight numbers a frame).
-        corners = base.ravel().tolist()
+        corners = [*base_q[0], *base_q[1], *base_q[2], *base_q[3]]
         n = self._base_n
         if self._base_sum is None or max(abs(q - s / n) for q, s in zip(corners, self._base_sum)) > self.base_jump_px:
             self._base_sum, self._base_n = [0.0] * 8, 0
@@ -122,7 +123,7 @@ class ShapeEstimator:
             self.plane.add_sample((px, py), w)
         mean = [s / self._base_n for s in self._base_sum]   # a mean of checked corners is one too
         base_view = MarkerView.of_checked([mean[0:2], mean[2:4], mean[4:6], mean[6:8]], self.marker_side_mm, self.plane)
-        free = MarkerView.of_checked(ee_corners, self.marker_side_mm, self.plane)
+        free = MarkerView.of_checked(ee_q, self.marker_side_mm, self.plane)
         if self._metric is not None:
             # Noise of the fit is left in every tip as a slowly varying error; on 80 random goals
             # a 100-frame memory gave lower steady-state and overshoot errors than 30 frames or
