@@ -233,8 +233,12 @@ class MetricField:
         phi = (1.0, px - self._ref[0], py - self._ref[1])
         y = (g11, g12, g22)
         f = self.forget
-        self._A = [f * a + phi[k // 3] * phi[k % 3] for k, a in enumerate(self._A)]
-        self._B = [f * b + phi[k // 3] * y[k % 3] for k, b in enumerate(self._B)]
+        # Row-major outer products φ φᵀ and φ yᵀ (the products pair the entries as phi[k // 3] and
+        # phi[k % 3] / y[k % 3] would), without the index arithmetic.
+        outer_phi = [r * c for r in phi for c in phi]
+        outer_y = [r * c for r in phi for c in y]
+        self._A = [f * a + o for a, o in zip(self._A, outer_phi)]
+        self._B = [f * b + o for b, o in zip(self._B, outer_y)]
         self._n = f * self._n + 1.0
 
     def __call__(self, p) -> np.ndarray:
