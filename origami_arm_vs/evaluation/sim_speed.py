@@ -9,7 +9,15 @@ other in this process. ``sim_speed_x_realtime`` is the simulated seconds over th
 (``time.process_time``: this process's CPU time, so a busy machine inflates it less than wall
 time would, and the loop is single-threaded: CPU seconds are seconds on one core). The per-goal
 rates show how the cost scales: CPU time per simulated second is about constant across goals of
-different lengths, since the loop's work is per camera frame and per control cycle.
+different lengths, since the loop's work is per camera frame and per control cycle. The recorded
+ground truth is part of what is timed: the body deviation of every cycle is evaluated in one batch
+at the end of :func:`~origami_arm_vs.sim.loop.run_closed_loop`, inside the timed call.
+
+Where the time goes (issue 17, py-spy on a shared 2-core machine, ~10 ms CPU per simulated s):
+the shape estimate from the two markers (~30 %, per frame), the simulated camera and tracker
+(~20 %, per frame), the servos and the sequencer (~20 %, per cycle), the ground truth and its
+recording (~15 %), the plant (~5 %). Each is a few dozen float operations on a handful of numbers, so the
+core keeps them in plain floats where numpy's per-call cost would be most of the work.
 """
 
 from __future__ import annotations
