@@ -74,7 +74,9 @@ class Pose:
     psi: float
 
     def __post_init__(self):
-        _require_finite("pose", self.u, self.v, self.psi)
+        # One expression first: poses are made ~10^4 times a run, a failure is rare.
+        if not (math.isfinite(self.u) and math.isfinite(self.v) and math.isfinite(self.psi)):
+            _require_finite("pose", self.u, self.v, self.psi)
 
     @property
     def position(self) -> np.ndarray:
@@ -96,7 +98,12 @@ class Pose:
 def _displacement_xy(sigma: float, kappa: float) -> tuple[float, float]:
     """:func:`local_displacement` of one arc length, in plain floats (per-frame scalar path)."""
     t = kappa * sigma
-    return sigma * sinc(t), sigma * math.sin(0.5 * t) * sinc(0.5 * t)
+    h = 0.5 * t
+    if h != 0.0 and math.isfinite(t):
+        # sinc written out (the usual case, ~10^5 times a run): the same quotients as sinc().
+        sh = math.sin(h)
+        return sigma * (math.sin(t) / t), sigma * sh * (sh / h)
+    return sigma * sinc(t), sigma * math.sin(h) * sinc(h)
 
 
 def local_displacement(sigma, kappa: float) -> np.ndarray:
@@ -117,7 +124,8 @@ class Arc:
     kappa: float
 
     def __post_init__(self):
-        _require_finite("arc", self.s, self.kappa)
+        if not (math.isfinite(self.s) and math.isfinite(self.kappa)):
+            _require_finite("arc", self.s, self.kappa)
         if self.s < 0:
             raise InvalidInputError(f"arc length must be >= 0, got {self.s}")
 
@@ -163,11 +171,14 @@ def fit_arc(base: Pose, tip_xy) -> Arc:
     Raises :class:`DegenerateGeometryError` when the tip coincides with the base or lies straight
     behind it (a full circle), :class:`InvalidInputError` on non-finite input.
     """
-    tip = np.asarray(tip_xy, dtype=float).reshape(-1)
-    if tip.shape != (2,):
-        raise InvalidInputError(f"tip must be a 2-vector (u, v), got shape {tip.shape}")
-    # Plain floats from here: this runs on every frame, on 2-vectors.
-    tu, tv = tip.tolist()
+    if type(tip_xy) is tuple and len(tip_xy) == 2:
+        tu, tv = float(tip_xy[0]), float(tip_xy[1])   # the per-frame callers' (u, v)
+    else:
+        tip = np.asarray(tip_xy, dtype=float).reshape(-1)
+        if tip.shape != (2,):
+            raise InvalidInputError(f"tip must be a 2-vector (u, v), got shape {tip.shape}")
+        # Plain floats from here: this runs on every frame, on 2-vectors.
+        tu, tv = tip.tolist()
     _require_finite("tip", tu, tv)
     cu, cv = tu - base.u, tv - base.v
     l1 = math.hypot(cu, cv)
@@ -196,6 +207,25 @@ def chain(base: Pose, shapes: Iterable[Sequence[float]]) -> tuple[Arc, ...]:
     return tuple(arcs)
 
 
+def chain_tip(base: Pose, shapes: Iterable[Sequence[float]]) -> tuple[float, float, float]:
+    """Tip pose ``(u, v, psi)`` of the last arc of :func:`chain` ``(base, shapes)``, in floats and
+    without building the arcs: the same operations as :meth:`Arc.tip`, so the same bits.
+
+    Why: the simulator places the end-effector marker at every camera frame (30 Hz), but needs the
+    arcs themselves only for the ground truth (10 Hz)."""
+    u, v, psi = base.u, base.v, base.psi
+    for s, kappa in shapes:
+        s, kappa = float(s), float(kappa)
+        if not (math.isfinite(s) and math.isfinite(kappa) and s >= 0):
+            Arc(Pose(u, v, psi), s, kappa)   # raises what chain() would
+        dx, dy = _displacement_xy(s, kappa)
+        c, sn = math.cos(psi), math.sin(psi)
+        u, v, psi = u + (dx * c - dy * sn), v + (dx * sn + dy * c), psi + kappa * s
+        if not (math.isfinite(u) and math.isfinite(v) and math.isfinite(psi)):
+            Pose(u, v, psi)
+    return u, v, psi
+
+
 def chain_points(arcs: Sequence[Arc], spacing: float = 2.0) -> np.ndarray:
     """Points along a chain, about ``spacing`` apart (same unit as the arcs), shape (n, 2)."""
     if spacing <= 0 or not math.isfinite(spacing):
@@ -207,6 +237,24 @@ def chain_points(arcs: Sequence[Arc], spacing: float = 2.0) -> np.ndarray:
     if not parts:
         return np.zeros((0, 2))
     return np.vstack(parts)
+
+
+def arcs_points(arcs: Sequence[Arc], n: int = 32) -> np.ndarray:
+    """:meth:`Arc.points` ``(n)`` of many arcs at once, shape (len(arcs), n, 2).
+
+    Why: the closed loop records the grown body's distance to the desired shape at every control
+    cycle; evaluating all cycles' arcs in one go costs a few numpy calls instead of a dozen per arc.
+    The same formulas, elementwise, as :meth:`Arc.points`."""
+    n = max(int(n), 2)
+    if not arcs:
+        return np.zeros((0, n, 2))
+    u, v, psi, s, kappa = (np.array(col, dtype=float)[:, None] for col in
+                           zip(*((a.base.u, a.base.v, a.base.psi, a.s, a.kappa) for a in arcs)))
+    sigma = np.linspace(0.0, s[:, 0], n, axis=1)   # (k, n), each row that arc's linspace
+    t = kappa * sigma
+    dx, dy = sigma * sinc(t), sigma * np.sin(0.5 * t) * sinc(0.5 * t)
+    c, sn = np.cos(psi), np.sin(psi)
+    return np.stack([u + (dx * c - dy * sn), v + (dx * sn + dy * c)], axis=-1)
 
 
 def distance_to_arc(points, arc: Arc) -> np.ndarray:

@@ -45,7 +45,7 @@ class MarkerPose:
 
     def __post_init__(self):
         vals = (self.u, self.v, self.psi, self.px_per_mm)
-        if not all(math.isfinite(x) for x in vals):
+        if not all(map(math.isfinite, vals)):
             raise InvalidInputError(f"marker pose must be finite, got {vals}")
         if self.px_per_mm <= 0:
             raise InvalidInputError(f"marker scale must be > 0 px/mm, got {self.px_per_mm}")
@@ -62,11 +62,16 @@ def marker_corners(centre_xy, heading: float, side: float) -> np.ndarray:
         raise InvalidInputError(f"marker centre must be a finite 2-vector, got {centre_xy!r}")
     if not (math.isfinite(heading) and math.isfinite(side)) or side <= 0:
         raise InvalidInputError(f"need a finite heading and side > 0, got {heading}, {side}")
-    # Floats, not a 4x2 matmul: the simulator places a marker at every frame.
     cx, cy = c.tolist()
+    return np.array(marker_corners_xy(cx, cy, heading, side))
+
+
+def marker_corners_xy(cx: float, cy: float, heading: float, side: float) -> list[tuple[float, float]]:
+    """:func:`marker_corners` in floats, unchecked: four ``(x, y)`` in ArUco order.
+
+    Floats, not a 4x2 matmul: the simulator places a marker at every frame."""
     co, si = math.cos(heading), math.sin(heading)
-    return np.array([(cx + (side * x * co - side * y * si), cy + (side * x * si + side * y * co))
-                     for x, y in _UNIT_CORNERS_LIST])
+    return [(cx + (side * x * co - side * y * si), cy + (side * x * si + side * y * co)) for x, y in _UNIT_CORNERS_LIST]
 
 
 def pose_from_corners(corners_px, side_mm: float) -> MarkerPose:
@@ -86,9 +91,15 @@ def pose_from_corners(corners_px, side_mm: float) -> MarkerPose:
     q = np.asarray(corners_px, dtype=float)
     if q.shape != (4, 2):
         raise InvalidInputError(f"marker corners must have shape (4, 2), got {np.shape(corners_px)}")
+    return pose_from_corner_list(q.tolist(), side_mm)
+
+
+def pose_from_corner_list(corners: list, side_mm: float) -> MarkerPose:
+    """:func:`pose_from_corners` of the corners as four ``[u, v]`` lists of floats (px): the
+    simulator's per-frame path, which has them so already."""
     # Plain floats: four points are far below numpy's per-call overhead (this runs per frame).
-    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = pts = q.tolist()
-    if not all(math.isfinite(x) and math.isfinite(y) for x, y in pts):
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = corners
+    if not all(map(math.isfinite, (x0, y0, x1, y1, x2, y2, x3, y3))):
         raise InvalidInputError("marker corners must be finite")
     if not (math.isfinite(side_mm) and side_mm > 0):
         raise InvalidInputError(f"marker side must be finite and > 0 mm, got {side_mm}")
@@ -96,17 +107,17 @@ def pose_from_corners(corners_px, side_mm: float) -> MarkerPose:
     n1, n2 = math.hypot(d1x, d1y), math.hypot(d2x, d2y)
     den = d1x * d2y - d1y * d2x
     if n1 == 0.0 or n2 == 0.0 or abs(den) <= MIN_DIAGONAL_SINE * n1 * n2:
-        raise DegenerateGeometryError(f"marker corners {q.tolist()} form a degenerate quad (collapsed diagonals)")
+        raise DegenerateGeometryError(f"marker corners {corners} form a degenerate quad (collapsed diagonals)")
     wx, wy = x1 - x0, y1 - y0
     s = (wx * d2y - wy * d2x) / den  # q0 + s d1 = q1 + r d2
     r = (wx * d1y - wy * d1x) / den
     lo, hi = MIN_DIAGONAL_FRACTION, 1.0 - MIN_DIAGONAL_FRACTION
     if not (lo < s < hi and lo < r < hi):
         raise InvalidInputError(
-            f"marker corners {q.tolist()} form a self-intersecting or concave quad (corners out of order?)")
+            f"marker corners {corners} form a self-intersecting or concave quad (corners out of order?)")
     if den < 0:
         raise InvalidInputError(
-            f"marker corners {q.tolist()} are mirrored (counter-clockwise on screen): not an ArUco corner order")
+            f"marker corners {corners} are mirrored (counter-clockwise on screen): not an ArUco corner order")
     psi = math.atan2((y1 - y0) + (y2 - y3), (x1 - x0) + (x2 - x3))
     mean_side = 0.25 * (math.hypot(x1 - x0, y1 - y0) + math.hypot(x2 - x1, y2 - y1)
                         + math.hypot(x3 - x2, y3 - y2) + math.hypot(x0 - x3, y0 - y3))
@@ -141,7 +152,12 @@ class MarkerMount:
         Input and output in world mm, so the returned scale is 1 (mm per mm). The simulator places
         the marker's corners with ``marker_corners(m.position, m.psi, side_mm)``.
         """
-        psi = backbone.psi + self.angle_rad
+        return MarkerPose(*self.marker_xy_world(backbone.u, backbone.v, backbone.psi), 1.0)
+
+    def marker_xy_world(self, u: float, v: float, psi: float) -> tuple[float, float, float]:
+        """:meth:`marker_pose_world` of the backbone pose ``(u, v, psi)`` as floats ``(x, y, heading)``,
+        unchecked (the simulator's per-frame path)."""
+        psi = psi + self.angle_rad
         co, si = math.cos(psi), math.sin(psi)
         ox, oy = self.offset_mm
-        return MarkerPose(backbone.u - (co * ox - si * oy), backbone.v - (si * ox + co * oy), wrap_angle(psi), 1.0)
+        return u - (co * ox - si * oy), v - (si * ox + co * oy), wrap_angle(psi)
