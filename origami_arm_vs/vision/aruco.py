@@ -25,6 +25,7 @@ centre error from 0.07 px to 0.01 px (measured, see test/test_render_aruco.py).
 
 from __future__ import annotations
 
+import math
 from typing import Optional
 
 import numpy as np
@@ -192,9 +193,14 @@ EDGE_MAX_SHIFT_PX = 2.0     #: a refined corner farther than this from OpenCV's 
 #: Where the profiles sit along an edge (fraction of it) and the sample offsets across it (px).
 _EDGE_TS = np.linspace(EDGE_END_MARGIN, 1.0 - EDGE_END_MARGIN, EDGE_SAMPLES)
 _EDGE_OFFS = np.arange(-EDGE_HALF_WINDOW_PX, EDGE_HALF_WINDOW_PX + 1e-9, EDGE_STEP_PX)
-_NEXT, _PREV = np.array([1, 2, 3, 0]), np.array([3, 0, 1, 2])        # corner/edge k+1 and k-1
-_EDGE_IDX = np.arange(4)[:, None]
-_PROFILE_IDX = np.arange(EDGE_SAMPLES)[None, :]
+_NEXT = np.array([1, 2, 3, 0])                                       # corner k+1
+#: Sample weights summing the 3 samples at the dark (column 0) and bright (column 1) end of a profile.
+_EDGE_END_SUMS = np.zeros((_EDGE_OFFS.size, 2))
+_EDGE_END_SUMS[:3, 0] = _EDGE_END_SUMS[-3:, 1] = 1.0
+#: Distance (px) from the window centre of the crossing between sample s and s + 1.
+_EDGE_CROSS_DIST = np.abs(_EDGE_OFFS[:-1] + 0.5 * EDGE_STEP_PX)
+#: Flat index of sample 0 of each (edge, profile) in the (4, EDGE_SAMPLES, samples) profile array.
+_EDGE_FLAT_BASE = (np.arange(4 * EDGE_SAMPLES) * _EDGE_OFFS.size).reshape(4, EDGE_SAMPLES)
 
 
 def refine_edges(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
@@ -210,59 +216,79 @@ def refine_edges(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """
     import cv2  # noqa: PLC0415
 
-    # All four edges at once (one remap, array ops over (edge, profile, sample)) and plain
-    # indexing instead of np.roll / take_along_axis: on a search window the per-call overhead of
-    # small numpy calls, not the arithmetic, was the cost (a Python loop per edge: ~1 ms a marker).
+    # The cost of this function is numpy's per-call overhead, not its arithmetic (a call costs
+    # 1-3 µs on 4 numbers or on 2000, and a broadcast whose innermost axis is x/y, of length 2,
+    # costs ~10x that; a Python loop per edge with numpy inside was ~1 ms a marker). So: the
+    # per-edge and per-corner geometry (4 numbers each) in plain Python floats; numpy only for the
+    # (edge, profile, sample) arrays, laid out x/y-first so every inner loop runs along profiles
+    # or samples, in as few calls as the same formulas allow (one matrix product for the profile ends, one
+    # compare for the crossings, flat indexing for the crossing samples).
     q = np.asarray(corners, dtype=float)
     img = np.asarray(gray)
-    centre = q.mean(axis=0)
-    ts, offs = _EDGE_TS, _EDGE_OFFS
-    a, b = q, q[_NEXT]                                             # edge k runs from corner k to k+1
-    d = b - a
-    length = np.hypot(d[:, 0], d[:, 1])
-    if np.any(length < 4.0 * EDGE_HALF_WINDOW_PX):
-        return q
-    n = np.empty_like(d)
-    n[:, 0], n[:, 1] = d[:, 1] / length, -d[:, 0] / length
-    n[((0.5 * (a + b) - centre) * n).sum(axis=1) < 0] *= -1.0       # outwards: dark → bright
-    pts = a[:, None, :] + ts[None, :, None] * d[:, None, :]           # (edge, profile, xy)
-    grid = pts[:, :, None, :] + offs[None, None, :, None] * n[:, None, None, :]
-    flat = grid.reshape(4 * EDGE_SAMPLES, offs.size, 2)
-    prof = cv2.remap(img, flat[..., 0].astype(np.float32), flat[..., 1].astype(np.float32),
-                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(float)
-    prof = prof.reshape(4, EDGE_SAMPLES, offs.size)
-    lo, hi = prof[..., :3].sum(axis=-1) / 3.0, prof[..., -3:].sum(axis=-1) / 3.0
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = q.tolist()
+    xs, ys = (x0, x1, x2, x3), (y0, y1, y2, y3)
+    cx, cy = (x0 + x1 + x2 + x3) / 4.0, (y0 + y1 + y2 + y3) / 4.0
+    geo = [[], [], [], [], [], []]                                 # per edge: start a, direction d, normal n (x, y)
+    for k in range(4):                                             # edge k runs from corner k to k+1
+        ax, ay, bx, by = xs[k], ys[k], xs[(k + 1) % 4], ys[(k + 1) % 4]
+        dx, dy = bx - ax, by - ay
+        length = math.hypot(dx, dy)
+        if length < 4.0 * EDGE_HALF_WINDOW_PX:
+            return q
+        nx, ny = dy / length, -dx / length
+        if (0.5 * (ax + bx) - cx) * nx + (0.5 * (ay + by) - cy) * ny < 0:   # outwards: dark → bright
+            nx, ny = -nx, -ny
+        for row, v in zip(geo, (ax, ay, dx, dy, nx, ny)):
+            row.append(v)
+    geo = np.array(geo)
+    a, d, n = geo[0:2, :, None], geo[2:4, :, None], geo[4:6, :, None]   # (xy, edge, 1)
+    pts = a + d * _EDGE_TS                                         # (xy, edge, profile)
+    # The sample positions as a one-row map: remap splits its output by rows over OpenCV's threads,
+    # which on 2000 samples costs more than it saves (measured ~17 µs as (profiles, samples), ~12 µs
+    # as one row, the same values).
+    grid = (pts[..., None] + n[..., None] * _EDGE_OFFS).reshape(2, 1, -1).astype(np.float32)
+    prof = cv2.remap(img, grid[0], grid[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(float)
+    prof = prof.reshape(4 * EDGE_SAMPLES, _EDGE_OFFS.size)
+    ends = np.dot(prof, _EDGE_END_SUMS) / 3.0                      # mean of the 3 samples at each end (exact sums)
+    prof = prof.reshape(4, EDGE_SAMPLES, _EDGE_OFFS.size)
+    lo, hi = ends[:, 0].reshape(4, EDGE_SAMPLES), ends[:, 1].reshape(4, EDGE_SAMPLES)
     mid = 0.5 * (lo + hi)
-    cross = (prof[..., :-1] < mid[..., None]) & (prof[..., 1:] >= mid[..., None])
+    above = prof >= mid[..., None]
+    cross = above[..., 1:] > above[..., :-1]                       # sample s below mid, s + 1 at or above it
     ok = ((hi - lo) > EDGE_MIN_CONTRAST) & cross.any(axis=-1)
-    if np.any(np.count_nonzero(ok, axis=1) < EDGE_MIN_PROFILES):
+    cnt = ok.sum(axis=1)
+    if cnt.min() < EDGE_MIN_PROFILES:
         return q
     # Per profile, the crossing nearest the window centre (the detected edge).
-    dist = np.where(cross, np.abs(offs[:-1] + 0.5 * EDGE_STEP_PX), np.inf)
-    j = np.argmin(dist, axis=-1)
-    p0, p1 = prof[_EDGE_IDX, _PROFILE_IDX, j], prof[_EDGE_IDX, _PROFILE_IDX, j + 1]
+    j = np.argmin(np.where(cross, _EDGE_CROSS_DIST, np.inf), axis=-1)
+    flat = _EDGE_FLAT_BASE + j
+    p0, p1 = prof.ravel()[flat], prof.ravel()[flat + 1]
     frac = (mid - p0) / np.where(ok, p1 - p0, 1.0)                   # p1 > p0 where ok (a crossing)
-    e = pts + (offs[j] + frac * EDGE_STEP_PX)[..., None] * n[:, None, :]
+    e = pts + (_EDGE_OFFS[j] + frac * EDGE_STEP_PX) * n            # (xy, edge, profile)
     # Total-least-squares line per edge through its usable points: centroid and principal axis.
     w = ok.astype(float)
-    cnt = w.sum(axis=1)
-    m = (w[..., None] * e).sum(axis=1) / cnt[:, None]
-    r = (e - m[:, None, :]) * w[..., None]
-    sxx, syy, sxy = (r[..., 0] ** 2).sum(axis=1), (r[..., 1] ** 2).sum(axis=1), (r[..., 0] * r[..., 1]).sum(axis=1)
-    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-    u = np.empty_like(m)
-    u[:, 0], u[:, 1] = np.cos(theta), np.sin(theta)
+    m = (e * w).sum(axis=-1) / cnt                                 # (xy, edge)
+    r = (e - m[..., None]) * w
+    mom = (r.transpose(1, 0, 2) @ r.transpose(1, 2, 0)).tolist()   # per edge [[sxx, sxy], [sxy, syy]]
+    ml = m.T.tolist()
+    u = []
+    for (sxx, sxy), (_, syy) in mom:
+        theta = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
+        u.append((math.cos(theta), math.sin(theta)))
     # Corner k joins edge k-1 (into it) and edge k (out of it).
-    p_in, d_in, p_out, d_out = m[_PREV], u[_PREV], m, u
-    den = d_in[:, 0] * (-d_out[:, 1]) - d_in[:, 1] * (-d_out[:, 0])
-    if np.any(np.abs(den) < 0.2):             # edges within ~11° of parallel: not a square's corner
-        return q
-    rr = p_out - p_in
-    s1 = (rr[:, 0] * (-d_out[:, 1]) - rr[:, 1] * (-d_out[:, 0])) / den
-    out = p_in + s1[:, None] * d_in
-    if not np.all(np.isfinite(out)) or np.max(np.hypot(*(out - q).T)) > EDGE_MAX_SHIFT_PX:
-        return q
-    return out
+    out = []
+    for k in range(4):
+        (pix, piy), (dix, diy) = ml[k - 1], u[k - 1]
+        (pox, poy), (dox, doy) = ml[k], u[k]
+        den = dix * (-doy) - diy * (-dox)
+        if abs(den) < 0.2:                     # edges within ~11° of parallel: not a square's corner
+            return q
+        s1 = ((pox - pix) * (-doy) - (poy - piy) * (-dox)) / den
+        ox, oy = pix + s1 * dix, piy + s1 * diy
+        if not (math.isfinite(ox) and math.isfinite(oy)) or math.hypot(ox - xs[k], oy - ys[k]) > EDGE_MAX_SHIFT_PX:
+            return q
+        out.append((ox, oy))
+    return np.array(out)
 
 
 def marker_image(dictionary: str, marker_id: int, side_px: int, border_bits: int = 1) -> np.ndarray:
