@@ -87,6 +87,9 @@ class Detector:
         self._parameters = parameters
         self.legacy = legacy
         self._detector = None if legacy else _aruco().ArucoDetector(dictionary, parameters)
+        # detect_expected's crops: the same parameters but for minMarkerPerimeterRate, set per crop.
+        self._crop_parameters = _copy_parameters(_aruco(), parameters)
+        self._crop_detector = None if legacy else _aruco().ArucoDetector(dictionary, self._crop_parameters)
 
     def detect(self, image: np.ndarray) -> dict[int, np.ndarray]:
         """Marker id -> (4, 2) float corners (px, ArUco order) of every marker found.
@@ -95,6 +98,38 @@ class Detector:
         more than once keeps its largest instance (a physical marker exists once; a smaller copy is
         a reflection or a false positive). Raises :class:`InvalidInputError` on other inputs.
         """
+        return self._detect(image, None, None)
+
+    def detect_expected(self, image: np.ndarray, ids, frame_shape: Optional[tuple[int, ...]] = None
+                        ) -> dict[int, np.ndarray]:
+        """:meth:`detect` for the markers ``ids`` only, in an image that may be a crop of a frame.
+
+        What window tracking (:mod:`~origami_arm_vs.vision.window_tracker`) asks for, at a
+        fraction of :meth:`detect`'s cost on a crop and with its corners:
+
+        * markers of other ids are neither edge-refined nor returned (the tracker drops them);
+        * ``frame_shape`` (h, w[, c]) px: the frame ``image`` was cut from. OpenCV drops contours
+          shorter than ``minMarkerPerimeterRate`` × the image's larger side before anything else;
+          on a ~130 px crop that keeps contours the full frame would have dropped (4 px instead of
+          38 px at 720p), mostly the 3 px threshold window's texture and noise, and analysing
+          them was ~15-30 % of ArUco's time on the crop. With ``frame_shape`` the crop drops what
+          the frame drops (the same length in px). A marker's own contour is ~3-4× its side, far
+          above that length on any marker ArUco finds, and a dropped contour is smaller than it:
+          it cannot become the marker, and OpenCV prefers the largest of close candidates. Without
+          ``frame_shape`` (or on the frame itself) the image's own size, as :meth:`detect`.
+        """
+        wanted = frozenset(int(i) for i in ids)
+        img = np.asarray(image)
+        rate = None
+        if frame_shape is not None and img.ndim >= 2 and min(img.shape[:2]) > 0:
+            frame_side = max(int(frame_shape[0]), int(frame_shape[1]))
+            crop_side = max(int(img.shape[0]), int(img.shape[1]))
+            if frame_side != crop_side:
+                rate = self._parameters.minMarkerPerimeterRate * frame_side / crop_side
+        return self._detect(img, wanted, rate)
+
+    def _detect(self, image, wanted: Optional[frozenset], min_perimeter_rate: Optional[float]
+                ) -> dict[int, np.ndarray]:
         img = np.asarray(image)
         if img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] in (1, 3, 4))):
             raise InvalidInputError(
@@ -109,21 +144,29 @@ class Detector:
         if img.shape[0] < 8 or img.shape[1] < 8:
             return {}
         img = np.ascontiguousarray(img)
+        params, detector = self._parameters, self._detector
+        if min_perimeter_rate is not None:
+            params, detector = self._crop_parameters, self._crop_detector
+            params.minMarkerPerimeterRate = min_perimeter_rate
+            if detector is not None:
+                detector.setDetectorParameters(params)
         if self.legacy:
-            corners, ids, _ = _aruco().detectMarkers(img, self._dictionary, parameters=self._parameters)
+            corners, ids, _ = _aruco().detectMarkers(img, self._dictionary, parameters=params)
         else:
-            corners, ids, _ = self._detector.detectMarkers(img)
+            corners, ids, _ = detector.detectMarkers(img)
         out: dict[int, np.ndarray] = {}
         if ids is None:
             return out
         best_area: dict[int, float] = {}
-        for c, i in zip(corners, np.asarray(ids).reshape(-1)):
+        for c, i in zip(corners, np.asarray(ids).reshape(-1).tolist()):
+            if wanted is not None and i not in wanted:
+                continue
             q = np.asarray(c, dtype=float).reshape(4, 2)
-            x, y = q[:, 0], q[:, 1]
-            area = 0.5 * abs(float(np.dot(x, y[_NEXT]) - np.dot(y, x[_NEXT])))
-            k = int(i)
-            if k not in out or area > best_area[k]:
-                out[k], best_area[k] = q, area
+            (x0, y0), (x1, y1), (x2, y2), (x3, y3) = q.tolist()
+            # Shoelace formula (px²), on Python floats: four numbers are cheaper than numpy calls.
+            area = 0.5 * abs((x0 * y1 + x1 * y2 + x2 * y3 + x3 * y0) - (y0 * x1 + y1 * x2 + y2 * x3 + y3 * x0))
+            if i not in out or area > best_area[i]:
+                out[i], best_area[i] = q, area
         if self.edge_refinement:
             out = {k: refine_edges(img, q) for k, q in out.items()}
         return out
@@ -147,6 +190,15 @@ def _parameters(aruco, corner_refinement: str, params: Optional[dict]):
         except (TypeError, ValueError) as exc:
             raise ConfigurationError(f"ArUco detector parameter {key}={value!r} rejected: {exc}") from exc
     return p
+
+
+def _copy_parameters(aruco, p):
+    """A new ``DetectorParameters`` with every field of ``p``."""
+    out = aruco.DetectorParameters() if hasattr(aruco, "ArucoDetector") else aruco.DetectorParameters_create()
+    for name in dir(p):
+        if not name.startswith("_") and not callable(getattr(p, name)):
+            setattr(out, name, getattr(p, name))
+    return out
 
 
 def make_detector(dictionary: str = "DICT_4X4_50", corner_refinement: str = "SUBPIX",
@@ -193,7 +245,6 @@ EDGE_MAX_SHIFT_PX = 2.0     #: a refined corner farther than this from OpenCV's 
 #: Where the profiles sit along an edge (fraction of it) and the sample offsets across it (px).
 _EDGE_TS = np.linspace(EDGE_END_MARGIN, 1.0 - EDGE_END_MARGIN, EDGE_SAMPLES)
 _EDGE_OFFS = np.arange(-EDGE_HALF_WINDOW_PX, EDGE_HALF_WINDOW_PX + 1e-9, EDGE_STEP_PX)
-_NEXT = np.array([1, 2, 3, 0])                                       # corner k+1
 #: Sample weights summing the 3 samples at the dark (column 0) and bright (column 1) end of a profile.
 _EDGE_END_SUMS = np.zeros((_EDGE_OFFS.size, 2))
 _EDGE_END_SUMS[:3, 0] = _EDGE_END_SUMS[-3:, 1] = 1.0

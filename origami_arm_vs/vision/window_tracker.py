@@ -6,7 +6,10 @@ while the markers cover a few thousand pixels of it. :class:`WindowTracker` wrap
 frame, runs it on one crop per expected marker: the marker's last bounding box grown on every side
 by ``margin_ratio`` × its side plus ``motion_px`` (:func:`window_box`). Corners found in a crop
 are offset back to full-frame pixel coordinates (integer coordinates at pixel centres, as the
-detector reports them, so the offset is the crop's integer origin and nothing else).
+detector reports them, so the offset is the crop's integer origin and nothing else). A detector
+with ``detect_expected(image, ids, frame_shape)`` (``Detector`` has it) is asked for the one
+expected id per crop and told the frame's shape, so it edge-refines nothing else and drops the
+crop's short contours as the frame would (``Detector.detect_expected``: same corners, less time).
 
 The whole frame is searched instead when
 
@@ -102,16 +105,24 @@ def window_box(corners: np.ndarray, image_shape: tuple[int, ...], config: Window
 
     ``None`` when nothing of the box is left inside the image (the marker left the frame).
     """
-    q = np.asarray(corners, dtype=float).reshape(4, 2)
+    (ax, ay), (bx, by), (cx, cy), (dx, dy) = np.asarray(corners, dtype=float).reshape(4, 2).tolist()
     h, w = int(image_shape[0]), int(image_shape[1])
-    lo, hi = q.min(axis=0), q.max(axis=0)
-    side = float(np.max(hi - lo))
+    lox, hix, loy, hiy = min(ax, bx, cx, dx), max(ax, bx, cx, dx), min(ay, by, cy, dy), max(ay, by, cy, dy)
+    side = max(hix - lox, hiy - loy)
     margin = max(config.margin_ratio * side, MIN_MARGIN_PX) + config.motion_px
-    x0, y0 = max(int(math.floor(lo[0] - margin)), 0), max(int(math.floor(lo[1] - margin)), 0)
-    x1, y1 = min(int(math.ceil(hi[0] + margin)) + 1, w), min(int(math.ceil(hi[1] + margin)) + 1, h)
+    x0, y0 = max(int(math.floor(lox - margin)), 0), max(int(math.floor(loy - margin)), 0)
+    x1, y1 = min(int(math.ceil(hix + margin)) + 1, w), min(int(math.ceil(hiy + margin)) + 1, h)
     if x1 <= x0 or y1 <= y0:
         return None
     return x0, y0, x1, y1
+
+
+def _detect_then_filter(detector):
+    """``detect_expected(image, ids, frame_shape=None)`` for a detector with ``detect(image)`` only."""
+    def detect_expected(image, ids, frame_shape=None):
+        found = detector.detect(image)
+        return {i: found[i] for i in ids if i in found}
+    return detect_expected
 
 
 class WindowTracker:
@@ -128,6 +139,11 @@ class WindowTracker:
             raise ConfigurationError(f"window tracking needs a WindowConfig, got {type(config).__name__}")
         self.detector = detector
         self.ids = ids
+        # A detector with Detector.detect_expected is told what the tracker keeps (one id per crop,
+        # the expected ids on the full frame) and the frame each crop comes from, so it refines
+        # nothing else and filters the crop's contours as in the frame; any other detect(image)
+        # detector is given the image alone.
+        self._detect = getattr(detector, "detect_expected", None) or _detect_then_filter(detector)
         self.config = config
         self._last: dict[int, np.ndarray] = {}      # id -> corners (px, full frame) of its last detection
         self._shape: Optional[tuple[int, int]] = None
@@ -167,7 +183,7 @@ class WindowTracker:
             reason = SEARCH_MISSED
         self._shape = shape
         self._since_full = 0
-        found = self.detector.detect(img)
+        found = self._detect(img, self.ids)
         return self._keep({i: found[i] for i in self.ids if i in found}, reason)
 
     def _search_windows(self, img: np.ndarray) -> Optional[dict[int, np.ndarray]]:
@@ -178,8 +194,9 @@ class WindowTracker:
             if box is None:
                 return None
             x0, y0, x1, y1 = box
-            # A view, not a copy: the detector makes it contiguous when it converts it to gray.
-            hit = self.detector.detect(img[y0:y1, x0:x1]).get(i)
+            # A view, not a copy: the detector makes it contiguous when it converts it to gray
+            # (the crop's pixels only; converting the whole frame once costs ~20x one crop).
+            hit = self._detect(img[y0:y1, x0:x1], (i,), img.shape).get(i)
             if hit is None:
                 return None
             out[i] = hit + np.array([x0, y0], dtype=float)
