@@ -87,7 +87,7 @@ class Detector:
         self._parameters = parameters
         self.legacy = legacy
         self._detector = None if legacy else _aruco().ArucoDetector(dictionary, parameters)
-        # detect_expected's crops: the same parameters but for minMarkerPerimeterRate, set per crop.
+        # detect_windows' boxes: the same parameters but for minMarkerPerimeterRate, set per box.
         self._crop_parameters = _copy_parameters(_aruco(), parameters)
         self._crop_detector = None if legacy else _aruco().ArucoDetector(dictionary, self._crop_parameters)
 
@@ -98,42 +98,50 @@ class Detector:
         more than once keeps its largest instance (a physical marker exists once; a smaller copy is
         a reflection or a false positive). Raises :class:`InvalidInputError` on other inputs.
         """
-        return self._detect(image, None, None)
+        gray = self._gray(_checked_image(image))
+        found = {} if gray is None else self._find(gray, None, None)
+        return self._refine([(gray, found)])[0]
 
-    def detect_expected(self, image: np.ndarray, ids, frame_shape: Optional[tuple[int, ...]] = None
-                        ) -> dict[int, np.ndarray]:
-        """:meth:`detect` for the markers ``ids`` only, in an image that may be a crop of a frame.
+    def detect_windows(self, image: np.ndarray, windows) -> list[dict[int, np.ndarray]]:
+        """:meth:`detect` in search windows of one frame, for the markers expected in each.
 
-        What window tracking (:mod:`~origami_arm_vs.vision.window_tracker`) asks for, at a
-        fraction of :meth:`detect`'s cost on a crop and with its corners:
+        ``image`` as :meth:`detect` takes it (the whole frame); ``windows`` a sequence of
+        ``((x0, y0, x1, y1), ids)``: a box (px, ``x1``/``y1`` exclusive, inside the image) and
+        the marker ids to report from it. Per window, marker id -> (4, 2) corners (px, relative to
+        the box's origin ``(x0, y0)``, ArUco order) of those ids found in the box's pixels. What
+        window tracking (:mod:`~origami_arm_vs.vision.window_tracker`) asks for, with the corners
+        :meth:`detect` finds on the same pixels and at a fraction of its time:
 
-        * markers of other ids are neither edge-refined nor returned (the tracker drops them);
-        * ``frame_shape`` (h, w[, c]) px: the frame ``image`` was cut from. OpenCV drops contours
-          shorter than ``minMarkerPerimeterRate`` × the image's larger side before anything else;
-          on a ~130 px crop that keeps contours the full frame would have dropped (4 px instead of
-          38 px at 720p), mostly the 3 px threshold window's texture and noise, and analysing
-          them was ~15-30 % of ArUco's time on the crop. With ``frame_shape`` the crop drops what
-          the frame drops (the same length in px). A marker's own contour is ~3-4× its side, far
-          above that length on any marker ArUco finds, and a dropped contour is smaller than it:
-          it cannot become the marker, and OpenCV prefers the largest of close candidates. Without
-          ``frame_shape`` (or on the frame itself) the image's own size, as :meth:`detect`.
+        * markers of other ids are neither edge-refined nor returned;
+        * OpenCV drops contours shorter than ``minMarkerPerimeterRate`` × the image's larger side
+          before anything else: on a ~130 px crop that keeps contours the frame drops (4 px
+          instead of 38 px at 720p), mostly the 3 px threshold window's texture and noise, and
+          analysing them was ~15-30 % of ArUco's time on a crop. A box here drops what the frame
+          drops (the same length in px). A marker's contour is ~3-4× its side, far above that on
+          any marker ArUco finds, and a dropped contour is smaller: it cannot become the marker,
+          and OpenCV keeps the largest of close candidates;
+        * the edge refinement of all windows' markers is one :func:`refine_edges_many` call.
+
+        A box covering the whole image is :meth:`detect` restricted to its ids.
         """
-        wanted = frozenset(int(i) for i in ids)
-        img = np.asarray(image)
-        rate = None
-        if frame_shape is not None and img.ndim >= 2 and min(img.shape[:2]) > 0:
-            frame_side = max(int(frame_shape[0]), int(frame_shape[1]))
-            crop_side = max(int(img.shape[0]), int(img.shape[1]))
-            if frame_side != crop_side:
-                rate = self._parameters.minMarkerPerimeterRate * frame_side / crop_side
-        return self._detect(img, wanted, rate)
+        img = _checked_image(image)
+        h, w = int(img.shape[0]), int(img.shape[1])
+        frame_side = max(h, w)
+        base_rate = self._parameters.minMarkerPerimeterRate
+        found = []
+        for box, ids in windows:
+            x0, y0, x1, y1 = (int(v) for v in box)
+            if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
+                raise InvalidInputError(f"search window {box!r} is not a non-empty box inside the {w}x{h} image")
+            gray = self._gray(img[y0:y1, x0:x1])
+            side = max(y1 - y0, x1 - x0)
+            rate = None if side == frame_side else base_rate * frame_side / side
+            found.append((gray, {} if gray is None else self._find(gray, frozenset(int(i) for i in ids), rate)))
+        return self._refine(found)
 
-    def _detect(self, image, wanted: Optional[frozenset], min_perimeter_rate: Optional[float]
-                ) -> dict[int, np.ndarray]:
-        img = np.asarray(image)
-        if img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] in (1, 3, 4))):
-            raise InvalidInputError(
-                f"marker detection needs a uint8 gray (h, w) or BGR (h, w, 3) image, got {img.dtype} {img.shape}")
+    @staticmethod
+    def _gray(img: np.ndarray) -> Optional[np.ndarray]:
+        """A checked image (or a view of one) as contiguous uint8 gray; ``None`` when too small for ArUco."""
         if img.ndim == 3:
             if img.shape[2] == 1:
                 img = img[:, :, 0]
@@ -142,8 +150,13 @@ class Detector:
                 code = cv2.COLOR_BGR2GRAY if img.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
                 img = cv2.cvtColor(img, code)
         if img.shape[0] < 8 or img.shape[1] < 8:
-            return {}
-        img = np.ascontiguousarray(img)
+            return None
+        return np.ascontiguousarray(img)
+
+    def _find(self, gray: np.ndarray, wanted: Optional[frozenset], min_perimeter_rate: Optional[float]
+              ) -> dict[int, np.ndarray]:
+        """OpenCV's markers in ``gray`` (the largest instance per id; only ``wanted`` ids unless
+        ``None``), unrefined; ``min_perimeter_rate`` replaces ``minMarkerPerimeterRate`` if given."""
         params, detector = self._parameters, self._detector
         if min_perimeter_rate is not None:
             params, detector = self._crop_parameters, self._crop_detector
@@ -151,9 +164,9 @@ class Detector:
             if detector is not None:
                 detector.setDetectorParameters(params)
         if self.legacy:
-            corners, ids, _ = _aruco().detectMarkers(img, self._dictionary, parameters=params)
+            corners, ids, _ = _aruco().detectMarkers(gray, self._dictionary, parameters=params)
         else:
-            corners, ids, _ = detector.detectMarkers(img)
+            corners, ids, _ = detector.detectMarkers(gray)
         out: dict[int, np.ndarray] = {}
         if ids is None:
             return out
@@ -167,9 +180,22 @@ class Detector:
             area = 0.5 * abs((x0 * y1 + x1 * y2 + x2 * y3 + x3 * y0) - (y0 * x1 + y1 * x2 + y2 * x3 + y3 * x0))
             if i not in out or area > best_area[i]:
                 out[i], best_area[i] = q, area
-        if self.edge_refinement:
-            out = {k: refine_edges(img, q) for k, q in out.items()}
         return out
+
+    def _refine(self, found: list) -> list[dict[int, np.ndarray]]:
+        """``[(gray, {id: corners})]`` -> ``[{id: corners}]``, edge-refined (if on) in one batch."""
+        if not self.edge_refinement:
+            return [f for _, f in found]
+        refined = iter(refine_edges_many([(gray, q) for gray, f in found for q in f.values()]))
+        return [{i: next(refined) for i in f} for _, f in found]
+
+
+def _checked_image(image) -> np.ndarray:
+    img = np.asarray(image)
+    if img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] in (1, 3, 4))):
+        raise InvalidInputError(
+            f"marker detection needs a uint8 gray (h, w) or BGR (h, w, 3) image, got {img.dtype} {img.shape}")
+    return img
 
 
 def _parameters(aruco, corner_refinement: str, params: Optional[dict]):
@@ -250,8 +276,6 @@ _EDGE_END_SUMS = np.zeros((_EDGE_OFFS.size, 2))
 _EDGE_END_SUMS[:3, 0] = _EDGE_END_SUMS[-3:, 1] = 1.0
 #: Distance (px) from the window centre of the crossing between sample s and s + 1.
 _EDGE_CROSS_DIST = np.abs(_EDGE_OFFS[:-1] + 0.5 * EDGE_STEP_PX)
-#: Flat index of sample 0 of each (edge, profile) in the (4, EDGE_SAMPLES, samples) profile array.
-_EDGE_FLAT_BASE = (np.arange(4 * EDGE_SAMPLES) * _EDGE_OFFS.size).reshape(4, EDGE_SAMPLES)
 
 
 def refine_edges(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
@@ -265,81 +289,115 @@ def refine_edges(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
     a guess) when an edge has too few usable profiles, two edges are near parallel, or a corner
     would move more than :data:`EDGE_MAX_SHIFT_PX`.
     """
+    return refine_edges_many([(gray, corners)])[0]
+
+
+def refine_edges_many(markers) -> list[np.ndarray]:
+    """:func:`refine_edges` of several markers, ``markers`` a sequence of (gray image, (4, 2) px
+    corners in it) pairs (one image or one per marker, e.g. search windows): the list of refined
+    corners, each what :func:`refine_edges` returns for its pair, in about the time of one marker.
+    """
     import cv2  # noqa: PLC0415
 
-    # The cost of this function is numpy's per-call overhead, not its arithmetic (a call costs
-    # 1-3 µs on 4 numbers or on 2000, and a broadcast whose innermost axis is x/y, of length 2,
-    # costs ~10x that; a Python loop per edge with numpy inside was ~1 ms a marker). So: the
-    # per-edge and per-corner geometry (4 numbers each) in plain Python floats; numpy only for the
-    # (edge, profile, sample) arrays, laid out x/y-first so every inner loop runs along profiles
-    # or samples, in as few calls as the same formulas allow (one matrix product for the profile ends, one
-    # compare for the crossings, flat indexing for the crossing samples).
-    q = np.asarray(corners, dtype=float)
-    img = np.asarray(gray)
-    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = q.tolist()
-    xs, ys = (x0, x1, x2, x3), (y0, y1, y2, y3)
-    cx, cy = (x0 + x1 + x2 + x3) / 4.0, (y0 + y1 + y2 + y3) / 4.0
-    geo = [[], [], [], [], [], []]                                 # per edge: start a, direction d, normal n (x, y)
-    for k in range(4):                                             # edge k runs from corner k to k+1
-        ax, ay, bx, by = xs[k], ys[k], xs[(k + 1) % 4], ys[(k + 1) % 4]
-        dx, dy = bx - ax, by - ay
-        length = math.hypot(dx, dy)
-        if length < 4.0 * EDGE_HALF_WINDOW_PX:
-            return q
-        nx, ny = dy / length, -dx / length
-        if (0.5 * (ax + bx) - cx) * nx + (0.5 * (ay + by) - cy) * ny < 0:   # outwards: dark → bright
-            nx, ny = -nx, -ny
-        for row, v in zip(geo, (ax, ay, dx, dy, nx, ny)):
-            row.append(v)
-    geo = np.array(geo)
-    a, d, n = geo[0:2, :, None], geo[2:4, :, None], geo[4:6, :, None]   # (xy, edge, 1)
+    # The cost is numpy's per-call overhead, not its arithmetic (a call costs 1-3 µs on 4 numbers
+    # or on 4000, and a broadcast whose innermost axis is x/y, of length 2, ~10x that; a Python
+    # loop per edge with numpy inside was ~1 ms a marker). So: the per-edge and per-corner geometry
+    # (4 numbers a marker) in plain Python floats; numpy only for the (edge, profile, sample) arrays
+    # of all markers at once, laid out x/y-first so every inner loop runs along profiles or samples,
+    # in as few calls as the same formulas allow (one matrix product for the profile ends, one
+    # compare for the crossings, flat indexing for the crossing samples). Every step is per row
+    # (edge or profile), so a marker's result does not depend on the others in the batch.
+    qs = [np.asarray(q, dtype=float) for _, q in markers]
+    out = list(qs)                                                 # the fallback: corners as given
+    geo: list[list[float]] = [[], [], [], [], [], []]              # per edge: start a, direction d, normal n (x, y)
+    live = []                                                      # markers with four profilable edges
+    for idx, q in enumerate(qs):
+        (x0, y0), (x1, y1), (x2, y2), (x3, y3) = q.tolist()
+        xs, ys = (x0, x1, x2, x3), (y0, y1, y2, y3)
+        cx, cy = (x0 + x1 + x2 + x3) / 4.0, (y0 + y1 + y2 + y3) / 4.0
+        edges = []
+        for k in range(4):                                         # edge k runs from corner k to k+1
+            ax, ay, bx, by = xs[k], ys[k], xs[(k + 1) % 4], ys[(k + 1) % 4]
+            dx, dy = bx - ax, by - ay
+            length = math.hypot(dx, dy)
+            if length < 4.0 * EDGE_HALF_WINDOW_PX:
+                break
+            nx, ny = dy / length, -dx / length
+            if (0.5 * (ax + bx) - cx) * nx + (0.5 * (ay + by) - cy) * ny < 0:   # outwards: dark → bright
+                nx, ny = -nx, -ny
+            edges.append((ax, ay, dx, dy, nx, ny))
+        else:
+            for e in edges:
+                for row, v in zip(geo, e):
+                    row.append(v)
+            live.append(idx)
+    if not live:
+        return out
+    nm, ns, no = len(live), EDGE_SAMPLES, _EDGE_OFFS.size
+    geo_a = np.array(geo)
+    a, d, n = geo_a[0:2, :, None], geo_a[2:4, :, None], geo_a[4:6, :, None]   # (xy, edge, 1)
     pts = a + d * _EDGE_TS                                         # (xy, edge, profile)
-    # The sample positions as a one-row map: remap splits its output by rows over OpenCV's threads,
-    # which on 2000 samples costs more than it saves (measured ~17 µs as (profiles, samples), ~12 µs
-    # as one row, the same values).
-    grid = (pts[..., None] + n[..., None] * _EDGE_OFFS).reshape(2, 1, -1).astype(np.float32)
-    prof = cv2.remap(img, grid[0], grid[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(float)
-    prof = prof.reshape(4 * EDGE_SAMPLES, _EDGE_OFFS.size)
+    # The sample positions as one row per marker: remap splits its output by rows over OpenCV's
+    # threads, which on 2000 samples costs more than it saves (~17 µs as (profiles, samples),
+    # ~12 µs as one row; the same values).
+    grid = (pts[..., None] + n[..., None] * _EDGE_OFFS).reshape(2, nm, -1).astype(np.float32)
+    prof = [cv2.remap(np.asarray(markers[idx][0]), grid[0, k:k + 1], grid[1, k:k + 1], cv2.INTER_LINEAR,
+                      borderMode=cv2.BORDER_REPLICATE) for k, idx in enumerate(live)]
+    prof = (prof[0] if nm == 1 else np.concatenate(prof)).astype(float).reshape(4 * nm * ns, no)
     ends = np.dot(prof, _EDGE_END_SUMS) / 3.0                      # mean of the 3 samples at each end (exact sums)
-    prof = prof.reshape(4, EDGE_SAMPLES, _EDGE_OFFS.size)
-    lo, hi = ends[:, 0].reshape(4, EDGE_SAMPLES), ends[:, 1].reshape(4, EDGE_SAMPLES)
+    prof = prof.reshape(4 * nm, ns, no)
+    lo, hi = ends[:, 0].reshape(4 * nm, ns), ends[:, 1].reshape(4 * nm, ns)
     mid = 0.5 * (lo + hi)
     above = prof >= mid[..., None]
     cross = above[..., 1:] > above[..., :-1]                       # sample s below mid, s + 1 at or above it
     ok = ((hi - lo) > EDGE_MIN_CONTRAST) & cross.any(axis=-1)
     cnt = ok.sum(axis=1)
-    if cnt.min() < EDGE_MIN_PROFILES:
-        return q
+    usable = (cnt.reshape(nm, 4).min(axis=1) >= EDGE_MIN_PROFILES).tolist()
+    if not any(usable):
+        return out
     # Per profile, the crossing nearest the window centre (the detected edge).
     j = np.argmin(np.where(cross, _EDGE_CROSS_DIST, np.inf), axis=-1)
-    flat = _EDGE_FLAT_BASE + j
+    flat = (np.arange(4 * nm * ns) * no).reshape(4 * nm, ns) + j
     p0, p1 = prof.ravel()[flat], prof.ravel()[flat + 1]
     frac = (mid - p0) / np.where(ok, p1 - p0, 1.0)                   # p1 > p0 where ok (a crossing)
     e = pts + (_EDGE_OFFS[j] + frac * EDGE_STEP_PX) * n            # (xy, edge, profile)
-    # Total-least-squares line per edge through its usable points: centroid and principal axis.
+    # Total-least-squares line per edge through its usable points: centroid and principal axis
+    # (an edge without any belongs to an unusable marker: its zeros are never read).
     w = ok.astype(float)
-    m = (e * w).sum(axis=-1) / cnt                                 # (xy, edge)
+    m = (e * w).sum(axis=-1) / np.maximum(cnt, 1)                  # (xy, edge)
     r = (e - m[..., None]) * w
     mom = (r.transpose(1, 0, 2) @ r.transpose(1, 2, 0)).tolist()   # per edge [[sxx, sxy], [sxy, syy]]
     ml = m.T.tolist()
+    for k, idx in enumerate(live):
+        if usable[k]:
+            refined = _intersect_edges(ml[4 * k:4 * k + 4], mom[4 * k:4 * k + 4], qs[idx].tolist())
+            if refined is not None:
+                out[idx] = np.array(refined)
+    return out
+
+
+def _intersect_edges(centroids, moments, corners) -> Optional[list]:
+    """The 4 corners (px) where neighbouring edge lines meet, each line through its points'
+    centroid along their principal axis (``moments`` [[sxx, sxy], [sxy, syy]]); ``None`` when two
+    edges are near parallel or a corner lands more than :data:`EDGE_MAX_SHIFT_PX` from ``corners``."""
     u = []
-    for (sxx, sxy), (_, syy) in mom:
+    for (sxx, sxy), (_, syy) in moments:
         theta = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
         u.append((math.cos(theta), math.sin(theta)))
-    # Corner k joins edge k-1 (into it) and edge k (out of it).
     out = []
-    for k in range(4):
-        (pix, piy), (dix, diy) = ml[k - 1], u[k - 1]
-        (pox, poy), (dox, doy) = ml[k], u[k]
+    for k in range(4):                         # corner k joins edge k-1 (into it) and edge k (out of it)
+        (pix, piy), (dix, diy) = centroids[k - 1], u[k - 1]
+        (pox, poy), (dox, doy) = centroids[k], u[k]
         den = dix * (-doy) - diy * (-dox)
         if abs(den) < 0.2:                     # edges within ~11° of parallel: not a square's corner
-            return q
+            return None
         s1 = ((pox - pix) * (-doy) - (poy - piy) * (-dox)) / den
         ox, oy = pix + s1 * dix, piy + s1 * diy
-        if not (math.isfinite(ox) and math.isfinite(oy)) or math.hypot(ox - xs[k], oy - ys[k]) > EDGE_MAX_SHIFT_PX:
-            return q
+        if not (math.isfinite(ox) and math.isfinite(oy)) or math.hypot(ox - corners[k][0], oy - corners[k][1]) > \
+                EDGE_MAX_SHIFT_PX:
+            return None
         out.append((ox, oy))
-    return np.array(out)
+    return out
 
 
 def marker_image(dictionary: str, marker_id: int, side_px: int, border_bits: int = 1) -> np.ndarray:

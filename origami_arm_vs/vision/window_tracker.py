@@ -7,9 +7,10 @@ frame, runs it on one crop per expected marker: the marker's last bounding box g
 by ``margin_ratio`` × its side plus ``motion_px`` (:func:`window_box`). Corners found in a crop
 are offset back to full-frame pixel coordinates (integer coordinates at pixel centres, as the
 detector reports them, so the offset is the crop's integer origin and nothing else). A detector
-with ``detect_expected(image, ids, frame_shape)`` (``Detector`` has it) is asked for the one
-expected id per crop and told the frame's shape, so it edge-refines nothing else and drops the
-crop's short contours as the frame would (``Detector.detect_expected``: same corners, less time).
+with ``detect_windows(image, [(box, ids), ...])`` (``Detector`` has it) is given the frame and the
+boxes with the one id expected in each, so it edge-refines nothing else, drops a crop's short
+contours as the frame would and refines both markers in one batch (``Detector.detect_windows``:
+the same corners in less time); any other detector is given the crops one by one.
 
 The whole frame is searched instead when
 
@@ -117,12 +118,16 @@ def window_box(corners: np.ndarray, image_shape: tuple[int, ...], config: Window
     return x0, y0, x1, y1
 
 
-def _detect_then_filter(detector):
-    """``detect_expected(image, ids, frame_shape=None)`` for a detector with ``detect(image)`` only."""
-    def detect_expected(image, ids, frame_shape=None):
-        found = detector.detect(image)
-        return {i: found[i] for i in ids if i in found}
-    return detect_expected
+def _crop_by_crop(detector):
+    """``detect_windows(image, windows)`` (as ``Detector``'s) for a detector with ``detect(image)`` only."""
+    def detect_windows(image, windows):
+        out = []
+        for (x0, y0, x1, y1), ids in windows:
+            # A view, not a copy: the detector makes it contiguous when it converts it to gray.
+            found = detector.detect(image[y0:y1, x0:x1])
+            out.append({i: found[i] for i in ids if i in found})
+        return out
+    return detect_windows
 
 
 class WindowTracker:
@@ -139,11 +144,10 @@ class WindowTracker:
             raise ConfigurationError(f"window tracking needs a WindowConfig, got {type(config).__name__}")
         self.detector = detector
         self.ids = ids
-        # A detector with Detector.detect_expected is told what the tracker keeps (one id per crop,
-        # the expected ids on the full frame) and the frame each crop comes from, so it refines
-        # nothing else and filters the crop's contours as in the frame; any other detect(image)
-        # detector is given the image alone.
-        self._detect = getattr(detector, "detect_expected", None) or _detect_then_filter(detector)
+        # A detector with Detector.detect_windows is told what the tracker keeps (one id per crop,
+        # the expected ids on the full frame), so it refines nothing else; any other
+        # detect(image) detector is given each crop alone (module docstring).
+        self._detect_windows = getattr(detector, "detect_windows", None) or _crop_by_crop(detector)
         self.config = config
         self._last: dict[int, np.ndarray] = {}      # id -> corners (px, full frame) of its last detection
         self._shape: Optional[tuple[int, int]] = None
@@ -183,23 +187,22 @@ class WindowTracker:
             reason = SEARCH_MISSED
         self._shape = shape
         self._since_full = 0
-        found = self._detect(img, self.ids)
+        found = self._detect_windows(img, [((0, 0, shape[1], shape[0]), self.ids)])[0]
         return self._keep({i: found[i] for i in self.ids if i in found}, reason)
 
     def _search_windows(self, img: np.ndarray) -> Optional[dict[int, np.ndarray]]:
-        """Every expected marker from its own crop, or ``None`` as soon as one crop misses."""
+        """Every expected marker from its own crop, or ``None`` when one crop misses."""
+        boxes = [window_box(self._last[i], img.shape, self.config) for i in self.ids]
+        if any(b is None for b in boxes):
+            return None
+        # Each crop's pixels converted to gray by the detector, not the whole frame once: that
+        # costs ~20x one crop.
+        found = self._detect_windows(img, [(b, (i,)) for b, i in zip(boxes, self.ids)])
         out = {}
-        for i in self.ids:
-            box = window_box(self._last[i], img.shape, self.config)
-            if box is None:
+        for (x0, y0, _, _), i, hits in zip(boxes, self.ids, found):
+            if i not in hits:
                 return None
-            x0, y0, x1, y1 = box
-            # A view, not a copy: the detector makes it contiguous when it converts it to gray
-            # (the crop's pixels only; converting the whole frame once costs ~20x one crop).
-            hit = self._detect(img[y0:y1, x0:x1], (i,), img.shape).get(i)
-            if hit is None:
-                return None
-            out[i] = hit + np.array([x0, y0], dtype=float)
+            out[i] = hits[i] + np.array([x0, y0], dtype=float)
         return out
 
     def _keep(self, found: dict[int, np.ndarray], reason: str) -> dict[int, np.ndarray]:
