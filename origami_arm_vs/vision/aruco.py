@@ -18,7 +18,18 @@ turns the heading by up to ~0.5° on a 40 px marker. Fitting a straight line to 
 black-square edges, from the 50 % crossing of the dark–bright profile across the edge at many points
 along it, and intersecting neighbouring lines uses the whole edge instead of a corner window:
 on rendered 1280×720 frames the end-effector heading error drops from median 0.37° to 0.02° and the
-centre error from 0.07 px to 0.01 px (measured, see test/test_render_aruco.py).
+centre error from 0.07 px to 0.01 px (measured, see test/test_render_aruco.py). Its cost is its
+~45 numpy calls, not its samples: :func:`refine_edges_many` refines several markers (of one image
+or of several search windows) in one batch, ~1.3× one marker's time for two.
+
+Window tracking (:mod:`~origami_arm_vs.vision.window_tracker`) calls
+:meth:`Detector.detect_windows`: one frame, one box per expected marker, only that marker refined,
+the box's contours filtered by the frame's length in px, one refinement batch for all boxes.
+OpenCV's thread count (``cv2.setNumThreads``) is left at OpenCV's default: on the 2-core machine
+ArUco on a 130 px crop was faster with both threads when hot (~1.4 against ~1.5 ms a windowed
+frame, alternating in one process) and equal in the bench's render-detect loop under load, and the
+full frame needs them (5.1 against 11.3 ms). Only the refinement's ``cv2.remap`` is kept off the
+thread pool (one row: splitting 2000 samples over threads cost more than it saved).
 
 ``cv2`` is imported on first use, so the rest of the core imports without OpenCV.
 """
