@@ -25,11 +25,14 @@ or of several search windows) in one batch, ~1.3× one marker's time for two.
 Window tracking (:mod:`~origami_arm_vs.vision.window_tracker`) calls
 :meth:`Detector.detect_windows`: one frame, one box per expected marker, only that marker refined,
 the box's contours filtered by the frame's length in px, one refinement batch for all boxes.
-OpenCV's thread count (``cv2.setNumThreads``) is left at OpenCV's default: on the 2-core machine
-ArUco on a 130 px crop was faster with both threads when hot (~1.4 against ~1.5 ms a windowed
-frame, alternating in one process) and equal in the bench's render-detect loop under load, and the
-full frame needs them (5.1 against 11.3 ms). Only the refinement's ``cv2.remap`` is kept off the
-thread pool (one row: splitting 2000 samples over threads cost more than it saved).
+OpenCV's thread count (``cv2.setNumThreads``) is left at OpenCV's default, a process-wide
+setting this module does not touch. On the 2-core machine, alternating in one process: at load
+~1.5 both threads were a little faster on the crops (1.38 against 1.54 ms a windowed frame); at
+load ~4 one thread had the same median and a far lower p90 (1.8 against 5.6-6 ms: a parallel
+ArUco step waits for a worker another process holds); the full frame needs both (5.1 against
+11.3 ms at load ~1.5); and switching around each windowed frame stops and restarts OpenCV's
+workers (0.13 ms median, 4 ms p90). Only the refinement's ``cv2.remap`` is kept off the thread
+pool (one row: splitting 2000 samples over threads cost more than it saved).
 
 ``cv2`` is imported on first use, so the rest of the core imports without OpenCV.
 """
