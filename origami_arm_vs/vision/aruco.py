@@ -129,8 +129,8 @@ class Detector:
         * markers of other ids are neither edge-refined nor returned;
         * OpenCV drops contours shorter than ``minMarkerPerimeterRate`` × the image's larger side
           before anything else: on a ~130 px crop that keeps contours the frame drops (4 px
-          instead of 38 px at 720p), mostly the 3 px threshold window's texture and noise, and
-          analysing them was ~15-30 % of ArUco's time on a crop. A box here drops what the frame
+          instead of 38 px at 720p), small texture and noise contours, and analysing them was
+          ~10-30 % of ArUco's time on a crop (measured, by crop). A box here drops what the frame
           drops (the same length in px). A marker's contour is ~3-4× its side, far above that on
           any marker ArUco finds, and a dropped contour is smaller: it cannot become the marker,
           and OpenCV keeps the largest of close candidates;
