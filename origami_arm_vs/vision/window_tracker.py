@@ -6,7 +6,11 @@ while the markers cover a few thousand pixels of it. :class:`WindowTracker` wrap
 frame, runs it on one crop per expected marker: the marker's last bounding box grown on every side
 by ``margin_ratio`` × its side plus ``motion_px`` (:func:`window_box`). Corners found in a crop
 are offset back to full-frame pixel coordinates (integer coordinates at pixel centres, as the
-detector reports them, so the offset is the crop's integer origin and nothing else).
+detector reports them, so the offset is the crop's integer origin and nothing else). A detector
+with ``detect_windows(image, [(box, ids), ...])`` (``Detector`` has it) is given the frame and the
+boxes with the one id expected in each, so it edge-refines nothing else, drops a crop's short
+contours as the frame would and refines both markers in one batch (``Detector.detect_windows``:
+the same corners in less time); any other detector is given the crops one by one.
 
 The whole frame is searched instead when
 
@@ -102,16 +106,28 @@ def window_box(corners: np.ndarray, image_shape: tuple[int, ...], config: Window
 
     ``None`` when nothing of the box is left inside the image (the marker left the frame).
     """
-    q = np.asarray(corners, dtype=float).reshape(4, 2)
+    (ax, ay), (bx, by), (cx, cy), (dx, dy) = np.asarray(corners, dtype=float).reshape(4, 2).tolist()
     h, w = int(image_shape[0]), int(image_shape[1])
-    lo, hi = q.min(axis=0), q.max(axis=0)
-    side = float(np.max(hi - lo))
+    lox, hix, loy, hiy = min(ax, bx, cx, dx), max(ax, bx, cx, dx), min(ay, by, cy, dy), max(ay, by, cy, dy)
+    side = max(hix - lox, hiy - loy)
     margin = max(config.margin_ratio * side, MIN_MARGIN_PX) + config.motion_px
-    x0, y0 = max(int(math.floor(lo[0] - margin)), 0), max(int(math.floor(lo[1] - margin)), 0)
-    x1, y1 = min(int(math.ceil(hi[0] + margin)) + 1, w), min(int(math.ceil(hi[1] + margin)) + 1, h)
+    x0, y0 = max(int(math.floor(lox - margin)), 0), max(int(math.floor(loy - margin)), 0)
+    x1, y1 = min(int(math.ceil(hix + margin)) + 1, w), min(int(math.ceil(hiy + margin)) + 1, h)
     if x1 <= x0 or y1 <= y0:
         return None
     return x0, y0, x1, y1
+
+
+def _crop_by_crop(detector):
+    """``detect_windows(image, windows)`` (as ``Detector``'s) for a detector with ``detect(image)`` only."""
+    def detect_windows(image, windows):
+        out = []
+        for (x0, y0, x1, y1), ids in windows:
+            # A view, not a copy: the detector makes it contiguous when it converts it to gray.
+            found = detector.detect(image[y0:y1, x0:x1])
+            out.append({i: found[i] for i in ids if i in found})
+        return out
+    return detect_windows
 
 
 class WindowTracker:
@@ -128,6 +144,10 @@ class WindowTracker:
             raise ConfigurationError(f"window tracking needs a WindowConfig, got {type(config).__name__}")
         self.detector = detector
         self.ids = ids
+        # A detector with Detector.detect_windows is told what the tracker keeps (one id per crop,
+        # the expected ids on the full frame), so it refines nothing else; any other
+        # detect(image) detector is given each crop alone (module docstring).
+        self._detect_windows = getattr(detector, "detect_windows", None) or _crop_by_crop(detector)
         self.config = config
         self._last: dict[int, np.ndarray] = {}      # id -> corners (px, full frame) of its last detection
         self._shape: Optional[tuple[int, int]] = None
@@ -167,22 +187,22 @@ class WindowTracker:
             reason = SEARCH_MISSED
         self._shape = shape
         self._since_full = 0
-        found = self.detector.detect(img)
+        found = self._detect_windows(img, [((0, 0, shape[1], shape[0]), self.ids)])[0]
         return self._keep({i: found[i] for i in self.ids if i in found}, reason)
 
     def _search_windows(self, img: np.ndarray) -> Optional[dict[int, np.ndarray]]:
-        """Every expected marker from its own crop, or ``None`` as soon as one crop misses."""
+        """Every expected marker from its own crop, or ``None`` when one crop misses."""
+        boxes = [window_box(self._last[i], img.shape, self.config) for i in self.ids]
+        if any(b is None for b in boxes):
+            return None
+        # Each crop's pixels converted to gray by the detector, not the whole frame once: that
+        # costs ~20x one crop.
+        found = self._detect_windows(img, [(b, (i,)) for b, i in zip(boxes, self.ids)])
         out = {}
-        for i in self.ids:
-            box = window_box(self._last[i], img.shape, self.config)
-            if box is None:
+        for (x0, y0, _, _), i, hits in zip(boxes, self.ids, found):
+            if i not in hits:
                 return None
-            x0, y0, x1, y1 = box
-            # A view, not a copy: the detector makes it contiguous when it converts it to gray.
-            hit = self.detector.detect(img[y0:y1, x0:x1]).get(i)
-            if hit is None:
-                return None
-            out[i] = hit + np.array([x0, y0], dtype=float)
+            out[i] = hits[i] + np.array([x0, y0], dtype=float)
         return out
 
     def _keep(self, found: dict[int, np.ndarray], reason: str) -> dict[int, np.ndarray]:
