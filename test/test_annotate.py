@@ -45,6 +45,18 @@ def test_fitted_arcs_one_colour_per_module():
     assert col2 > row1
 
 
+def test_three_modules_three_colours():
+    # Module 3 straight up from (440, 190) for 100 px, after the two of arcs_msg.
+    three = {**arcs_msg(active=2), "n_modules": 3, "base_u": (320.0, 320.0, 440.0), "base_v": (40.0, 190.0, 190.0),
+             "base_psi": (math.pi / 2, 0.0, -math.pi / 2), "s": (150.0, 120.0, 100.0), "kappa": (0.0, 0.0, 0.0),
+             "frozen": (1, 1, 0)}
+    out = draw(blank(), Overlay(arcs=three))
+    assert len(set(MODULE_COLOURS[:3])) == 3
+    for k, (u, v) in enumerate([(320, 110), (380, 190), (440, 140)]):
+        assert near(out, u, v, MODULE_COLOURS[k], tol=25), k
+        assert not any(near(out, u, v, MODULE_COLOURS[j], tol=25) for j in range(3) if j != k), k
+
+
 def test_desired_shape_reference_markers_and_preview():
     desired = {"n_modules": 1, "goal_u": 500.0, "goal_v": 300.0, "goal_psi": 0.0, "base_u": (100.0,),
                "base_v": (300.0,), "base_psi": (0.0,), "s_star": (400.0,), "kappa_star": (0.0,)}

@@ -311,3 +311,19 @@ def test_old_opencv_api_shim(monkeypatch, detector):
     assert legacy.calls["draw"] == 1
     with pytest.raises(ConfigurationError):
         aruco.make_detector("DICT_NOPE")
+
+
+@pytest.mark.parametrize("n", [3, 5])
+def test_each_of_n_modules_is_drawn_in_its_own_colour_and_both_markers_are_found(n):
+    cfg = SimConfig(n_modules=n, offset_error=(0.0,) * n, actuator_gain_error=(0.0,) * n)
+    sim = ArmSimulator(cfg)
+    sim.step([4.0, 6.0] * n, 6.0 / n)           # every module grown a little, bent a little; the tip in view
+    gt = sim.ground_truth()
+    img = render_frame(sim, RenderConfig(), ground_truth=gt)
+    colours = RenderConfig().module_colours[:n]
+    assert len(set(colours)) == n
+    for i, arc in enumerate(gt.arcs_mm):
+        u, v = np.round(sim.project(arc.point(0.5 * arc.s)[None])[0]).astype(int)
+        assert tuple(img[v, u]) == colours[i], (i, tuple(img[v, u]))
+    found = aruco.make_detector().detect(img)
+    assert set(found) >= {0, 1}

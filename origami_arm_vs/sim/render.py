@@ -50,7 +50,10 @@ class RenderConfig:
     height: int = 720
     background: tuple[int, int, int] = (235, 235, 235)
     body_width_px: int = 10
-    module_colours: tuple[tuple[int, int, int], ...] = ((0, 140, 255), (180, 80, 200))
+    #: Module 1..5: orange, purple, blue, dark red, olive (cycled beyond): distinct from one another,
+    #: from the grey plate and background, and from the markers' black and white.
+    module_colours: tuple[tuple[int, int, int], ...] = ((0, 140, 255), (180, 80, 200), (200, 120, 0), (40, 40, 170),
+                                                        (0, 150, 130))
     base_plate: bool = True
     marker_dictionary: str = "DICT_4X4_50"
     base_id: int = 0

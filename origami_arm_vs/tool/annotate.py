@@ -4,7 +4,7 @@
 :func:`origami_arm_vs.messages.as_dict` returns them) and returns a new image with:
 
 * the fitted arc of each module (``arcs``, ModuleArcs), one colour per module (:data:`MODULE_COLOURS`,
-  module 1 orange, module 2 cyan), the active module thicker, frozen modules thinner;
+  module 1 orange, 2 cyan, 3 purple, 4 brown, 5 yellow), the active module thicker, frozen modules thinner;
 * the desired shape (``desired``, DesiredShape) as a thin green chain, and its goal arrow;
 * the current growing reference (``reference``, Reference: ``s_ref``, ``kappa_ref`` of the active
   module, drawn from the active module's fitted base) in magenta;
@@ -30,7 +30,7 @@ from origami_arm_vs.model.arc import Arc, Pose
 from origami_arm_vs.errors import OrigamiArmError
 
 #: BGR colour of module 1, 2, ... (cycled).
-MODULE_COLOURS = ((0, 140, 255), (255, 200, 0))
+MODULE_COLOURS = ((0, 140, 255), (255, 200, 0), (200, 60, 160), (30, 80, 140), (0, 220, 230))
 DESIRED_COLOUR = (60, 200, 60)
 REFERENCE_COLOUR = (255, 0, 255)
 GOAL_COLOUR = (40, 40, 230)
