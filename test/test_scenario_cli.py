@@ -43,3 +43,12 @@ def test_unreachable_goal_exits_non_zero(tmp_path):
     sc.write_text("goal: {u_px: 640, v_px: 715, heading_deg: 90}\n")
     r = run_cli(str(sc), "--no-plots", "--out", str(tmp_path / "run"))
     assert r.returncode == 1 and "too_far" in r.stdout
+
+
+def test_the_three_module_scenario_converges_on_its_true_tip(tmp_path):
+    """Issue 16's acceptance command: exit 0, and the user's measure (the true tip) on the goal."""
+    r = run_cli("config/scenario_three_modules.yaml", "--no-plots", "--out", str(tmp_path / "run"))
+    assert r.returncode == 0, r.stdout + r.stderr
+    doc = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    (goal,) = doc["goals"]
+    assert goal["converged"] is True and len(goal["modules"]) == 3, goal.keys()

@@ -347,10 +347,12 @@ def test_deterministic_for_equal_seeds():
 
 
 def test_config_validation():
+    assert SimConfig(offset_error=(0.1,)).offset_error == (0.1, 0.1)   # one value: every module
+    assert SimConfig(n_modules=3).actuator_gain_error == (0.0, 0.0, 0.0)
+    with pytest.raises(ConfigurationError, match="one per module"):
+        SimConfig(n_modules=3, offset_error=(0.2, -0.2))   # a 2-module list on a 3-module arm
     with pytest.raises(ConfigurationError):
-        SimConfig(offset_error=(0.1,))
-    with pytest.raises(ConfigurationError):
-        SimConfig(n_modules=3)  # per-module tuples still of length 2
+        SimConfig(offset_error=(0.1, 0.1, 0.1))
     with pytest.raises(ConfigurationError):
         SimConfig(initial_lengths_mm=((79.0, 100.0), (100.0, 100.0)))
     with pytest.raises(ConfigurationError):

@@ -64,10 +64,10 @@ class SimConfig:
 
     n_modules: int = 2
     geometry: TendonGeometry = TendonGeometry()
-    offset_error: tuple[float, ...] = param((0.0, 0.0), DIMENSIONLESS, "true tendon offset error per module, a "
-                                            "fraction of the nominal offset", gt=-1.0)
-    actuator_gain_error: tuple[float, ...] = param((0.0, 0.0), DIMENSIONLESS, "actuator gain error per module, a "
-                                                   "fraction", gt=-1.0)
+    offset_error: tuple[float, ...] = param((0.0,), DIMENSIONLESS, "true tendon offset error, a fraction of the "
+                                            "nominal offset: one per module, or one for every module", gt=-1.0)
+    actuator_gain_error: tuple[float, ...] = param((0.0,), DIMENSIONLESS, "actuator gain error, a fraction: one "
+                                                   "per module, or one for every module", gt=-1.0)
     actuator_tau_s: float = param(0.08, "s", "actuator lag time constant", low=0.0)
     actuator_vmax_mm_s: float = param(12.0, "mm/s", "actuator speed limit", gt=0.0)
     dead_band_mm_s: float = param(0.0, "mm/s", "actuator dead band", low=0.0)
@@ -92,9 +92,11 @@ class SimConfig:
             raise ConfigurationError(f"n_modules must be a positive integer, got {n}")
         for name in ("offset_error", "actuator_gain_error"):
             val = tuple(float(x) for x in getattr(self, name))
+            val = val * n if len(val) == 1 else val      # one value: the same error on every module
             if len(val) != n or not all(math.isfinite(x) and x > -1.0 for x in val):
                 raise ConfigurationError(
-                    f"{name} needs {n} finite values > -1 (one per module), got {getattr(self, name)!r}")
+                    f"{name} needs {n} finite values > -1 (one per module) or one for every module, "
+                    f"got {getattr(self, name)!r}")
             object.__setattr__(self, name, val)
         scalars = {"actuator_tau_s": self.actuator_tau_s, "actuator_vmax_mm_s": self.actuator_vmax_mm_s,
                    "dead_band_mm_s": self.dead_band_mm_s, "pixel_noise_px": self.pixel_noise_px,
