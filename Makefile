@@ -7,8 +7,15 @@ STAMP  := $(VENV)/.installed
 MSGS_STAMP := $(VENV)/.msgs-built
 MSGS_SRC   := $(wildcard msg_defs/msg/*.msg) msg_defs/CMakeLists.txt msg_defs/package.xml msg_defs/build_in_venv.py
 SCENARIO ?= config/scenario_s_shape.yaml
-# The paper's S-shape on the right side (the goal config/scenario_s_shape.yaml aims at): u, v px, yaw deg.
-GOAL ?= 726,450,112
+# MODULES=N: an arm of N modules for demo (origami_arm_vs_launch --modules N); the simulated rig's
+# per-module errors for it come from config/sim_modules_N.yaml when there is one, the goal from GOAL_N.
+MODULES ?=
+# Goals (u, v px, yaw deg). 2 modules: the paper's S-shape on the right (config/scenario_s_shape.yaml's).
+GOAL_2 := 726,450,112
+# 3 modules: an S with a hook, [[120, -0.5], [130, 0.8], [110, -0.6]] (mm, rad per module) in view.
+GOAL_3 := 702,531,72
+GOAL ?= $(or $(GOAL_$(or $(MODULES),2)),$(GOAL_2))
+MODULE_ARGS := $(if $(MODULES),--modules $(MODULES) $(addprefix --params ,$(wildcard config/sim_modules_$(MODULES).yaml)))
 
 # DDS must stay on loopback and off other people's domains (doc/design.md §6).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
@@ -46,9 +53,9 @@ $(MSGS_STAMP): $(STAMP) $(MSGS_SRC)
 # once the arm has grown to shape, printing the summary and the run folder; otherwise Ctrl-C ends it.
 demo: $(MSGS_STAMP)
 ifeq ($(HEADLESS),1)
-	$(BIN)/origami_arm_vs_launch --profile sim --skip reference_tool --goal $(GOAL) --until-converged
+	$(BIN)/origami_arm_vs_launch --profile sim $(MODULE_ARGS) --skip reference_tool --goal $(GOAL) --until-converged
 else
-	$(BIN)/origami_arm_vs_launch --profile sim --goal $(GOAL) --open-tool
+	$(BIN)/origami_arm_vs_launch --profile sim $(MODULE_ARGS) --goal $(GOAL) --open-tool
 endif
 
 # The same core in one process, no ROS: a scenario file, metrics and paper-style plots.
