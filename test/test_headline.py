@@ -1,5 +1,6 @@
 """The headline bench (origami_arm_vs/evaluation/headline.py): headline.json has exactly issue 12's
-schema, counts IK-refused goals as not converged, and the README table is built from its values."""
+schema (plus issue 16's N-module section, rows of the same keys), counts IK-refused goals as not
+converged, and the README table is built from its values."""
 import json
 import math
 
@@ -7,8 +8,8 @@ import numpy as np
 import pytest
 
 from origami_arm_vs.evaluation.headline import (CONTROLLERS, ROW_KEYS, SPEEDS, STAT_KEYS, HeadlineConfig,
-                                                _MirroredRestart, headline_doc, headline_row, readme_table,
-                                                rolled_rig, run_headline, run_job)
+                                                _MirroredRestart, headline_doc, headline_row, modules_doc,
+                                                modules_table, readme_table, rolled_rig, run_headline, run_job)
 from origami_arm_vs.control.grow import JacobianRestart
 from origami_arm_vs.evaluation.report import update_readme
 from origami_arm_vs.sim.loop import LoopConfig
@@ -33,11 +34,26 @@ def _run(k, controller="ours", speed=1.0, converged=True, ik_refused=False, ee=1
 
 
 def _check_schema(doc):
-    assert list(doc) in (["family", "seed", "rows"], ["family", "seed", "rows", "pipeline"])
+    # The issue 12 keys in their order, then the optional pipeline and N-module section in theirs.
+    keys = list(doc)
+    assert keys[:3] == ["family", "seed", "rows"] and keys[3:] in ([], ["pipeline"], ["modules"],
+                                                                  ["pipeline", "modules"])
     for key, v in doc.get("pipeline", {}).items():
         values = v.values() if isinstance(v, dict) else [v]
         assert all(isinstance(x, float) and x > 0 for x in values), (key, v)
-    for row in doc["rows"]:
+    if "modules" in doc:
+        section = doc["modules"]
+        assert list(section) == ["n_modules", "goals", "rows"]
+        assert type(section["n_modules"]) is int and type(section["goals"]) is int
+        assert all(r["speed"] == 1.0 and r["goals"] == section["goals"] and r["corridor_runs"] == 0
+                   for r in section["rows"])
+        _check_rows(section["rows"])
+    _check_rows(doc["rows"])
+    json.dumps(doc, allow_nan=False)   # strict JSON
+
+
+def _check_rows(rows):
+    for row in rows:
         assert set(row) == set(ISSUE_SCHEMA_ROW) and tuple(row) == ROW_KEYS
         for key, example in ISSUE_SCHEMA_ROW.items():
             if isinstance(example, dict):
@@ -47,7 +63,6 @@ def _check_schema(doc):
                 assert row[key] in CONTROLLERS
             else:
                 assert type(row[key]) is type(example), key
-    json.dumps(doc, allow_nan=False)   # strict JSON
 
 
 def test_a_row_counts_refused_goals_as_not_converged_and_says_how_many():
@@ -80,6 +95,26 @@ def test_the_pipeline_speeds_follow_the_rows_when_measured():
     assert list(doc) == ["family", "seed", "rows", "pipeline"]
     assert doc["pipeline"] == {"sim_speed_x_realtime": 123.4}
     assert "pipeline" not in headline_doc(FamilyRanges(), 0, [_run(0)], ("ours",), (1.0,))
+
+
+def test_the_module_section_has_a_row_of_the_same_keys_per_controller_from_its_own_runs_only():
+    main = [_run(k, c, f, ee=0.1) for k in range(4) for c in CONTROLLERS for f in SPEEDS]
+    three = [_run(0, c, ee=1.0 + i) for i, c in enumerate(CONTROLLERS)]
+    three += [_run(1, c, ee=5.0 + i, converged=False) for i, c in enumerate(CONTROLLERS)]
+    three += [_run(2, c, ik_refused=True, converged=False) for c in CONTROLLERS]
+    section = modules_doc(3, 3, three)
+    doc = json.loads(json.dumps(headline_doc(FamilyRanges(), 0, main, modules=section)))
+    _check_schema(doc)
+    assert list(doc) == ["family", "seed", "rows", "modules"]
+    assert doc["rows"] == headline_doc(FamilyRanges(), 0, main)["rows"]   # the 2-module rows are untouched
+    rows = doc["modules"]["rows"]
+    assert doc["modules"]["n_modules"] == 3 and [r["controller"] for r in rows] == list(CONTROLLERS)
+    assert [(r["goals"], r["converged"], r["ik_refused"]) for r in rows] == [(3, 1, 1)] * 3
+    assert [r["ee_err_px"] for r in rows] == [{"median": 3.0 + i, "worst": 5.0 + i} for i in range(3)]
+    table = modules_table(doc["modules"])
+    assert len(table.splitlines()) == 2 + 3 and "| 1/3 (1) | 4.00 / 6.00 |" in table.splitlines()[3]
+    assert "modules" not in headline_doc(FamilyRanges(), 0, main)
+    assert not HeadlineConfig(modules_goals=0).modules_on and not HeadlineConfig(modules_section=0).modules_on
 
 
 def test_a_row_with_nothing_measured_has_null_statistics_not_nan():
@@ -129,7 +164,7 @@ def test_a_camera_rolled_180_degrees_sees_the_goal_turned_about_the_principal_po
 
 
 def test_a_run_that_raises_is_reported_and_not_converged():
-    r = run_job((FamilyRanges(), 0, 0, "no_such_controller", 1.0, False, LoopConfig()))
+    r = run_job((FamilyRanges(), 0, 0, "no_such_controller", 1.0, False, LoopConfig(), 2))
     assert r["converged"] is False and "no_such_controller" in r["error"]
     row = headline_row("no_such_controller", 1.0, [r], [])
     assert row["goals"] == 1 and row["converged"] == 0
@@ -137,9 +172,10 @@ def test_a_run_that_raises_is_reported_and_not_converged():
 
 @pytest.mark.slow
 def test_a_short_bench_writes_the_schema_the_report_and_the_readme_table(tmp_path):
-    # Two rigs, one speed, runs cut at 14 s of simulated time: the files, not the numbers.
+    # Two rigs, one speed, two 3-module rigs, runs cut at 14 s of simulated time: the files, not the numbers.
     cfg = HeadlineConfig(goals=2, workers=1, corridors=1, mirror_rigs=0, speeds=(1.0,),
-                         loop=LoopConfig(max_time_s=14.0), sim_speed_goals=1, vision_frames=5)
+                         loop=LoopConfig(max_time_s=14.0), sim_speed_goals=1, vision_frames=5,
+                         modules_section=3, modules_goals=2)
     out = tmp_path / "bench"
     headline = run_headline(cfg, out, log=lambda s: None)
     on_disk = json.loads((out / "headline.json").read_text())
@@ -150,6 +186,15 @@ def test_a_short_bench_writes_the_schema_the_report_and_the_readme_table(tmp_pat
     assert [(r["controller"], r["goals"]) for r in on_disk["rows"]] == [(c, 2) for c in CONTROLLERS]
     results = json.loads((out / "headline_results.json").read_text())
     assert len(results["runs"]) == 2 * 3 + 3 and all("cpu_time_s" in r for r in results["runs"])
+    assert all(len(r["rig"]["offset_error"]) == 2 for r in results["runs"] if not r["corridor"])
+    section = on_disk["modules"]
+    assert (section["n_modules"], section["goals"]) == (3, 2)
+    assert [(r["controller"], r["goals"]) for r in section["rows"]] == [(c, 2) for c in CONTROLLERS]
+    three = results["modules"]["runs"]
+    assert [(r["index"], r["controller"]) for r in three] == [(k, c) for k in range(2) for c in CONTROLLERS]
+    assert all(len(r["rig"]["offset_error"]) == 3 and "error" not in r for r in three)   # drawn with 3 modules, ran
     for name in ("headline.md", "headline_tip.png", "headline_body.png"):
         assert (out / name).stat().st_size > 0
-    assert readme_table(on_disk) in (out / "headline.md").read_text()
+    report = (out / "headline.md").read_text()
+    assert readme_table(on_disk) in report
+    assert "## 3 modules" in report and modules_table(section, results["modules"]["row_extras"]) in report

@@ -25,9 +25,14 @@ beyond the 5 px body radius; discs the shrunk arm touches are left out), the IK 
 ``OBSTACLE_CLEARANCE_PX`` from them. The discs are placed from the plan every controller makes
 without obstacles (:func:`whole_body.settle_and_plan`), so all three meet the same discs.
 
+**N-module section** (issue 16; ``--modules-section N``, default 3, and ``--modules-goals``,
+default 20; either 0 skips it): the same controllers with the same settings at ×1 only, on rigs
+``k < --modules-goals`` of ``draw_rig(ranges, seed, k, n_modules=N)`` — the same seed, but an
+N-module draw is a different rig from the 2-module rig ``k``. No corridors and no mirror study.
+
 Writes into ``--out`` (default ``doc/bench``):
 
-* ``headline.json`` — ``{"family", "seed", "rows", "pipeline"}``: one row per controller and speed
+* ``headline.json`` — ``{"family", "seed", "rows", "pipeline", "modules"}``: one row per controller and speed
   (:data:`ROW_KEYS`; ``converged`` counts IK-refused goals as not converged, ``ik_refused`` says
   how many; ``corridor_runs`` the corridor runs judged, ``corridor_contacts`` how many of them had
   a whole-body contact; medians and worsts over the runs where the value is defined), and the
@@ -36,10 +41,15 @@ Writes into ``--out`` (default ``doc/bench``):
   first, before the workers start; ``--sim-speed-goals 0`` leaves it out) and ``aruco_720p_ms``
   ``{"full", "window"}``, median ms per rendered 1280x720 frame to find both markers (edge
   refinement included) on the whole frame and in windows around their last detections
-  (:func:`origami_arm_vs.evaluation.bench.time_vision`; ``--vision-frames 0`` leaves it out);
+  (:func:`origami_arm_vs.evaluation.bench.time_vision`; ``--vision-frames 0`` leaves it out),
+  and the N-module section ``"modules": {"n_modules", "goals", "rows"}``, one row per controller
+  at ×1 with the same :data:`ROW_KEYS` (``corridor_runs`` and ``corridor_contacts`` 0; left out
+  when the section is skipped);
 * ``headline_results.json`` — every run's numbers (rig draw, metrics, wall and CPU time), the
-  per-row extras (failures, final body deviation, broken runs) and the mirrored-camera study;
-* ``headline.md`` with ``headline_tip.png`` and ``headline_body.png`` — the report.
+  per-row extras (failures, final body deviation, broken runs), the mirrored-camera study and,
+  under ``"modules": {"n_modules", "goals", "row_extras", "runs"}``, the N-module section's;
+* ``headline.md`` with ``headline_tip.png`` and ``headline_body.png`` — the report (the figures
+  are of the 2-module runs; the N-module section is a table).
 
 With ``--update-readme FILE`` the table between FILE's ``<!-- bench:headline -->`` markers is
 rebuilt from ``headline.json`` (:func:`readme_table`). ``--render-only`` rebuilds the report and
@@ -99,6 +109,8 @@ ROW_KEYS = ("controller", "speed", "goals", "converged", "ee_err_px", "heading_e
 #: Row keys that are ``{"median", "worst"}`` over the runs.
 STAT_KEYS = ("ee_err_px", "heading_err_deg", "body_dev_px", "bend_overshoot_pct")
 MIRROR_CASES = ("roll_180", "mirror_j0")
+#: The growth speed factor of the N-module section (issue 16): ×1 only.
+MODULES_SPEED = 1.0
 HEADLINE_FILE, RESULTS_FILE, REPORT_FILE = "headline.json", "headline_results.json", "headline.md"
 
 
@@ -142,13 +154,15 @@ def _judge(rec, rig: Rig, controller: str) -> dict:
 
 
 def run_job(job: tuple) -> dict:
-    """``(ranges, seed, k, controller, speed, corridor, loop)`` → the run's numbers, JSON-ready.
-    A run that raises is reported with its error (not converged), never dropped."""
-    ranges, seed, k, controller, speed, corridor, loop = job
-    out: dict = {"index": k, "controller": controller, "speed": speed, "corridor": bool(corridor)}
+    """``(ranges, seed, k, controller, speed, corridor, loop, n_modules)`` → the run's numbers,
+    JSON-ready, on rig ``k`` drawn with ``n_modules`` modules. A run that raises is reported with
+    its error (not converged), never dropped."""
+    ranges, seed, k, controller, speed, corridor, loop, n_modules = job
+    out: dict = {"index": k, "controller": controller, "speed": speed, "corridor": bool(corridor),
+                 "n_modules": int(n_modules)}
     w0, c0 = time.perf_counter(), time.process_time()
     try:
-        rig = draw_rig(ranges, seed, k)
+        rig = draw_rig(ranges, seed, k, n_modules=n_modules)
         if corridor:
             discs = corridor_for(rig, loop)
             out["discs"] = [[*o.centre, o.radius] for o in discs]
@@ -171,7 +185,9 @@ def _line(r: dict) -> str:
         return "-" if v is None else fmt.format(v)
     state = "ok" if r.get("converged") else ("IK-refused" if r.get("ik_refused") else "NOT converged")
     why = r.get("error") or r.get("failure") or ""
-    head = f"rig {r['index'] + 1} {r['controller']} x{r['speed']:g}{' corridor' if r['corridor'] else ''}: {state}"
+    modules = f" {r['n_modules']}-module" if r.get("n_modules", 2) != 2 else ""
+    head = (f"rig {r['index'] + 1}{modules} {r['controller']} x{r['speed']:g}"
+            f"{' corridor' if r['corridor'] else ''}: {state}")
     if r["corridor"]:
         body = f"contacts {f('contacts', '{}')}, least clearance {f('min_clearance_px', '{:.1f}')} px"
     else:
@@ -252,15 +268,25 @@ def _select(results, controller, speed, corridor):
             and r["corridor"] == corridor]
 
 
+def modules_doc(n_modules: int, goals: int, runs: list[dict], controllers=CONTROLLERS) -> dict:
+    """``headline.json``'s ``"modules"``: ``{"n_modules", "goals", "rows"}``, one row per
+    controller at ×1 over the section's runs, each exactly :data:`ROW_KEYS` (the section has no
+    corridors: ``corridor_runs`` and ``corridor_contacts`` are 0)."""
+    rows = [headline_row(c, MODULES_SPEED, _select(runs, c, MODULES_SPEED, False), []) for c in controllers]
+    return {"n_modules": int(n_modules), "goals": int(goals), "rows": rows}
+
+
 def headline_doc(ranges: FamilyRanges, seed: int, results: list[dict], controllers=CONTROLLERS,
-                 speeds=SPEEDS, pipeline: dict | None = None) -> dict:
-    """``headline.json``: the family's ranges, the seed, one row per controller and speed, and the
-    ``pipeline`` speeds when given."""
+                 speeds=SPEEDS, pipeline: dict | None = None, modules: dict | None = None) -> dict:
+    """``headline.json``: the family's ranges, the seed, one row per controller and speed, the
+    ``pipeline`` speeds when given and the N-module section (:func:`modules_doc`) when given."""
     rows = [headline_row(c, f, _select(results, c, f, False), _select(results, c, f, True))
             for f in speeds for c in controllers]
     doc = {"family": ranges.to_json(), "seed": int(seed), "rows": rows}
     if pipeline is not None:
         doc["pipeline"] = dict(pipeline)
+    if modules is not None:
+        doc["modules"] = dict(modules)
     return doc
 
 
@@ -373,6 +399,40 @@ def _whole_body_table(headline: dict, extras: dict) -> str:
                      f"{_mw(e.get('start_body_dev_px', none), '.1f')} | "
                      f"{_mw(e.get('chained_body_dev_px', none), '.1f')} |")
     return "\n".join(lines)
+
+
+def modules_table(section: dict, extras: dict | None = None) -> str:
+    """The N-module section's table (``section`` is ``headline.json``'s ``"modules"``; ``extras``
+    its ``row_extras`` from ``headline_results.json``, for the rigs not converged and why)."""
+    lines = ["| controller | converged (IK refused) | tip error median / worst (px) | heading error median / worst (°) "
+             "| body deviation while growing median / worst (px) | bending overshoot median / worst (% of θ*) | "
+             "rigs not converged | why not converged |", "|---|---|---|---|---|---|---|---|"]
+    for r in section["rows"]:
+        e = (extras or {}).get(f"{r['controller']}@{r['speed']:g}")
+        lines.append(
+            f"| {LABELS.get(r['controller'], r['controller'])} | {r['converged']}/{r['goals']} ({r['ik_refused']}) | "
+            f"{_mw(r['ee_err_px'])} | {_mw(r['heading_err_deg'])} | {_mw(r['body_dev_px'], '.1f')} | "
+            f"{_mw(r['bend_overshoot_pct'], '.1f')} | {_rigs(e['not_converged']) if e else '—'} | "
+            f"{_failure_cell(e) if e else '—'} |")
+    return "\n".join(lines)
+
+
+def _modules_section(headline: dict, results_doc: dict) -> str:
+    section = headline.get("modules")
+    if section is None:
+        return ""   # not run (--modules-section 0 or --modules-goals 0), or the files of an older run
+    n, seed = section["n_modules"], headline["seed"]
+    extras = results_doc.get("modules", {}).get("row_extras")
+    return f"""
+## {n} modules
+
+The same three controllers, the same settings and the same seed at ×1 on {section['goals']} rigs of the
+family drawn with {n} modules (rig n is `draw_rig(FamilyRanges(), {seed}, n - 1, n_modules={n})`, a different
+arm, camera and goal from rig n above; no corridors): it shows whether each controller carries over,
+untuned, from the two-module arm of the headline to a longer one.
+
+{modules_table(section, extras)}
+"""
 
 
 def _mirror_table(summary: dict) -> str:
@@ -488,7 +548,7 @@ Controllers:
 ![tip errors](headline_tip.png)
 
 ![body deviation and bending overshoot](headline_body.png)
-
+{_modules_section(headline, results_doc)}
 ## Reading the whole-body baseline's body deviation
 
 The user metric's grown body is, for this baseline, the whole arm from the first cycle (every module
@@ -547,6 +607,13 @@ class HeadlineConfig:
     loop: LoopConfig = dataclasses.field(default_factory=LoopConfig)
     sim_speed_goals: int = SPEED_GOALS   #: goals timed for ``pipeline.sim_speed_x_realtime`` (0: not measured)
     vision_frames: int = 100    #: rendered 720p frames timed for ``pipeline.aruco_720p_ms`` (0: not measured)
+    modules_section: int = 3    #: modules of the arms of the N-module section (issue 16; 0: no section)
+    modules_goals: int = 20     #: rigs of the N-module section, one goal each, at ×1 (0: no section)
+
+    @property
+    def modules_on(self) -> bool:
+        """Whether the N-module section runs."""
+        return self.modules_section > 0 and self.modules_goals > 0
 
 
 def _pool_map(fn, jobs, workers, log):
@@ -561,6 +628,25 @@ def _pool_map(fn, jobs, workers, log):
             results.append(fn(job))
             log(results[-1])
     return results
+
+
+def run_modules_section(cfg: HeadlineConfig, ranges: FamilyRanges | None = None, log=print) -> list[dict]:
+    """The N-module section's runs (issue 16): every controller of ``cfg`` at ×1 on rigs
+    ``k < cfg.modules_goals`` of ``draw_rig(ranges, cfg.seed, k, n_modules=cfg.modules_section)``,
+    no corridor; sorted by rig, then controller. :func:`modules_doc` makes the rows."""
+    ranges = ranges or FamilyRanges()
+    jobs = [(ranges, cfg.seed, k, c, MODULES_SPEED, False, cfg.loop, cfg.modules_section)
+            for k in range(cfg.modules_goals) for c in cfg.controllers]
+    log(f"{cfg.modules_section}-module section: {cfg.modules_goals} rigs x {len(cfg.controllers)} controllers "
+        f"at x{MODULES_SPEED:g} = {len(jobs)} runs")
+    done = [0]
+
+    def progress(r):
+        done[0] += 1
+        log(f"[{cfg.modules_section} modules {done[0]}/{len(jobs)}] {_line(r)}")
+    runs = _pool_map(run_job, jobs, cfg.workers, progress)
+    runs.sort(key=lambda r: (r["index"], cfg.controllers.index(r["controller"])))
+    return runs
 
 
 def run_headline(cfg: HeadlineConfig, out: pathlib.Path, log=print, ranges: FamilyRanges | None = None) -> dict:
@@ -583,7 +669,7 @@ def run_headline(cfg: HeadlineConfig, out: pathlib.Path, log=print, ranges: Fami
             "windows".format(**pipeline["aruco_720p_ms"]))
     pipeline = pipeline or None
     # Rig by rig, so the lines of one rig come together and a partial run has whole rigs.
-    jobs = [(ranges, cfg.seed, k, c, f, cor, cfg.loop)
+    jobs = [(ranges, cfg.seed, k, c, f, cor, cfg.loop, 2)
             for k in range(cfg.goals) for cor in ((False, True) if k < cfg.corridors else (False,))
             for c in cfg.controllers for f in cfg.speeds]
     log(f"headline: {cfg.goals} rigs x {len(cfg.controllers)} controllers x {len(cfg.speeds)} speeds "
@@ -596,6 +682,8 @@ def run_headline(cfg: HeadlineConfig, out: pathlib.Path, log=print, ranges: Fami
     results = _pool_map(run_job, jobs, cfg.workers, progress)
     results.sort(key=lambda r: (r["index"], r["corridor"], cfg.controllers.index(r["controller"]), r["speed"]))
 
+    modules_runs = run_modules_section(cfg, ranges, log) if cfg.modules_on else []
+
     mirror = []
     if cfg.mirror_rigs > 0:
         mjobs = [(ranges, cfg.seed, k, case, c, cfg.loop) for k in range(min(cfg.mirror_rigs, cfg.goals))
@@ -607,17 +695,24 @@ def run_headline(cfg: HeadlineConfig, out: pathlib.Path, log=print, ranges: Fami
             f"[{(r.get('error') or r.get('failure') or '')[:100]}]"))
         mirror.sort(key=lambda r: (r["index"], r["case"], r["controller"]))
 
-    headline = headline_doc(ranges, cfg.seed, results, cfg.controllers, cfg.speeds, pipeline)
+    section = (modules_doc(cfg.modules_section, cfg.modules_goals, modules_runs, cfg.controllers)
+               if cfg.modules_on else None)
+    headline = headline_doc(ranges, cfg.seed, results, cfg.controllers, cfg.speeds, pipeline, section)
     (out / HEADLINE_FILE).write_text(json.dumps(_json_safe(headline), indent=1, allow_nan=False) + "\n")
     doc = {"config": {"goals": cfg.goals, "seed": cfg.seed, "workers": cfg.workers, "corridors": cfg.corridors,
                       "mirror_rigs": cfg.mirror_rigs, "controllers": list(cfg.controllers),
                       "speeds": list(cfg.speeds), "base_speed_px_s": cfg.loop.reference.speed_px_s,
                       "tip_tol_px": UserMetricConfig().tip_tol_px,
-                      "heading_tol_deg": UserMetricConfig().heading_tol_deg},
+                      "heading_tol_deg": UserMetricConfig().heading_tol_deg,
+                      "modules_section": cfg.modules_section, "modules_goals": cfg.modules_goals},
            "host": {"cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M")},
            "row_extras": row_extras(results, cfg.controllers, cfg.speeds),
            "mirror_summary": mirror_summary(mirror), "mirror_runs": mirror, "runs": results,
            "wall_time_s": time.perf_counter() - wall0}
+    if cfg.modules_on:
+        doc["modules"] = {"n_modules": cfg.modules_section, "goals": cfg.modules_goals,
+                          "row_extras": row_extras(modules_runs, cfg.controllers, (MODULES_SPEED,)),
+                          "runs": modules_runs}
     (out / RESULTS_FILE).write_text(json.dumps(_json_safe(doc), indent=1, allow_nan=False) + "\n")
     plot_headline(results, cfg.controllers, cfg.speeds, out)
     write_report(headline, doc, out)
@@ -658,6 +753,10 @@ def main(argv=None) -> int:
                     help=f"goals timed for pipeline.sim_speed_x_realtime (default {d.sim_speed_goals}; 0 skips it)")
     ap.add_argument("--vision-frames", type=int, default=d.vision_frames,
                     help=f"rendered frames timed for pipeline.aruco_720p_ms (default {d.vision_frames}; 0 skips it)")
+    ap.add_argument("--modules-section", type=int, default=d.modules_section,
+                    help=f"modules of the arms of the N-module section at x1 (default {d.modules_section}; 0 skips it)")
+    ap.add_argument("--modules-goals", type=int, default=d.modules_goals,
+                    help=f"rigs of the N-module section (default {d.modules_goals}; 0 skips it)")
     ap.add_argument("--update-readme", metavar="FILE", help="rebuild the headline table in FILE from headline.json")
     ap.add_argument("--render-only", action="store_true",
                     help="rebuild headline.md, the figures and the README table from OUT's files of an earlier run")
@@ -678,12 +777,14 @@ def main(argv=None) -> int:
         if bad or not controllers:
             ap.error(f"unknown controller(s) {bad}; known: {', '.join(CONTROLLERS)}")
         if args.goals < 1 or args.workers < 1 or args.corridors < 0 or args.mirror_rigs < 0 \
-                or args.sim_speed_goals < 0 or args.vision_frames < 0 or not speeds or not all(f > 0 for f in speeds):
-            ap.error("--goals and --workers must be >= 1, --corridors, --mirror-rigs, --sim-speed-goals and "
-                     "--vision-frames >= 0, speeds > 0")
+                or args.sim_speed_goals < 0 or args.vision_frames < 0 or not speeds or not all(f > 0 for f in speeds) \
+                or not 0 <= args.modules_section <= 16 or args.modules_goals < 0:
+            ap.error("--goals and --workers must be >= 1, --corridors, --mirror-rigs, --sim-speed-goals, "
+                     "--vision-frames and --modules-goals >= 0, --modules-section 0..16, speeds > 0")
         cfg = HeadlineConfig(goals=args.goals, seed=args.seed, workers=args.workers, corridors=args.corridors,
                              mirror_rigs=args.mirror_rigs, controllers=controllers, speeds=speeds,
-                             sim_speed_goals=args.sim_speed_goals, vision_frames=args.vision_frames)
+                             sim_speed_goals=args.sim_speed_goals, vision_frames=args.vision_frames,
+                             modules_section=args.modules_section, modules_goals=args.modules_goals)
         t0 = time.perf_counter()
         headline = run_headline(cfg, out, log=lambda s: print(s, flush=True))
         print(f"headline: {(out / HEADLINE_FILE).resolve()} ({(time.perf_counter() - t0) / 60:.1f} min)")
