@@ -90,10 +90,11 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 # The headline (issue 12): ours, (a) frozen J and (b) the whole-body direct servo on 50 rigs of the
-# randomized family at x1, x1.5, x2, judged as the user sees them, with obstacle corridors ->
+# randomized family at x1, x1.5, x2, judged as the user sees them, with obstacle corridors, and on
+# 20 rigs of 3 modules at x1 (about 1.5 min more; --modules-goals 0 skips them) ->
 # doc/bench/headline.json, headline_results.json, headline.md, figures, and the README's headline
 # table (built from headline.json). One line per run. About 40-45 min on 2 idle cores (doc/metrics.md);
-# a quick run: make bench BENCH_ARGS="--goals 6 --corridors 6 --mirror-rigs 0".
+# a quick run: make bench BENCH_ARGS="--goals 6 --corridors 6 --mirror-rigs 0 --modules-goals 2".
 BENCH_ARGS ?=
 bench: $(STAMP)
 	$(BIN)/python -m origami_arm_vs.evaluation.headline --out doc/bench --update-readme README.md $(BENCH_ARGS)
