@@ -6,9 +6,10 @@ base pose and its tip position (:func:`origami_arm_vs.model.arc.fit_arc`):
 * module ``i`` is the last one: its tip is the EE backbone point (EE marker + its mount);
 * otherwise all later modules are still fully shrunk and held, so module ``i``'s tip sits at a
   constant offset from the EE marker. That offset is measured once — the user clicks the tip in
-  the shrunk state — and stored as a point in the EE marker's own plane frame (mm), mapped to the
-  image through the plane's perspective (:mod:`origami_arm_vs.vision.perspective`), so it stays right
-  under a tilted camera as the marker moves and turns.
+  the shrunk state, every module boundary in turn from the base out (:func:`next_tip_module`) —
+  and stored as a point in the EE marker's own plane frame (mm), mapped to the image through the
+  plane's perspective (:mod:`origami_arm_vs.vision.perspective`), so it stays right under a tilted
+  camera as the marker moves and turns.
 
 Modules before the active one are frozen at their last fitted arc (the paper does not observe
 them again). The active module's base is the tip *pose* of the module before it as it was seen at
@@ -24,7 +25,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -61,6 +62,27 @@ def calibrate_tip_offset(module: int, ee: MarkerView, click_px) -> TipOffset:
     if not np.all(np.isfinite(off)):
         raise InvalidInputError(f"tip click {tuple(click)} cannot be mapped into the marker plane")
     return TipOffset(module, (float(off[0]), float(off[1])))
+
+
+def next_tip_module(n_modules: int, calibrated: Iterable[int]) -> tuple[int, bool]:
+    """Which module boundary a tip click on the fully shrunk arm calibrates: ``(module, restart)``.
+
+    The boundaries are module ``i``'s tip for ``i = 0 .. n_modules - 2`` (0-based; the last
+    module's tip is the end-effector marker's own point). They are clicked in order from the base
+    out, so a click sets the lowest-index one without an offset. Once every one has an offset,
+    the click starts a new calibration at module 0 (``restart``: the others are to be dropped and
+    clicked again in order) — the user's way to redo a calibration without a separate "clear".
+    Indices in ``calibrated`` outside ``0 .. n_modules - 2`` (a file of a longer arm) count for
+    nothing. A one-module arm has no boundary: :class:`InvalidInputError`.
+    """
+    if n_modules < 2:
+        raise InvalidInputError(f"a {n_modules}-module arm has no module boundary to click: its only tip is "
+                                "the end-effector marker's point")
+    have = set(calibrated)
+    for i in range(n_modules - 1):
+        if i not in have:
+            return i, False
+    return 0, True
 
 
 class ShapeEstimator:
@@ -139,13 +161,30 @@ class ShapeEstimator:
     def set_tip_offset(self, offset: TipOffset) -> None:
         self.tip_offsets[offset.module] = offset
 
+    def calibrate_next_tip(self, ee: MarkerView, click_px) -> tuple[TipOffset, bool]:
+        """Set the tip offset of the boundary the click is for (:func:`next_tip_module`) from a
+        click (px) on that module's tip, the arm fully shrunk, in the EE view ``ee``; the offset
+        and whether it started a new calibration (every other offset dropped). An unusable click
+        raises before anything changes: the offsets already set stay."""
+        module, restart = next_tip_module(self.n_modules, self.tip_offsets)
+        off = calibrate_tip_offset(module, ee, click_px)
+        if restart:
+            self.tip_offsets.clear()
+        self.set_tip_offset(off)
+        return off, restart
+
+    def uncalibrated(self, start: int = 0) -> list[int]:
+        """Boundaries (0-based module indices from ``start`` to ``n_modules - 2``) without a tip offset."""
+        return [i for i in range(start, self.n_modules - 1) if i not in self.tip_offsets]
+
     def check_calibrated(self) -> None:
         """Raise :class:`CalibrationError` unless every module but the last has a tip offset."""
-        missing = [i for i in range(self.n_modules - 1) if i not in self.tip_offsets]
+        missing = self.uncalibrated()
         if missing:
             raise CalibrationError(
                 f"no tip offset for module(s) {[i + 1 for i in missing]}: with the arm fully "
-                "shrunk, click each module's tip in the image (tip_click) before growing")
+                "shrunk, click each module's tip in the image (tip_click), module 1's first, "
+                "before growing")
 
     def reset(self) -> None:
         self.frozen = []

@@ -59,7 +59,8 @@ def load_tip_offsets(path, marker_side_mm: float | None = None) -> list[TipOffse
     import yaml
 
     path = pathlib.Path(path).expanduser()
-    redo = "click module 1's tip again with the arm fully shrunk to write a new one"
+    redo = ("click module 1's tip again (then each later module's, in order) with the arm fully shrunk "
+            "to write a new one")
     try:
         doc = yaml.safe_load(path.read_text())
     except FileNotFoundError:
