@@ -359,3 +359,16 @@ def test_config_validation():
         SimConfig(drop_probability=1.5)
     with pytest.raises(ConfigurationError):
         SimConfig(actuator_gain_error=(-1.0, 0.0))
+
+
+def test_shrunk_tip_click_of_each_module():
+    """The simulated user's click for each boundary is that module's true tip (default module 1's)."""
+    cfg = SimConfig(n_modules=3, offset_error=(0.0,) * 3, actuator_gain_error=(0.0,) * 3)
+    sim = ArmSimulator(cfg)
+    tips = sim.ground_truth().module_tips_px
+    np.testing.assert_allclose(sim.shrunk_tip_click_px(), tips[0])
+    for i in range(3):
+        np.testing.assert_allclose(sim.shrunk_tip_click_px(i), tips[i], atol=1e-9)
+    for bad in (-1, 3, 1.0):
+        with pytest.raises(InvalidInputError):
+            sim.shrunk_tip_click_px(bad)

@@ -19,11 +19,13 @@ Publishes
                        markers) for marker_tracker.
   ``camera/camera_info`` sensor_msgs/CameraInfo with each rendered image: the simulated camera's
                        exact intrinsics (plumb_bob), same stamp and frame.
-  ``tip_click``        geometry_msgs/PointStamped, reliable: the simulated user's click on module
-                       1's tip in the shrunk state (``auto_tip_click``), re-sent with the same
-                       stamp every 0.5 s until arc_fitter answers on ``tip_offset_status``
-                       (a one-shot message can be lost before DDS has matched the reader), and
-                       clicked afresh if the answer was "no end-effector marker seen yet".
+  ``tip_click``        geometry_msgs/PointStamped, reliable: the simulated user's clicks on the
+                       true tips of the shrunk arm (``auto_tip_click``): module 1's, then, once
+                       arc_fitter has taken it, module 2's, ... module N-1's (arc_fitter's order).
+                       Each click is re-sent with the same stamp every 0.5 s until arc_fitter
+                       answers on ``tip_offset_status`` (a one-shot message can be lost before
+                       DDS has matched the reader), and clicked afresh if the answer was "no
+                       end-effector marker seen yet".
   ``sim/fault_events`` SimFault, reliable: each fault scheduled from ``sim/fault``, its header stamp
                        the capture stamp it starts at (the soak's record of what was hidden when).
   ``/diagnostics``     DiagnosticArray: status "arm_simulator: commands" — WARN once the command
@@ -77,7 +79,8 @@ def marker_values(frame, side_mm: float, stamp: float) -> dict:
                                det(frame.ee, frame.ee_corners_px))
 
 
-#: The simulated user's tip click: re-sent this often (s) until answered, at most this many sends.
+#: The simulated user's tip click: re-sent this often (s) until answered, at most this many sends
+#: (per module's click).
 CLICK_RESEND_S = 0.5
 CLICK_SENDS = 40
 
@@ -132,7 +135,11 @@ class ArmSimulatorNode(GraphNode):
         self.create_timer(1.0 / self.step_rate, self.on_step)
         self.state_period = 1.0 / state_rate
         self.state_due = 0.0         # simulated time (s) the next tendons/state is due
-        self.clicked = not self.auto_click
+        # A one-module arm has no boundary to click (its tip is the end-effector marker's point).
+        self.clicked = not self.auto_click or n < 2
+        self.click_module = 0        # 0-based: whose tip the next simulated click is on
+        self.click_in_order: set[int] = set()   # modules arc_fitter set from their own tip since it set module 0
+        self.clicks_taken = 0        # accepted clicks; bounded, in case arc_fitter's n_modules is another
         self.click = None            # the click waiting for arc_fitter's answer, when its next send is due
         self.click_next = 0.0
         self.click_sends = 0
@@ -233,9 +240,10 @@ class ArmSimulatorNode(GraphNode):
             click = PointStamped()
             s_to_stamp(now_s(self), click.header.stamp)
             click.header.frame_id = self.frame_id
-            click.point.x, click.point.y = (float(x) for x in self.sim.shrunk_tip_click_px())
+            click.point.x, click.point.y = (float(x) for x in self.sim.shrunk_tip_click_px(self.click_module))
             self.click, self.click_next, self.clicked = click, t, True
-            self.get_logger().info(f"simulated tip click at ({click.point.x:.1f}, {click.point.y:.1f}) px")
+            self.get_logger().info(f"simulated tip click on module {self.click_module + 1}'s tip at "
+                                   f"({click.point.x:.1f}, {click.point.y:.1f}) px")
         if self.click is not None and t >= self.click_next:
             if self.click_sends >= CLICK_SENDS:
                 self.get_logger().error(f"no answer from arc_fitter to the simulated tip click after {CLICK_SENDS} "
@@ -252,11 +260,42 @@ class ArmSimulatorNode(GraphNode):
             return
         self.click = None
         if msg.accepted:
-            self.get_logger().info(f"arc_fitter took the simulated tip click ({self.click_sends} send(s))")
+            self.get_logger().info(f"arc_fitter took the simulated tip click as module {msg.module + 1}'s "
+                                   f"({self.click_sends} send(s))")
+            self._next_click(int(msg.module))
         elif msg.reason == TipOffsetStatus.REASON_NO_EE_MARKER and self.click_sends < CLICK_SENDS:
             self.clicked, self.click_delay = False, now_s(self) - self.t0 + CLICK_RESEND_S   # too early: again
         else:
             self.get_logger().error(f"arc_fitter refused the simulated tip click (reason {msg.reason})")
+
+    def _next_click(self, module: int) -> None:
+        """After arc_fitter set ``module``'s offset (0-based): click the next boundary's tip, or stop
+        once every boundary was set from its own tip. arc_fitter picks the boundary (its order,
+        which may start mid-way when it reloaded a part of a calibration); a click it put on
+        another module than the one clicked is redone by going round once more: after the last
+        boundary it starts over at module 1."""
+        tips = self.n - 1
+        if module == 0:
+            self.click_in_order = set()
+        if module == self.click_module:
+            self.click_in_order.add(module)
+        else:
+            self.get_logger().warn(f"arc_fitter set module {module + 1}'s tip offset from a click on module "
+                                   f"{self.click_module + 1}'s tip (it held earlier offsets): clicking on in its order")
+        self.clicks_taken += 1
+        if module + 1 < tips:
+            nxt = module + 1
+        elif self.click_in_order >= set(range(tips)):
+            self.get_logger().info(f"simulated tip clicks done: all {tips} module tip(s) set")
+            return
+        else:
+            nxt = 0   # arc_fitter starts over at module 1 after the last: redo them all in order
+        if self.clicks_taken >= 2 * tips + 1:
+            self.get_logger().error("the simulated tip clicks do not line up with arc_fitter's order: is its "
+                                    f"n_modules {self.n} too? stopped clicking")
+            return
+        self.click_module, self.click_sends = nxt, 0
+        self.clicked, self.click_delay = False, now_s(self) - self.t0 + CLICK_RESEND_S
 
     def _publish_image(self, stamp: float) -> None:
         t, faults = self.sim.t, self.faults

@@ -141,8 +141,9 @@ SIMULATOR_PARAMETERS: tuple[Param, ...] = (
     Param("state_rate_hz", 20.0, "Hz", "tendons/state and ground-truth rate (at most one per plant step)",
           low=0.1, high=10000.0),
     Param("command_timeout_s", 0.5, "s", "no command for this long: channels stop", low=0.0),
-    Param("auto_tip_click", True, NOT_A_NUMBER, "publish the simulated tip click once"),
-    Param("tip_click_delay_s", 1.5, "s", "delay of the simulated tip click after start", low=0.0),
+    Param("auto_tip_click", True, NOT_A_NUMBER, "publish the simulated tip clicks: each module boundary's true "
+          "tip once, module 1's first, the next once arc_fitter has taken one"),
+    Param("tip_click_delay_s", 1.5, "s", "delay of the first simulated tip click after start", low=0.0),
     Param("frame_id", "camera_color_optical_frame", NOT_A_NUMBER, "frame id of the image"),
     Param("tendon_source", "command", NOT_A_NUMBER, "command: integrate tendons/command with the simulated "
           "actuators; state: follow tendons/state of real or emulated actuators (hil)", choices=("command", "state")),
@@ -413,10 +414,15 @@ class ArmSimulator:
         """World points (mm) to pixels with the simulated camera."""
         return self.camera.project(points_mm)
 
-    def shrunk_tip_click_px(self) -> np.ndarray:
-        """True image position (2,) of module 1's tip: what the user clicks for the tip-offset
-        calibration (meant for the fully shrunk arm; returns the current tip whatever the state)."""
-        a = self._arcs()[0]
+    def shrunk_tip_click_px(self, module: int = 0) -> np.ndarray:
+        """True image position (2,) of module ``module``'s tip (0-based, default module 1's): what
+        the user clicks for that boundary's tip-offset calibration (meant for the fully shrunk arm;
+        returns the current tip whatever the state); ``module`` in 0 .. n_modules - 1, though only
+        0 .. n_modules - 2 are boundaries (the last module's tip is the end-effector's point)."""
+        if not (isinstance(module, (int, np.integer)) and 0 <= module < self.config.n_modules):
+            raise InvalidInputError(f"no module {module!r} on a {self.config.n_modules}-module arm: "
+                                    f"0 .. {self.config.n_modules - 1}")
+        a = self._arcs()[module]
         return self.camera.project(a.point(a.s)[None, :])[0]
 
     def ground_truth(self) -> GroundTruth:
