@@ -2,8 +2,11 @@
 
 Subscribes
   ``markers``    MarkerPoses (origami_arm_vs_msgs), sensor-data QoS: base and end-effector marker corners.
-  ``tip_click``  geometry_msgs/PointStamped, reliable: module 1's tip clicked while the arm is
-                 fully shrunk (x, y = pixel u, v) — the tip-offset calibration.
+  ``tip_click``  geometry_msgs/PointStamped, reliable: a module's tip clicked while the arm is
+                 fully shrunk (x, y = pixel u, v) — the tip-offset calibration. The clicks set the
+                 module boundaries in order from the base out: module 1's tip, then module 2's, ...
+                 module N-1's; once all are set, the next click starts over at module 1
+                 (:func:`origami_arm_vs.vision.shape.next_tip_module`).
   ``reference``  Reference (origami_arm_vs_msgs), reliable: which module is active and the phase, so the
                  finished module is frozen at the switch (measured at rest, doc/design.md §4).
 Publishes
@@ -11,8 +14,9 @@ Publishes
   ``features``   Features, sensor-data QoS: [s, kappa] of the active module and the measured
                  end-effector pose, per frame, stamped with the frame's capture time.
   ``tip_offset_status``  TipOffsetStatus, reliable + transient local: the answer to every tip click
-                 (accepted with the offset, or refused with a reason), echoing the click's stamp; a
-                 repeat of a click (same non-zero stamp and point) gets the same answer, applied once.
+                 (accepted with the offset and the 0-based module it is for, or refused with a
+                 reason), echoing the click's stamp; a repeat of a click (same non-zero stamp and
+                 point) gets the same answer, applied once.
   ``/diagnostics`` DiagnosticArray: status "arc_fitter: markers" — WARN while a marker is not seen,
                  the camera is frozen, its stamps jumped, frames stopped, or messages were malformed
                  (vision/frame_check.py); at once on a change, else every second.
@@ -39,7 +43,7 @@ from origami_arm_vs.control.grow import CoastRule, LostGrowthRule
 from origami_arm_vs.control.sequencer import Phase
 from origami_arm_vs.diagnostics import WARN, Status
 from origami_arm_vs.vision.frame_check import FrameCheck
-from origami_arm_vs.vision.shape import FITTER_PARAMETERS, ShapeEstimator, calibrate_tip_offset
+from origami_arm_vs.vision.shape import FITTER_PARAMETERS, ShapeEstimator
 from origami_arm_vs.nodes.common import (GraphNode,
                                          LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, Diagnostics, declare_parameters,
                                          decode_or_warn, encode, mounts, marker_frame_problem, now_s, spin,
@@ -140,8 +144,12 @@ class ArcFitterNode(GraphNode):
             self.get_logger().warn(f"ignored a frame: {exc}", throttle_duration_sec=2.0)
             return
         self.recent_ee.append(ee_c)
-        if len(est.frozen) < self.n - 1 and len(est.frozen) not in est.tip_offsets:
-            self.get_logger().info("waiting for the tip-offset click (tip_click) on module 1's tip",
+        # Every boundary from the active module's on needs its offset before a feature goes out:
+        # growth started with a later one missing would stall at that module's switch.
+        missing = est.uncalibrated(len(est.frozen))
+        if missing:
+            self.get_logger().info(f"waiting for the tip-offset click (tip_click) on module {missing[0] + 1}'s tip "
+                                   f"({self.n - 1 - len(est.uncalibrated())} of {self.n - 1} tips set)",
                                    throttle_duration_sec=5.0)
             return
         if self.coast.coasting(self.switch_seen_at if self.ref_active == len(est.frozen) else None, m["stamp"]):
@@ -190,7 +198,9 @@ class ArcFitterNode(GraphNode):
         self.tip_answered = (key, answer)
 
     def _apply_click(self, msg: PointStamped, values: dict) -> str:
-        """Set (and save) module 1's tip offset from ``msg``, filling ``values``; the reason constant."""
+        """Set (and save) the tip offset of the next boundary in order (module 1's, 2's, ... N-1's;
+        after the last, module 1's again, dropping the others) from ``msg``, filling ``values``;
+        the reason constant."""
         if not self.recent_ee or self.estimator is None:
             self.get_logger().warn("tip click ignored: no end-effector marker seen yet", throttle_duration_sec=1.0)
             return "REASON_NO_EE_MARKER"
@@ -200,14 +210,19 @@ class ArcFitterNode(GraphNode):
             return "REASON_ALREADY_GROWN"
         ee = self.estimator.ee_view(np.mean(list(self.recent_ee), axis=0))
         try:
-            off = calibrate_tip_offset(0, ee, (msg.point.x, msg.point.y))
+            off, restart = self.estimator.calibrate_next_tip(ee, (msg.point.x, msg.point.y))
         except OrigamiArmError as exc:
             self.get_logger().error(f"tip click rejected: {exc}", throttle_duration_sec=1.0)
             return "REASON_INVALID_CLICK"
-        self.estimator.set_tip_offset(off)
         values.update(accepted=True, module=off.module, offset_x_mm=off.offset_mm[0], offset_y_mm=off.offset_mm[1])
-        self.get_logger().info(f"tip offset of module 1: {off.offset_mm[0]:.1f}, {off.offset_mm[1]:.1f} mm "
-                               f"in the end-effector marker frame")
+        k, tips = off.module + 1, self.n - 1
+        if restart and tips > 1:
+            self.get_logger().info(f"all {tips} tips were set: this click starts a new calibration; the offsets "
+                                   f"of modules 2..{tips} are dropped, click their tips again in order")
+        left = self.estimator.uncalibrated()
+        then = f"now click module {left[0] + 1}'s tip" if left else f"all {tips} tip(s) set"
+        self.get_logger().info(f"tip offset of module {k} (tip {k} of {tips}): {off.offset_mm[0]:.1f}, "
+                               f"{off.offset_mm[1]:.1f} mm in the end-effector marker frame; {then}")
         if self.calib_file:
             try:
                 saved = save_tip_offsets(self.calib_file, list(self.estimator.tip_offsets.values()),
