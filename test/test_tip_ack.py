@@ -39,7 +39,9 @@ def test_answer_for_this_click_settles_it_and_stops_the_re_sends():
     assert p.settled and p.answer_ == OK
     assert not p.answer(STAMP, TipAnswer(False, "already_grown", 0, (0.0, 0.0), False)), "the first answer counts"
     assert sends_until_settled(p, 5.0) == []
-    assert p.message() == "tip offset set: -99.9, -0.4 mm (module 1, end-effector marker frame; saved)"
+    assert p.message() == ("tip offset set: -99.9, -0.4 mm (end-effector marker frame; saved) — module 1's tip set; "
+                           "all tips set")
+    assert p.all_set
 
 
 def test_refusals_in_words():
@@ -49,7 +51,25 @@ def test_refusals_in_words():
                           ("some_new_reason", "some new reason")]:
         text = message(TipAnswer(False, reason, 0, (0.0, 0.0), False))
         assert text.startswith("tip click refused: ") and words in text, text
-    assert message(TipAnswer(True, "none", 0, (1.0, 2.0), False)).endswith("not saved to a file)")
+    assert "not saved to a file)" in message(TipAnswer(True, "none", 0, (1.0, 2.0), False))
+
+
+@pytest.mark.parametrize("module, n_modules, after, all_set", [
+    (0, 2, "module 1's tip set; all tips set", True),
+    (0, 3, "module 1's tip set; now click module 2's tip", False),
+    (1, 3, "module 2's tip set; all 2 tips set", True),
+    (2, 5, "module 3's tip set; now click module 4's tip", False),
+    (3, 5, "module 4's tip set; all 4 tips set", True),
+])
+def test_an_accepted_click_says_which_tip_comes_next(module, n_modules, after, all_set):
+    p = PendingTipClick(STAMP, 0.0, 0.5, 6, n_modules)
+    assert not p.all_set, "not answered yet"
+    assert p.answer(STAMP, TipAnswer(True, "none", module, (1.0, 2.0), True))
+    assert p.message() == f"tip offset set: 1.0, 2.0 mm (end-effector marker frame; saved) — {after}"
+    assert p.all_set is all_set
+    refused = PendingTipClick(STAMP, 0.0, 0.5, 6, n_modules)
+    refused.answer(STAMP, TipAnswer(False, "invalid_click", module, (0.0, 0.0), False))
+    assert not refused.all_set, "a refusal keeps the page in tip mode"
 
 
 def test_a_newer_click_supersedes_and_a_late_waiter_expires():

@@ -22,7 +22,8 @@ Publishes
                                         camera frame, only while someone subscribes (the overlay is
                                         not drawn at all while neither it nor a page is watched).
   ``goal_pose``                         geometry_msgs/PoseStamped, reliable (msg_defs/README.md, goal_pose).
-  ``tip_click``                         geometry_msgs/PointStamped, reliable: module 1's tip (px),
+  ``tip_click``                         geometry_msgs/PointStamped, reliable: a module's tip (px),
+                                        module 1's, then 2's, ... N-1's (arc_fitter's order),
                                         each click with a stamp of its own, re-sent every
                                         ``tip_click_resend_s`` (at most ``tip_click_resends`` times)
                                         until arc_fitter answers it (origami_arm_vs/tool/tip_ack.py).
@@ -97,6 +98,7 @@ class ReferenceToolNode(GraphNode):
         self.tip_resend_s = prm["tip_click_resend_s"]
         self.tip_resends = prm["tip_click_resends"]
         n = prm["n_modules"]
+        self.n_modules = n   # what the page says to click next after a tip click
         try:
             geometry = from_parameters(TendonGeometry, prm)
             base_mount, ee_mount = mounts(prm)
@@ -347,7 +349,7 @@ class ReferenceToolNode(GraphNode):
             msg.header.frame_id = self.frame_id
             msg.point.x, msg.point.y = float(u), float(v)
             pending = PendingTipClick((msg.header.stamp.sec, msg.header.stamp.nanosec), time.monotonic(),
-                                      self.tip_resend_s, self.tip_resends)
+                                      self.tip_resend_s, self.tip_resends, self.n_modules)
             if self.tip_pending is not None:
                 self.tip_pending.supersede()
             self.tip_pending, self.tip_msg = pending, msg
@@ -359,7 +361,8 @@ class ReferenceToolNode(GraphNode):
         a = pending.answer_
         return {"u": u, "v": v, "answered": a is not None, "accepted": bool(a and a.accepted),
                 "reason": None if a is None else a.reason, "offset_mm": None if a is None else list(a.offset_mm),
-                "saved": bool(a and a.saved), "sends": pending.sends, "message": pending.message()}
+                "saved": bool(a and a.saved), "sends": pending.sends, "message": pending.message(),
+                "module": None if a is None else a.module, "tips": self.n_modules - 1, "all_set": pending.all_set}
 
     def act_service(self, body: dict) -> dict:
         name = body.get("name")

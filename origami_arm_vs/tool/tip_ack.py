@@ -39,8 +39,23 @@ class TipAnswer:
     saved: bool                      # written to arc_fitter's tip_offset_file
 
 
-def message(answer: Optional[TipAnswer], superseded: bool = False) -> str:
-    """The page's one line for the outcome of a click (``None``: no answer after every re-send)."""
+def all_tips_set(answer: Optional[TipAnswer], n_modules: int) -> bool:
+    """Whether an accepted click for ``answer.module`` was the last of the ``n_modules - 1`` tips
+    (arc_fitter sets them in order from module 1's, vision/shape.py ``next_tip_module``)."""
+    return answer is not None and answer.accepted and answer.module + 1 >= n_modules - 1
+
+
+def next_step(answer: TipAnswer, n_modules: int) -> str:
+    """What an accepted click set and what the user clicks next, in words (modules 1-based)."""
+    tips, k = n_modules - 1, answer.module + 1
+    if all_tips_set(answer, n_modules):
+        return f"module {k}'s tip set; all {tips} tips set" if tips > 1 else f"module {k}'s tip set; all tips set"
+    return f"module {k}'s tip set; now click module {k + 1}'s tip"
+
+
+def message(answer: Optional[TipAnswer], superseded: bool = False, n_modules: int = 2) -> str:
+    """The page's one line for the outcome of a click (``None``: no answer after every re-send);
+    ``n_modules``: the arm's, for what to click next."""
     if superseded:
         return SUPERSEDED
     if answer is None:
@@ -48,7 +63,7 @@ def message(answer: Optional[TipAnswer], superseded: bool = False) -> str:
     if answer.accepted:
         where = "saved" if answer.saved else "not saved to a file"
         return (f"tip offset set: {answer.offset_mm[0]:.1f}, {answer.offset_mm[1]:.1f} mm "
-                f"(module {answer.module + 1}, end-effector marker frame; {where})")
+                f"(end-effector marker frame; {where}) — {next_step(answer, n_modules)}")
     return "tip click refused: " + REASON_TEXT.get(answer.reason, answer.reason.replace("_", " "))
 
 
@@ -57,9 +72,10 @@ class PendingTipClick:
     times are monotonic seconds. Thread-safe: the timer, the subscription and the HTTP thread
     share it."""
 
-    def __init__(self, stamp: tuple[int, int], now: float, resend_s: float, resends: int):
+    def __init__(self, stamp: tuple[int, int], now: float, resend_s: float, resends: int, n_modules: int = 2):
         if not resend_s > 0 or resends < 0:
             raise ValueError(f"resend_s must be > 0 and resends >= 0, got {resend_s}, {resends}")
+        self.n_modules = int(n_modules)      # the arm's: what the message says to click next
         self.stamp = (int(stamp[0]), int(stamp[1]))
         self.resend_s = float(resend_s)
         self.resends = int(resends)
@@ -130,4 +146,9 @@ class PendingTipClick:
         return self._done.wait(max(0.0, timeout_s))
 
     def message(self) -> str:
-        return message(self.answer_, self.superseded)
+        return message(self.answer_, self.superseded, self.n_modules)
+
+    @property
+    def all_set(self) -> bool:
+        """Answered, accepted, and that was the last module tip (the page leaves tip mode)."""
+        return all_tips_set(self.answer_, self.n_modules)

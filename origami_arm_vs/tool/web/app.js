@@ -128,8 +128,9 @@ canvas.addEventListener("pointerup", async (e) => {
     const r = await post("tip", { x: g.x0, y: g.y0, w: g.w, h: g.h });
     if (r.ok) {
       say(`${r.data.message} (click at (${r.data.u.toFixed(1)}, ${r.data.v.toFixed(1)}) px)`, !r.data.accepted);
-      // Accepted: back to goals. Otherwise stay in tip mode, to click again.
-      if (r.data.accepted) document.querySelector("input[value=goal]").checked = true;
+      // The last module tip accepted: back to goals. Otherwise stay in tip mode, for the next
+      // module's tip (the message names it) or to click again after a refusal.
+      if (r.data.accepted && r.data.all_set) document.querySelector("input[value=goal]").checked = true;
     } else say("tip click refused: " + r.data.error, true);
   } else if (m === "obstacle") {
     const r = await post("obstacles", { op: "add", ...g });
