@@ -75,18 +75,20 @@ class Probe:
         self.obs.close()
 
 
-def shrunk_frames():
-    """MarkerPoses values of the core simulator's shrunk, resting arm (with pixel noise), and the
-    pixel of module 1's tip."""
+def shrunk_frames(n: int = 2):
+    """MarkerPoses values of the core simulator's shrunk, resting ``n``-module arm (with pixel
+    noise), and the pixel of module 1's tip (n = 2) or of every boundary's tip (a list, n > 2)."""
     from origami_arm_vs.nodes.arm_simulator import marker_values
     from origami_arm_vs.sim.simulator import ArmSimulator, SimConfig
 
-    sim = ArmSimulator(SimConfig(n_modules=2, pixel_noise_px=0.3, seed=5))
-    sim.step(np.zeros(4), 3.0)
+    sim = ArmSimulator(SimConfig(n_modules=n, offset_error=(0.0,) * n, actuator_gain_error=(0.0,) * n,
+                                 pixel_noise_px=0.3, seed=5))
+    sim.step(np.zeros(2 * n), 3.0)
     frames = [f for f in sim.poll_frames() if f.base is not None and f.ee is not None]
     assert len(frames) >= 60
     side = sim.config.marker_side_mm
-    return (lambda i, stamp: marker_values(frames[i % len(frames)], side, stamp)), tuple(sim.shrunk_tip_click_px())
+    tips = [tuple(sim.shrunk_tip_click_px(i)) for i in range(n - 1)]
+    return (lambda i, stamp: marker_values(frames[i % len(frames)], side, stamp)), (tips[0] if n == 2 else tips)
 
 
 def test_every_tip_click_is_answered_with_the_right_reason(tmp_path):
@@ -181,6 +183,80 @@ def test_every_tip_click_is_answered_with_the_right_reason(tmp_path):
     text = log_path.read_text()
     for words in ("tip click ignored: no end-effector marker seen yet", "tip click rejected",
                   "tip-offset calibration saved to", "tip click ignored: module 1 has already grown"):
+        assert words in text, (words, text)
+    assert "Traceback" not in text, text
+
+
+def test_three_modules_clicks_set_module_1_then_2_then_start_over(tmp_path):
+    """n_modules 3: the first click sets module 1's tip (index 0), the second module 2's (index 1);
+    features only then; a third click starts a new calibration at module 1, dropping module 2's, and
+    its repeat (same stamp) does not move on to module 2."""
+    from origami_arm_vs_msgs.msg import TipOffsetStatus as T
+
+    from origami_arm_vs.nodes.common import encode
+
+    calib = tmp_path / "tip_offset.yaml"
+    log_path = tmp_path / "arc_fitter.log"
+    log = open(log_path, "w")
+    proc = start_node("arc_fitter", {"tip_offset_file": str(calib), "n_modules": 3}, tmp_path, log, DOMAIN)
+    probe = None
+    try:
+        probe = Probe(proc, log_path)
+        probe.until("arc_fitter's subscriptions and its status publisher",
+                    lambda: all(p.get_subscription_count() > 0 for p in (probe.click_pub, probe.markers_pub))
+                    and probe.status_sub.get_publisher_count() > 0, 20.0)
+        values, tips = shrunk_frames(3)
+        frame_no = iter(range(10_000))
+
+        def send_frames(k: int):
+            for _ in range(k):
+                probe.markers_pub.publish(encode("MarkerPoses", values(next(frame_no), probe.obs.now())))
+                probe.obs.spin_for(0.02)
+
+        def saved_modules():
+            return [e["module"] for e in yaml.safe_load(calib.read_text())["tip_offsets"]]
+
+        send_frames(30)
+        probe.until("a first frame judged", lambda: "waiting for the tip-offset click" in probe.log(), 10.0)
+        # 1. Module 1's tip: index 0, saved alone; module 2's still missing, so no features yet.
+        (a,) = probe.send_click(probe.click(*tips[0]))
+        assert (a["accepted"], a["reason"], a["module"], a["saved"]) == (True, T.REASON_NONE, 0, True), a
+        assert saved_modules() == [1]
+        first = (a["offset_x_mm"], a["offset_y_mm"])
+        send_frames(30)
+        assert not probe.features, "features with module 2's tip offset missing"
+        probe.until("the log asking for module 2's tip", lambda: "now click module 2's tip" in probe.log(), 5.0)
+
+        # 2. Module 2's tip: index 1, both saved, a different offset (the tip 113 px further up
+        #    the arm), and now features flow.
+        (a,) = probe.send_click(probe.click(*tips[1]))
+        assert (a["accepted"], a["reason"], a["module"], a["saved"]) == (True, T.REASON_NONE, 1, True), a
+        assert saved_modules() == [1, 2]
+        assert abs(a["offset_x_mm"] - first[0]) + abs(a["offset_y_mm"] - first[1]) > 50.0, (a, first)
+        for _ in range(20):
+            send_frames(5)
+            if probe.features:
+                break
+        assert probe.features, f"no features with both tip offsets set:\n{probe.log()}"
+
+        # 3. All set: the next click starts over at module 1 and drops module 2's offset.
+        redo = probe.click(*tips[0])
+        (a,) = probe.send_click(redo)
+        assert (a["accepted"], a["module"], a["saved"]) == (True, 0, True), a
+        assert saved_modules() == [1]
+        probe.until("the new calibration in the log", lambda: "starts a new calibration" in probe.log(), 5.0)
+        # Its repeat (a re-send that crossed the answer) is not a click for module 2.
+        again = probe.send_click(redo)
+        assert len(again) == 2 and again[1]["module"] == 0, again
+        assert saved_modules() == [1]
+    finally:
+        if probe is not None:
+            probe.close()
+        stop_group(proc)
+        log.close()
+    text = log_path.read_text()
+    for words in ("tip offset of module 1 (tip 1 of 2)", "tip offset of module 2 (tip 2 of 2)", "all 2 tip(s) set",
+                  "module 2's offset is dropped"):
         assert words in text, (words, text)
     assert "Traceback" not in text, text
 
