@@ -217,8 +217,9 @@ class ArcFitterNode(GraphNode):
         values.update(accepted=True, module=off.module, offset_x_mm=off.offset_mm[0], offset_y_mm=off.offset_mm[1])
         k, tips = off.module + 1, self.n - 1
         if restart and tips > 1:
-            self.get_logger().info(f"all {tips} tips were set: this click starts a new calibration; the offsets "
-                                   f"of modules 2..{tips} are dropped, click their tips again in order")
+            dropped = "module 2's offset is" if tips == 2 else f"the offsets of modules 2..{tips} are"
+            self.get_logger().info(f"all {tips} tips were set: this click starts a new calibration; {dropped} "
+                                   "dropped, click those tips again in order")
         left = self.estimator.uncalibrated()
         then = f"now click module {left[0] + 1}'s tip" if left else f"all {tips} tip(s) set"
         self.get_logger().info(f"tip offset of module {k} (tip {k} of {tips}): {off.offset_mm[0]:.1f}, "
