@@ -1,6 +1,10 @@
 """The launcher's hil profile as one loop — servo_controller → tendon_driver → serial (pty) →
 emulated board → arm_simulator (following the board's tendons/state) → camera → arc_fitter → … —
-grows the arm to a goal, seen from a separate rclpy node. Bounded in time; leaves no process behind."""
+grows the arm to a goal, seen from a separate rclpy node. Bounded in time; leaves no process behind.
+
+With three modules (``--modules 3``, issue 16): the board has 6 channels, both inner tips are
+calibrated by the simulated user's clicks, and the modules grow one after the other. The
+2-module graph is grown by test_graph_integration; the board path does not depend on the count."""
 import pathlib
 import time
 
@@ -16,6 +20,8 @@ pytestmark = pytest.mark.ros
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOMAIN = claim_domain()
 GROWTH_SPEED_PX_S = 12.0   #: px/s, x2 the default
+MODULES = 3
+GOAL = (702.0, 531.0, 72.0)   #: make demo MODULES=3's goal (u, v px, yaw deg)
 
 
 def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_path):
@@ -34,7 +40,8 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
     params.write_text(yaml.safe_dump(doc))
     logfile = tmp_path / "launch.log"
     log = open(logfile, "w")
-    proc = start_launcher("hil", DOMAIN, log, "--params", str(params))
+    proc = start_launcher("hil", DOMAIN, log, "--modules", str(MODULES), "--params", str(params), "--params",
+                          str(ROOT / "config" / f"sim_modules_{MODULES}.yaml"))   # last: the per-module errors
     holding = Reference.PHASE_HOLDING
     obs = Observer(DOMAIN, "hil_observer")
     node = obs.node
@@ -66,7 +73,7 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
         assert link_up(), seen["diag"][-1:]
         # tendons/state has exactly one publisher: the driver (the simulator follows it).
         assert node.count_publishers("tendons/state") == 1
-        goal = goal_pose(726.0, 450.0, 110.0)
+        goal = goal_pose(*GOAL)
         obs.send_until_accepted(goal_pub, goal, seen["status"], 10, alive=proc, log=logfile)
         assert seen["status"] and seen["status"][-1]["accepted"] == 1, seen["status"]
         n_diag = len(seen["diag"])
@@ -87,7 +94,7 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
         log.close()
     rates = [r["s_dot_ref"] for _, r in seen["reference"] if r["phase"] == Reference.PHASE_GROWING]
     assert rates and 1.2 * 6.0 < max(rates) <= GROWTH_SPEED_PX_S * (1 + 1e-9), max(rates)   # the override took effect
-    # Grown: both modules' features at their final references (mean of the last frames before
+    # Grown: every module's features at their final references (mean of the last frames before
     # growth ended; after it the tip alignment trades features for the tip pose).
     t_hold = next(t for t, r in seen["reference"] if r["phase"] == holding)
     refs = {}
@@ -98,16 +105,18 @@ def test_hil_profile_grows_the_arm_to_the_goal_through_the_emulated_board(tmp_pa
     for t, f in seen["features"]:
         if t < t_hold:
             feats.setdefault(f["active"], []).append((f["s"], f["kappa"]))
-    assert set(refs) == {0, 1}
-    for i in (0, 1):
+    assert set(refs) == set(range(MODULES))
+    for i in range(MODULES):
         s_star, k_star = refs[i]
         f = np.mean(np.array(feats[i][-10:]), axis=0)
         assert abs(f[0] - s_star) / s_star < 0.02, (i, f, s_star)
         assert abs(f[1] - k_star) * s_star < 0.04, (i, f, k_star)
     # The arm grew through the board: the driver's state shows tendons well beyond the shrunk 80 mm.
     L = np.array(seen["state"][-1].position)
+    assert L.shape == (2 * MODULES,), L
+    assert list(seen["state"][-1].name) == [f"m{i + 1}_{c}" for i in range(MODULES) for c in ("tendon1", "tendons23")]
     assert L.max() > 100.0 and np.all(L >= 80.0) and np.all(L <= 200.0), L
     text = logfile.read_text()
     assert "[tendon_emulator] emulated tendon device on /dev/pts/" in text
-    assert "connected to tendon board" in text and "Traceback" not in text
+    assert "connected to tendon board" in text and f"{2 * MODULES} channels" in text and "Traceback" not in text
     assert proc.returncode in (0, 130), proc.returncode
