@@ -129,6 +129,27 @@ def test_stop_sends_sigint_and_a_clean_exit_is_reported(supervisors):
     assert sup.stop() == codes  # idempotent
 
 
+def test_a_stop_last_child_outlives_the_others_stop(tmp_path, supervisors):
+    """The board emulator is stopped after the driver: the host's last zero command reaches it."""
+    stamp = script("""
+        import signal, sys, time
+        def bye(*_):
+            time.sleep(0.3)   # a node's teardown: it still talks to the board
+            print('bye at', time.monotonic(), flush=True); sys.exit(0)
+        signal.signal(signal.SIGINT, bye)
+        print('ready', flush=True)
+        time.sleep(30)
+    """)
+    sup, log = make([NodeSpec("board", stamp, stop_last=True), NodeSpec("driver", stamp)], stop_timeout_s=5.0)
+    supervisors.append(sup)
+    sup.start()
+    assert wait_for(lambda: "[board] ready" in log.text() and "[driver] ready" in log.text())
+    assert sup.stop() == {"board": 0, "driver": 0}
+    at = {name: float(line.rsplit(" ", 1)[1]) for line in log.text().splitlines()
+          for name in ("board", "driver") if line.startswith(f"[{name}] bye at")}
+    assert at["driver"] < at["board"], at
+
+
 def test_a_child_ignoring_sigint_is_escalated_within_the_timeouts(supervisors):
     sup, log = make([
         NodeSpec("deaf_int", script("""

@@ -151,12 +151,12 @@ def hil_setup(specs: Sequence[NodeSpec], directory: Path, python: str = sys.exec
     emulator = NodeSpec(name=EMULATOR_CHILD, argv=(python, "-m", f"{PACKAGE}.driver.emulator", "--link", str(link),
                                                    "--state-file", str(directory / "tendon_board_state.json"),
                                                    "--channels", str(int(channels))),
-                        respawn=respawn_emulator)
+                        respawn=respawn_emulator, stop_last=True)
     out = [emulator]
     for spec in specs:
         if spec.name in ALL_NODES:
             spec = NodeSpec(name=spec.name, argv=spec.argv + ("--params-file", str(overlay)),
                             respawn=spec.respawn, required=spec.required, env=spec.env,
-                            max_respawns=spec.max_respawns, oneshot=spec.oneshot)
+                            max_respawns=spec.max_respawns, oneshot=spec.oneshot, stop_last=spec.stop_last)
         out.append(spec)
     return out

@@ -64,6 +64,9 @@ class NodeSpec:
     max_respawns: int = 5            #: respawn budget; after that the node counts as dead
     #: A task meant to finish (a goal sender, a watcher): exit code 0 is success, not death.
     oneshot: bool = False
+    #: Stopped only once every other child has gone (the board emulator: a host stops before its
+    #: board is switched off, so the driver's last zero command still reaches it).
+    stop_last: bool = False
 
     def __post_init__(self):
         if not self.name or any(c.isspace() for c in self.name):
@@ -301,6 +304,22 @@ class Supervisor:
     def _on_signal_while_stopping(self, signum, frame):
         self._hurry.append(signum)   # list.append: one step, safe in a handler
 
+    def _stop_groups(self, pgids: set) -> None:
+        """SIGINT, then SIGTERM, then SIGKILL to ``pgids``, each step bounded, until they are gone."""
+        for sig, wait_s in ((signal.SIGINT, self.stop_timeout_s),
+                            (signal.SIGTERM, self.kill_timeout_s),
+                            (signal.SIGKILL, self.kill_timeout_s)):
+            if not pgids:
+                break
+            if sig != signal.SIGINT:
+                names = sorted(c.spec.name for c in self._children.values()
+                               if c.proc is not None and c.proc.pid in pgids)
+                self.note(f"{', '.join(names)} still running; sending {signal.Signals(sig).name}")
+            self._signal_groups(pgids, sig)
+            pgids = self._wait_groups(pgids, wait_s)
+        if pgids:
+            self.note(f"process groups {sorted(pgids)} survived SIGKILL; giving up on them")
+
     def stop(self) -> dict[str, int]:
         """Tear everything down (SIGINT → SIGTERM → SIGKILL to each process group, each step
         bounded). Returns ``{name: last return code}`` (negative: killed by that signal; None: a
@@ -320,22 +339,10 @@ class Supervisor:
                 if child.state == _RESPAWN_WAIT:
                     child.state = _DEAD
                 self._reap(child)
-            pgids = {c.proc.pid for c in self._children.values()
-                     if c.proc is not None and c.returncode is None}
-            for sig, wait_s in ((signal.SIGINT, self.stop_timeout_s),
-                                (signal.SIGTERM, self.kill_timeout_s),
-                                (signal.SIGKILL, self.kill_timeout_s)):
-                if not pgids:
-                    break
-                if sig != signal.SIGINT:
-                    names = sorted(c.spec.name for c in self._children.values()
-                                   if c.proc is not None and c.proc.pid in pgids)
-                    self.note(f"{', '.join(names)} still running; sending "
-                              f"{signal.Signals(sig).name}")
-                self._signal_groups(pgids, sig)
-                pgids = self._wait_groups(pgids, wait_s)
-            if pgids:
-                self.note(f"process groups {sorted(pgids)} survived SIGKILL; giving up on them")
+            for last in (False, True):
+                pgids = {c.proc.pid for c in self._children.values()
+                         if c.proc is not None and c.returncode is None and c.spec.stop_last == last}
+                self._stop_groups(pgids)
             for child in self._children.values():
                 if child.proc is None:
                     continue
