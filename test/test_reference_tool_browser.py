@@ -304,6 +304,13 @@ def test_stream_numbers(graph, browser):
           f"mean JPEG {st['bytes'] / max(st['frames'], 1) / 1024:.0f} KiB; page load {size} bytes")
     assert st["frames"] - n0 >= 15, st  # the camera runs at 30 Hz: at least 5 frames/s arrive
     assert 0 < st["latencyMs"] < 1000, st
+    # One s and one kappa plot per module of the node's arm, built from /api/state's n_modules.
+    status, body = _get(graph.port, "/api/state?since=0", {"Host": f"127.0.0.1:{graph.port}"})
+    n = json.loads(body)["n_modules"]
+    assert status == 200 and n == 2
+    assert page.locator("#plots canvas.plot").count() == 2 * n
+    assert page.locator("#plots figcaption").all_inner_texts() == [
+        f"module {m}: {f}" for m in range(1, n + 1) for f in ("s (px)", "κ (1/px)")]
 
 
 def test_annotated_image_topic(graph, browser):

@@ -427,7 +427,7 @@ class ReferenceToolNode(GraphNode):
         if verdict is not None:
             parts.append("last goal " + ("accepted" if verdict["accepted"] else f"rejected: {verdict['reason']}"))
         return {"summary": " | ".join(parts) or "waiting for the graph", "goal_status": verdict,
-                "image_size": list(self.size), "preview_ready": self.preview.ready,
+                "image_size": list(self.size), "preview_ready": self.preview.ready, "n_modules": self.n_modules,
                 "plots": {"features": feats, "reference": refs, "until": until}}
 
     def destroy_node(self):

@@ -210,11 +210,33 @@ async function stateLoop() {
         }
         since = st.plots.until;
         $("status").textContent = st.summary;
+        ensurePlots(st.n_modules);
         drawPlots();
       }
     } catch (e) { /* the node restarts: keep trying */ }
     await sleep(500);
   }
+}
+
+// Module 1..5 as the annotated image draws them (tool/annotate.py MODULE_COLOURS, BGR there).
+const MODULE_COLOURS = ["#ff8c00", "#00c8ff", "#a03cc8", "#8c501e", "#e6dc00"];
+let plotModules = 0;
+
+function ensurePlots(n) {
+  // One s and one κ plot per module of the node's arm (n_modules), made once it is known.
+  if (!(n > 0) || n === plotModules) return;
+  const box = $("plots");
+  box.replaceChildren();
+  for (let m = 0; m < n; m++) {
+    for (const [feature, label] of [["s", "s (px)"], ["k", "κ (1/px)"]]) {
+      const fig = document.createElement("figure"), cap = document.createElement("figcaption");
+      const c = document.createElement("canvas");
+      cap.textContent = `module ${m + 1}: ${label}`;
+      c.className = "plot"; c.dataset.module = String(m); c.dataset.feature = feature;
+      fig.append(cap, c); box.append(fig);
+    }
+  }
+  plotModules = n;
 }
 
 function drawPlots() {
@@ -237,7 +259,7 @@ function drawPlots() {
     g.fillStyle = "#888"; g.font = "10px sans-serif";
     g.fillText(y1.toPrecision(3), 2, 10); g.fillText(y0.toPrecision(3), 2, r.height - 14);
     g.fillText(`${(t1 - t0).toFixed(0)} s`, r.width - 30, r.height - 2);
-    for (const [pts, colour] of [[ref, "#ff40ff"], [meas, mod === 0 ? "#ff8c00" : "#00c8ff"]]) {
+    for (const [pts, colour] of [[ref, "#ff40ff"], [meas, MODULE_COLOURS[mod % MODULE_COLOURS.length]]]) {
       g.strokeStyle = colour; g.lineWidth = 1.5; g.beginPath();
       pts.forEach((p, i) => (i ? g.lineTo(X(p[0]), Y(p[1])) : g.moveTo(X(p[0]), Y(p[1]))));
       g.stroke();
