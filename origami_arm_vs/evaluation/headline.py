@@ -30,9 +30,13 @@ default 20; either 0 skips it): the same controllers with the same settings at �
 ``k < --modules-goals`` of ``draw_rig(ranges, seed, k, n_modules=N)`` — the same seed, but an
 N-module draw is a different rig from the 2-module rig ``k``. No corridors and no mirror study.
 
+**IK solve times** (issue 16; ``--ik-goals``, default 50, 0 skips it):
+:func:`origami_arm_vs.evaluation.ik_bench.bench_ik` for N = 2..5, measured first with the
+pipeline's speeds, written as ``"ik": {"goals", "rows"}`` and tabled in the report.
+
 Writes into ``--out`` (default ``doc/bench``):
 
-* ``headline.json`` — ``{"family", "seed", "rows", "pipeline", "modules"}``: one row per controller and speed
+* ``headline.json`` — ``{"family", "seed", "rows", "pipeline", "modules", "ik"}``: one row per controller and speed
   (:data:`ROW_KEYS`; ``converged`` counts IK-refused goals as not converged, ``ik_refused`` says
   how many; ``corridor_runs`` the corridor runs judged, ``corridor_contacts`` how many of them had
   a whole-body contact; medians and worsts over the runs where the value is defined), and the
@@ -89,6 +93,7 @@ from origami_arm_vs.evaluation.bench import OBSTACLE_CLEARANCE_PX, OBSTACLE_GAP_
     ideal_sweep_px, obstacles_beside_curve
 from origami_arm_vs.evaluation.metrics import BODY_RADIUS_PX
 from origami_arm_vs.evaluation.report import update_readme
+from origami_arm_vs.evaluation.ik_bench import BENCH_GOALS as IK_GOALS, bench_ik, table as ik_table
 from origami_arm_vs.evaluation.sim_speed import SPEED_GOALS, measure_sim_speed, summary_line
 from origami_arm_vs.evaluation.user_metrics import UserMetricConfig, summarize_user, user_metrics
 from origami_arm_vs.evaluation.whole_body import WholeBodyConfig, run_whole_body, settle_and_plan, \
@@ -277,9 +282,12 @@ def modules_doc(n_modules: int, goals: int, runs: list[dict], controllers=CONTRO
 
 
 def headline_doc(ranges: FamilyRanges, seed: int, results: list[dict], controllers=CONTROLLERS,
-                 speeds=SPEEDS, pipeline: dict | None = None, modules: dict | None = None) -> dict:
+                 speeds=SPEEDS, pipeline: dict | None = None, modules: dict | None = None,
+                 ik: dict | None = None) -> dict:
     """``headline.json``: the family's ranges, the seed, one row per controller and speed, the
-    ``pipeline`` speeds when given and the N-module section (:func:`modules_doc`) when given."""
+    ``pipeline`` speeds when given, the N-module section (:func:`modules_doc`) when given and the
+    IK solve times against N (``{"goals", "rows"}``, :func:`~origami_arm_vs.evaluation.ik_bench.bench_ik`)
+    when given."""
     rows = [headline_row(c, f, _select(results, c, f, False), _select(results, c, f, True))
             for f in speeds for c in controllers]
     doc = {"family": ranges.to_json(), "seed": int(seed), "rows": rows}
@@ -287,6 +295,8 @@ def headline_doc(ranges: FamilyRanges, seed: int, results: list[dict], controlle
         doc["pipeline"] = dict(pipeline)
     if modules is not None:
         doc["modules"] = dict(modules)
+    if ik is not None:
+        doc["ik"] = dict(ik)
     return doc
 
 
@@ -415,6 +425,16 @@ def modules_table(section: dict, extras: dict | None = None) -> str:
             f"{_mw(r['bend_overshoot_pct'], '.1f')} | {_rigs(e['not_converged']) if e else '—'} | "
             f"{_failure_cell(e) if e else '—'} |")
     return "\n".join(lines)
+
+
+def _ik_section(headline: dict) -> str:
+    ik = headline.get("ik")
+    if ik is None:
+        return ""   # not measured (--ik-goals 0), or the files of an older run
+    return (f"\n## IK solve time against the number of modules\n\n"
+            f"{ik['goals']} random feasible goals per N (each module a random length and bend inside its limits, the "
+            "goal its chain's tip pose), CPU ms per solve of `model/ik_chain.solve_ik_chain` (N = 2: the closed "
+            "form), and the round trip FK(IK(goal)) against the goal:\n\n" + ik_table(ik["rows"]) + "\n")
 
 
 def _modules_section(headline: dict, results_doc: dict) -> str:
@@ -549,6 +569,7 @@ Controllers:
 
 ![body deviation and bending overshoot](headline_body.png)
 {_modules_section(headline, results_doc)}
+{_ik_section(headline)}
 ## Reading the whole-body baseline's body deviation
 
 The user metric's grown body is, for this baseline, the whole arm from the first cycle (every module
@@ -609,6 +630,7 @@ class HeadlineConfig:
     vision_frames: int = 100    #: rendered 720p frames timed for ``pipeline.aruco_720p_ms`` (0: not measured)
     modules_section: int = 3    #: modules of the arms of the N-module section (issue 16; 0: no section)
     modules_goals: int = 20     #: rigs of the N-module section, one goal each, at ×1 (0: no section)
+    ik_goals: int = IK_GOALS    #: random feasible goals per N = 2..5 timed for ``ik`` (0: not measured)
 
     @property
     def modules_on(self) -> bool:
@@ -668,6 +690,11 @@ def run_headline(cfg: HeadlineConfig, out: pathlib.Path, log=print, ranges: Fami
         log("headline: ArUco on 720p, both markers, median {full:.2f} ms full frame, {window:.2f} ms in "
             "windows".format(**pipeline["aruco_720p_ms"]))
     pipeline = pipeline or None
+    ik = None
+    if cfg.ik_goals > 0:
+        ik = {"goals": cfg.ik_goals, "rows": bench_ik(goals=cfg.ik_goals, seed=cfg.seed)}
+        log("headline: IK solve CPU ms, median by N: " + ", ".join(
+            f"{r['modules']}: {r['median_ms']:.1f}" for r in ik["rows"]))
     # Rig by rig, so the lines of one rig come together and a partial run has whole rigs.
     jobs = [(ranges, cfg.seed, k, c, f, cor, cfg.loop, 2)
             for k in range(cfg.goals) for cor in ((False, True) if k < cfg.corridors else (False,))
@@ -697,7 +724,7 @@ def run_headline(cfg: HeadlineConfig, out: pathlib.Path, log=print, ranges: Fami
 
     section = (modules_doc(cfg.modules_section, cfg.modules_goals, modules_runs, cfg.controllers)
                if cfg.modules_on else None)
-    headline = headline_doc(ranges, cfg.seed, results, cfg.controllers, cfg.speeds, pipeline, section)
+    headline = headline_doc(ranges, cfg.seed, results, cfg.controllers, cfg.speeds, pipeline, section, ik)
     (out / HEADLINE_FILE).write_text(json.dumps(_json_safe(headline), indent=1, allow_nan=False) + "\n")
     doc = {"config": {"goals": cfg.goals, "seed": cfg.seed, "workers": cfg.workers, "corridors": cfg.corridors,
                       "mirror_rigs": cfg.mirror_rigs, "controllers": list(cfg.controllers),
@@ -757,6 +784,9 @@ def main(argv=None) -> int:
                     help=f"modules of the arms of the N-module section at x1 (default {d.modules_section}; 0 skips it)")
     ap.add_argument("--modules-goals", type=int, default=d.modules_goals,
                     help=f"rigs of the N-module section (default {d.modules_goals}; 0 skips it)")
+    ap.add_argument("--ik-goals", type=int, default=d.ik_goals,
+                    help=f"random feasible goals per N = 2..5 for the IK solve-time table (default {d.ik_goals}; "
+                         "0 skips it)")
     ap.add_argument("--update-readme", metavar="FILE", help="rebuild the headline table in FILE from headline.json")
     ap.add_argument("--render-only", action="store_true",
                     help="rebuild headline.md, the figures and the README table from OUT's files of an earlier run")
@@ -778,13 +808,14 @@ def main(argv=None) -> int:
             ap.error(f"unknown controller(s) {bad}; known: {', '.join(CONTROLLERS)}")
         if args.goals < 1 or args.workers < 1 or args.corridors < 0 or args.mirror_rigs < 0 \
                 or args.sim_speed_goals < 0 or args.vision_frames < 0 or not speeds or not all(f > 0 for f in speeds) \
-                or not 0 <= args.modules_section <= 16 or args.modules_goals < 0:
+                or not 0 <= args.modules_section <= 16 or args.modules_goals < 0 or args.ik_goals < 0:
             ap.error("--goals and --workers must be >= 1, --corridors, --mirror-rigs, --sim-speed-goals, "
-                     "--vision-frames and --modules-goals >= 0, --modules-section 0..16, speeds > 0")
+                     "--vision-frames, --modules-goals and --ik-goals >= 0, --modules-section 0..16, speeds > 0")
         cfg = HeadlineConfig(goals=args.goals, seed=args.seed, workers=args.workers, corridors=args.corridors,
                              mirror_rigs=args.mirror_rigs, controllers=controllers, speeds=speeds,
                              sim_speed_goals=args.sim_speed_goals, vision_frames=args.vision_frames,
-                             modules_section=args.modules_section, modules_goals=args.modules_goals)
+                             modules_section=args.modules_section, modules_goals=args.modules_goals,
+                             ik_goals=args.ik_goals)
         t0 = time.perf_counter()
         headline = run_headline(cfg, out, log=lambda s: print(s, flush=True))
         print(f"headline: {(out / HEADLINE_FILE).resolve()} ({(time.perf_counter() - t0) / 60:.1f} min)")
