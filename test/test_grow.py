@@ -22,9 +22,9 @@ PKG = pathlib.Path(__file__).resolve().parents[1] / "origami_arm_vs"
 #: each user of the rules → the rule classes it must import and the rule methods it must call
 USERS = {
     "sim/loop.py": ({"CoastRule", "StallRule", "JacobianRestart"},
-                    {"coasting", "freeze_due", "clock", "expired", "may_replan", "widened", "due", "guess"}),
+                    {"coasting", "freeze_due", "clock", "expired", "may_replan", "why_not", "widened", "due", "guess"}),
     "nodes/arc_fitter.py": ({"CoastRule", "LostGrowthRule"}, {"coasting", "freeze_due", "lost_at_start", "cleared"}),
-    "nodes/reference_generator.py": ({"StallRule"}, {"clock", "expired", "may_replan", "widened"}),
+    "nodes/reference_generator.py": ({"StallRule"}, {"clock", "expired", "may_replan", "why_not", "widened"}),
     "nodes/servo_controller.py": ({"JacobianRestart"}, {"due", "guess"}),
 }
 
@@ -101,10 +101,13 @@ def test_stall_clock_runs_only_while_settling_at_a_limit():
     assert rule.clock(t, Phase.GROWING, True, 0.1) == 0.0
 
 
-def test_only_the_second_to_last_module_is_replanned_a_bounded_number_of_times():
+def test_every_module_but_the_last_is_replanned_a_bounded_number_of_times():
     rule = StallRule(max_replans=2, replan_margin_step=0.05)
     assert rule.may_replan(0, 2, 0) and rule.may_replan(0, 2, 1) and not rule.may_replan(0, 2, 2)
     assert not rule.may_replan(1, 2, 0)
+    # N modules: the IK re-plans modules i..N-1 from module i's base, two of them at least.
+    assert rule.may_replan(0, 3, 0) and rule.may_replan(1, 3, 0) and not rule.may_replan(2, 3, 0)
+    assert "the last" in rule.why_not(2, 3) and "after 2 re-plan" in rule.why_not(1, 3)
     assert rule.widened(0.08) == pytest.approx(0.13)
 
 

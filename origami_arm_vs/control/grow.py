@@ -88,9 +88,21 @@ class StallRule:
         return stalled_for >= self.stall_time_s - 1e-9
 
     def may_replan(self, module: int, n_modules: int, replans_done: int) -> bool:
-        """Whether a stalled ``module`` can be re-planned: the IK solves the last two modules, so
-        only the second-to-last one can be, and only ``max_replans`` times."""
-        return n_modules - module == 2 and replans_done < self.max_replans
+        """Whether a stalled ``module`` (0-based) can be re-planned, ``max_replans`` times at most:
+        any but the last. A re-plan solves the IK again for modules ``module``..N-1 from the
+        module's base, which needs two of them at least; the last module alone from a frozen base
+        has one arc through the goal position and nothing to trade (:meth:`why_not`)."""
+        return n_modules - module >= 2 and replans_done < self.max_replans
+
+    def why_not(self, module: int, n_modules: int) -> str:
+        """Why a stalled ``module`` is not re-planned (for :attr:`may_replan` False): the failure a
+        user reads."""
+        if n_modules - module < 2:
+            return (f"module {module + 1}, the last, is held at a tendon limit short of its target: from where "
+                    "the modules before it ended, the goal needs more than its real tendons allow (its tendon "
+                    "offset or gain off the model's; a goal nearer the middle of the workspace is safer)")
+        return (f"module {module + 1} is held at a tendon limit short of its target after {self.max_replans} "
+                "re-plan(s) with wider margins: the goal is outside what the real arm reaches")
 
     def widened(self, margin: float) -> float:
         """The stalled module's IK margin (fraction of the tendon range) for its next plan."""

@@ -392,8 +392,7 @@ class ReferenceGeneratorNode(GraphNode):
         self.stalled_for = 0.0
         i = state.active
         if not self.stall.may_replan(i, self.n, self.replans[i]):
-            self.get_logger().error(f"module {i + 1} is held at a tendon limit short of its target; "
-                                    "the goal is outside what the real arm reaches", throttle_duration_sec=10.0)
+            self.get_logger().error(self.stall.why_not(i, self.n), throttle_duration_sec=10.0)
             return
         self.replans[i] += 1
         self.margins[i] = self.stall.widened(self.margins[i])

@@ -298,8 +298,7 @@ def run_closed_loop(sim: ArmSimulator, goal: Pose, config: LoopConfig | None = N
             # used were optimistic (perspective, tendon offset). Re-plan with a wider margin for it.
             stalled_for = 0.0
             if not ctl.stall.may_replan(i, n, replans_done[i]):
-                record.failure = (f"module {i + 1} is held at a tendon limit short of its target: the goal "
-                                  "is outside what the real arm reaches (re-plans exhausted or not possible)")
+                record.failure = ctl.stall.why_not(i, n)
                 break
             replans_done[i] += 1
             ctl.margins[i] = ctl.stall.widened(ctl.margins[i])
