@@ -13,6 +13,7 @@ from origami_arm_vs.evaluation.headline import (CONTROLLERS, ROW_KEYS, SPEEDS, S
 from origami_arm_vs.control.grow import JacobianRestart
 from origami_arm_vs.evaluation.report import update_readme
 from origami_arm_vs.evaluation.ik_bench import table as ik_table
+from origami_arm_vs.evaluation.sim_speed import modules_table as loop_table
 from origami_arm_vs.sim.loop import LoopConfig
 from origami_arm_vs.sim.rig_family import FamilyRanges, draw_rig
 
@@ -37,7 +38,7 @@ def _run(k, controller="ours", speed=1.0, converged=True, ik_refused=False, ee=1
 def _check_schema(doc):
     # The issue 12 keys in their order, then the optional pipeline, N-module section and IK table in theirs.
     keys = list(doc)
-    optional = ["pipeline", "modules", "ik"]
+    optional = ["pipeline", "modules", "ik", "loop_by_modules"]
     assert keys[:3] == ["family", "seed", "rows"] and keys[3:] == [k for k in optional if k in keys[3:]], keys
     for key, v in doc.get("pipeline", {}).items():
         values = v.values() if isinstance(v, dict) else [v]
@@ -176,7 +177,7 @@ def test_a_short_bench_writes_the_schema_the_report_and_the_readme_table(tmp_pat
     # Two rigs, one speed, two 3-module rigs, runs cut at 14 s of simulated time: the files, not the numbers.
     cfg = HeadlineConfig(goals=2, workers=1, corridors=1, mirror_rigs=0, speeds=(1.0,),
                          loop=LoopConfig(max_time_s=14.0), sim_speed_goals=1, vision_frames=5,
-                         modules_section=3, modules_goals=2, ik_goals=3)
+                         modules_section=3, modules_goals=2, ik_goals=3, loop_modules_goals=1)
     out = tmp_path / "bench"
     headline = run_headline(cfg, out, log=lambda s: None)
     on_disk = json.loads((out / "headline.json").read_text())
@@ -203,3 +204,6 @@ def test_a_short_bench_writes_the_schema_the_report_and_the_readme_table(tmp_pat
     assert ik["goals"] == 3 and [r["modules"] for r in ik["rows"]] == [2, 3, 4, 5]
     assert all(r["refused"] == 0 and r["worst_px"] < 0.5 and r["median_ms"] > 0 for r in ik["rows"]), ik
     assert "## IK solve time against the number of modules" in report and ik_table(ik["rows"]) in report
+    by_n = on_disk["loop_by_modules"]
+    assert by_n["goals"] == 1 and [r["modules"] for r in by_n["rows"]] == [2, 3, 4, 5]
+    assert all(r["cpu_ms_per_sim_s"] > 0 for r in by_n["rows"]) and loop_table(by_n["rows"]) in report

@@ -32,11 +32,14 @@ N-module draw is a different rig from the 2-module rig ``k``. No corridors and n
 
 **IK solve times** (issue 16; ``--ik-goals``, default 50, 0 skips it):
 :func:`origami_arm_vs.evaluation.ik_bench.bench_ik` for N = 2..5, measured first with the
-pipeline's speeds, written as ``"ik": {"goals", "rows"}`` and tabled in the report.
+pipeline's speeds, written as ``"ik": {"goals", "rows"}`` and tabled in the report. **The loop's
+cost against N** (issue 17; ``--loop-modules-goals``, default 2):
+:func:`origami_arm_vs.evaluation.sim_speed.speed_by_modules`, ``"loop_by_modules": {"goals", "rows"}``.
 
 Writes into ``--out`` (default ``doc/bench``):
 
-* ``headline.json`` — ``{"family", "seed", "rows", "pipeline", "modules", "ik"}``: one row per controller and speed
+* ``headline.json`` — ``{"family", "seed", "rows", "pipeline", "modules", "ik", "loop_by_modules"}``:
+  one row per controller and speed
   (:data:`ROW_KEYS`; ``converged`` counts IK-refused goals as not converged, ``ik_refused`` says
   how many; ``corridor_runs`` the corridor runs judged, ``corridor_contacts`` how many of them had
   a whole-body contact; medians and worsts over the runs where the value is defined), and the
@@ -94,7 +97,8 @@ from origami_arm_vs.evaluation.bench import OBSTACLE_CLEARANCE_PX, OBSTACLE_GAP_
 from origami_arm_vs.evaluation.metrics import BODY_RADIUS_PX
 from origami_arm_vs.evaluation.report import update_readme
 from origami_arm_vs.evaluation.ik_bench import BENCH_GOALS as IK_GOALS, bench_ik, table as ik_table
-from origami_arm_vs.evaluation.sim_speed import SPEED_GOALS, measure_sim_speed, summary_line
+from origami_arm_vs.evaluation.sim_speed import SPEED_GOALS, measure_sim_speed, speed_by_modules, summary_line
+from origami_arm_vs.evaluation.sim_speed import modules_table as loop_table
 from origami_arm_vs.evaluation.user_metrics import UserMetricConfig, summarize_user, user_metrics
 from origami_arm_vs.evaluation.whole_body import WholeBodyConfig, run_whole_body, settle_and_plan, \
     whole_body_deviation
@@ -283,11 +287,12 @@ def modules_doc(n_modules: int, goals: int, runs: list[dict], controllers=CONTRO
 
 def headline_doc(ranges: FamilyRanges, seed: int, results: list[dict], controllers=CONTROLLERS,
                  speeds=SPEEDS, pipeline: dict | None = None, modules: dict | None = None,
-                 ik: dict | None = None) -> dict:
+                 ik: dict | None = None, loop_by_modules: dict | None = None) -> dict:
     """``headline.json``: the family's ranges, the seed, one row per controller and speed, the
     ``pipeline`` speeds when given, the N-module section (:func:`modules_doc`) when given and the
     IK solve times against N (``{"goals", "rows"}``, :func:`~origami_arm_vs.evaluation.ik_bench.bench_ik`)
-    when given."""
+    and the loop's cost against N (``{"goals", "rows"}``,
+    :func:`~origami_arm_vs.evaluation.sim_speed.speed_by_modules`) when given."""
     rows = [headline_row(c, f, _select(results, c, f, False), _select(results, c, f, True))
             for f in speeds for c in controllers]
     doc = {"family": ranges.to_json(), "seed": int(seed), "rows": rows}
@@ -297,6 +302,8 @@ def headline_doc(ranges: FamilyRanges, seed: int, results: list[dict], controlle
         doc["modules"] = dict(modules)
     if ik is not None:
         doc["ik"] = dict(ik)
+    if loop_by_modules is not None:
+        doc["loop_by_modules"] = dict(loop_by_modules)
     return doc
 
 
@@ -437,6 +444,16 @@ def _ik_section(headline: dict) -> str:
             "form), and the round trip FK(IK(goal)) against the goal:\n\n" + ik_table(ik["rows"]) + "\n")
 
 
+def _loop_section(headline: dict) -> str:
+    by_n = headline.get("loop_by_modules")
+    if by_n is None:
+        return ""
+    return (f"\n## The loop's cost against the number of modules\n\n"
+            f"The one-process loop without rendering on {by_n['goals']} goals per N that the true arm reaches "
+            "(the acceptance scenario's rig), CPU ms per simulated second; a run that did not converge counts "
+            "its time too:\n\n" + loop_table(by_n["rows"]) + "\n")
+
+
 def _modules_section(headline: dict, results_doc: dict) -> str:
     section = headline.get("modules")
     if section is None:
@@ -570,6 +587,7 @@ Controllers:
 ![body deviation and bending overshoot](headline_body.png)
 {_modules_section(headline, results_doc)}
 {_ik_section(headline)}
+{_loop_section(headline)}
 ## Reading the whole-body baseline's body deviation
 
 The user metric's grown body is, for this baseline, the whole arm from the first cycle (every module
@@ -631,6 +649,7 @@ class HeadlineConfig:
     modules_section: int = 3    #: modules of the arms of the N-module section (issue 16; 0: no section)
     modules_goals: int = 20     #: rigs of the N-module section, one goal each, at ×1 (0: no section)
     ik_goals: int = IK_GOALS    #: random feasible goals per N = 2..5 timed for ``ik`` (0: not measured)
+    loop_modules_goals: int = 2  #: goals per N = 2..5 for ``loop_by_modules`` (0: not measured)
 
     @property
     def modules_on(self) -> bool:
@@ -695,6 +714,11 @@ def run_headline(cfg: HeadlineConfig, out: pathlib.Path, log=print, ranges: Fami
         ik = {"goals": cfg.ik_goals, "rows": bench_ik(goals=cfg.ik_goals, seed=cfg.seed)}
         log("headline: IK solve CPU ms, median by N: " + ", ".join(
             f"{r['modules']}: {r['median_ms']:.1f}" for r in ik["rows"]))
+    by_n = None
+    if cfg.loop_modules_goals > 0:
+        by_n = {"goals": cfg.loop_modules_goals, "rows": speed_by_modules(goals=cfg.loop_modules_goals, seed=cfg.seed)}
+        log("headline: loop CPU ms per simulated s by N: " + ", ".join(
+            f"{r['modules']}: {r['cpu_ms_per_sim_s']:.1f}" for r in by_n["rows"]))
     # Rig by rig, so the lines of one rig come together and a partial run has whole rigs.
     jobs = [(ranges, cfg.seed, k, c, f, cor, cfg.loop, 2)
             for k in range(cfg.goals) for cor in ((False, True) if k < cfg.corridors else (False,))
@@ -724,7 +748,7 @@ def run_headline(cfg: HeadlineConfig, out: pathlib.Path, log=print, ranges: Fami
 
     section = (modules_doc(cfg.modules_section, cfg.modules_goals, modules_runs, cfg.controllers)
                if cfg.modules_on else None)
-    headline = headline_doc(ranges, cfg.seed, results, cfg.controllers, cfg.speeds, pipeline, section, ik)
+    headline = headline_doc(ranges, cfg.seed, results, cfg.controllers, cfg.speeds, pipeline, section, ik, by_n)
     (out / HEADLINE_FILE).write_text(json.dumps(_json_safe(headline), indent=1, allow_nan=False) + "\n")
     doc = {"config": {"goals": cfg.goals, "seed": cfg.seed, "workers": cfg.workers, "corridors": cfg.corridors,
                       "mirror_rigs": cfg.mirror_rigs, "controllers": list(cfg.controllers),
@@ -787,6 +811,9 @@ def main(argv=None) -> int:
     ap.add_argument("--ik-goals", type=int, default=d.ik_goals,
                     help=f"random feasible goals per N = 2..5 for the IK solve-time table (default {d.ik_goals}; "
                          "0 skips it)")
+    ap.add_argument("--loop-modules-goals", type=int, default=d.loop_modules_goals,
+                    help=f"goals per N = 2..5 for the loop's cost against N (default {d.loop_modules_goals}; "
+                         "0 skips it)")
     ap.add_argument("--update-readme", metavar="FILE", help="rebuild the headline table in FILE from headline.json")
     ap.add_argument("--render-only", action="store_true",
                     help="rebuild headline.md, the figures and the README table from OUT's files of an earlier run")
@@ -808,14 +835,16 @@ def main(argv=None) -> int:
             ap.error(f"unknown controller(s) {bad}; known: {', '.join(CONTROLLERS)}")
         if args.goals < 1 or args.workers < 1 or args.corridors < 0 or args.mirror_rigs < 0 \
                 or args.sim_speed_goals < 0 or args.vision_frames < 0 or not speeds or not all(f > 0 for f in speeds) \
-                or not 0 <= args.modules_section <= 16 or args.modules_goals < 0 or args.ik_goals < 0:
+                or not 0 <= args.modules_section <= 16 or args.modules_goals < 0 or args.ik_goals < 0 \
+                or args.loop_modules_goals < 0:
             ap.error("--goals and --workers must be >= 1, --corridors, --mirror-rigs, --sim-speed-goals, "
-                     "--vision-frames, --modules-goals and --ik-goals >= 0, --modules-section 0..16, speeds > 0")
+                     "--vision-frames, --modules-goals, --ik-goals and --loop-modules-goals >= 0, --modules-section "
+                     "0..16, speeds > 0")
         cfg = HeadlineConfig(goals=args.goals, seed=args.seed, workers=args.workers, corridors=args.corridors,
                              mirror_rigs=args.mirror_rigs, controllers=controllers, speeds=speeds,
                              sim_speed_goals=args.sim_speed_goals, vision_frames=args.vision_frames,
                              modules_section=args.modules_section, modules_goals=args.modules_goals,
-                             ik_goals=args.ik_goals)
+                             ik_goals=args.ik_goals, loop_modules_goals=args.loop_modules_goals)
         t0 = time.perf_counter()
         headline = run_headline(cfg, out, log=lambda s: print(s, flush=True))
         print(f"headline: {(out / HEADLINE_FILE).resolve()} ({(time.perf_counter() - t0) / 60:.1f} min)")
