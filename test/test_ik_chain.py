@@ -100,15 +100,36 @@ def test_round_trip_with_different_limits_per_module(n, data):
     _assert_solution(solve_ik_chain(base, goal, limits), base, goal, limits)
 
 
-@pytest.mark.xfail(strict=True, raises=UnreachableGoalError, reason=(
-    "known IK gap (found by hypothesis in another test order, 2026-12-21): a feasible 3-module shape with "
-    "modules 1 and 3 at exactly their minimum length is refused as too close; the scan only finds shapes "
-    "0.3-0.6 px shorter than s_min, and no step projects them onto the bound"))
 def test_a_chain_with_modules_at_their_minimum_length_round_trips():
+    # Found by hypothesis (test_round_trip_with_different_limits_per_module, n=3, in another test
+    # order): modules 1 and 3 exactly at s_min, so straight (tendons), module 2 on its tendon limit
+    # l23 = s_min. Its only solutions are on the limits, which no grid sample hits: the snap does.
     lim = ModuleLimits(s_min=80.0, s_max=200.0, theta_max=2.0, tendon_offset=40.0)
     base, shapes = Pose(0.0, 0.0, 0.0), [(80.0, 0.0), (110.0, -0.013636363636363636), (80.0, 0.0)]
     goal = forward(base, shapes)
     _assert_solution(solve_ik_chain(base, goal, [lim] * 3), base, goal, [lim] * 3)
+
+
+def _at_bound(n, bound):
+    """Every other module of the rig exactly at ``bound`` (hence straight), the others on a tendon
+    limit at a quarter (s_min) or three quarters (s_max) of their range: the goal is only reachable
+    with modules on their limits."""
+    shapes = []
+    for i in range(n):
+        if i % 2 == (0 if bound == "s_min" else 1):
+            shapes.append((RIG.s_min if bound == "s_min" else RIG.s_max, 0.0))
+        else:
+            s = RIG.s_min + (0.25 if bound == "s_min" else 0.75) * (RIG.s_max - RIG.s_min)
+            shapes.append((s, RIG.theta_range(s)[0] / s))
+    return shapes
+
+
+@pytest.mark.parametrize("n", [3, 4, 5])
+@pytest.mark.parametrize("bound", ["s_min", "s_max"])
+def test_modules_exactly_at_a_length_limit_round_trip(n, bound):
+    shapes = _at_bound(n, bound)
+    goal = forward(BASE, shapes)
+    _assert_solution(solve_ik_chain(BASE, goal, [RIG] * n), BASE, goal, [RIG] * n)
 
 
 def test_round_trips_of_the_bench_goals_all_solve_exactly():

@@ -22,7 +22,8 @@ exactly ``((s1 - s2) / (s1 + s2))**2``: this is the 2-module cost, unchanged.
 Method (why it is exact, and why its cost is linear in N)
 --------------------------------------------------------
 Every candidate is an *exact* solution by construction — FK(IK(goal)) is the goal to rounding — so
-the search only decides which one; it never trades accuracy for speed. Two parts:
+the search only decides which one; it never trades accuracy for speed. Two parts, and a third when
+they find nothing feasible:
 
 1. **Grouped scan (global).** Split the chain after module ``n1`` into two groups; the modules of a
    group lie on one circle (a common curvature), so each group is one arc and the pair is the
@@ -48,17 +49,31 @@ the search only decides which one; it never trades accuracy for speed. Two parts
    quarter of each range. It minimises the constraint violation first and the cost once
    feasible, so it also *rescues* goals with no feasible two-circle shape (narrow feasible sets,
    e.g. modules near shrunk that cannot bend): then it starts from the least-violating grouped
-   samples, each polished on its chord share (dense rescans) (a feasible set narrower than a
-   grid step: a module exactly at a limit), and from the best of ``RESCUE_SAMPLES`` prefixes
+   samples, each polished on its chord share (dense rescans: a feasible set narrower than a
+   grid step, though not one of measure zero: part 3), and from the best of ``RESCUE_SAMPLES`` prefixes
    spread over the limits (a Halton sequence: deterministic), ``RESCUE_STARTS`` starts in all.
    Last, the last two modules' chord share is zoomed in on (two dense rescans of its bracket).
+3. **Snap onto active limits (rescue of measure-zero feasible sets).** The limits are linear in
+   ``(s, theta)``, so a chain's feasible shapes form a polytope, and some goals are reachable only
+   on its boundary: e.g. a module exactly at ``s_min`` (with tendons it must then be straight, a
+   vertex of its limits) next to one on a tendon limit. No rho grid or compass step lands there
+   exactly, so when parts 1 and 2 end infeasible, the least-violating result is snapped: the
+   limits it violates become equalities, it is projected onto them, and Gauss-Newton on the 3
+   goal equations (least-norm steps along the remaining free coordinates; least-squares when
+   fewer than 3 are free, consistent only at an exact solution) restores the tip to rounding;
+   limits it then violates join the equalities (``SNAP_ROUNDS`` rounds). Only a result with the
+   tip on the goal (``SNAP_TOL``) and every limit held is kept; the local search then continues
+   from it. It costs nothing for goals with a feasible sample, and little otherwise (a few
+   Gauss-Newton steps on 2N unknowns).
 
 Work per solve: the scan is (branches: at most 1 + 2 floor(sum theta_max / 2 pi), which grows with
 N only for arms that can curl into several loops, and usually 1 after pruning) x 2 splits x
 ``GROUP_SAMPLES`` samples of O(N log N) (the water filling sorts a group's bounds); the search is at
 most ``SEARCH_LEVELS`` x 3 sweeps (x ``RESCUE_STARTS`` when rescuing) of 4(N - 2) trials, each
 O(N) for its prefix plus O(``TAIL_SAMPLES``) for its completions. So the number of iterations is
-bounded independently of N and a solve costs O(N (N + m)) with m ~ 120 tail samples per trial:
+bounded independently of N and a solve costs O(N (N + m)) with m ~ 120 tail samples per trial
+(the snap, when it runs, adds one more search and at most ``SNAP_ROUNDS`` x ``SNAP_NEWTON``
+Gauss-Newton steps of O(N^2), with an SVD of the active limits per round, O(N^3) but tiny here):
 linear in N while N << m, i.e. over any arm this package is for; ``python -m
 origami_arm_vs.evaluation.ik_bench`` prints the measured times. The search is local in the
 (2N - 3)-dimensional solution set: the result is the least-cost shape *found*, not provably the
@@ -114,6 +129,11 @@ POLISH_LEVELS = 6
 SWEEP_CANDIDATES = 48
 #: Feasible grouped-scan samples returned in ``IKResult.feasible`` (spread over the scan order).
 FEASIBLE_KEPT = 24
+#: Rounds of the snap onto active limits (each adds the limits its last solution violated).
+SNAP_ROUNDS = 4
+#: Gauss-Newton iterations per round of the snap, and the goal residual it must reach (px).
+SNAP_NEWTON = 12
+SNAP_TOL = 1e-9
 #: Bound on the points handled at once in the obstacle check (memory, not speed).
 _CHUNK_POINTS = 250_000
 
@@ -349,8 +369,8 @@ def _grouped_scan(prob: _Chain, samples: int = GROUP_SAMPLES) -> _Scan:
 def _polish(prob: _Chain, scan: _Scan, j: int) -> _Cand:
     """The least-violating (then cheapest) chord share near grouped sample ``j``: ``POLISH_LEVELS``
     dense rescans, each of the bracket around the best of the one before (vectorised; the
-    bracket shrinks 64-fold per level). A feasible set narrower than the grid step (a module
-    exactly at a limit) is found this way."""
+    bracket shrinks 64-fold per level). A feasible set narrower than the grid step is found this
+    way, though not one of measure zero (modules exactly at a limit: :func:`_snap`)."""
     split, phi = int(scan.split[j]), float(scan.phi[j])
     best = _cand(scan, j)
     r, step = float(scan.rho[j]), 1.0 / (GROUP_SAMPLES - 1)
@@ -565,6 +585,119 @@ def _zoom(prob: _Chain, best: _Cand, tail: _Tail) -> _Cand:
 
 
 # --------------------------------------------------------------------------------------------
+# 3. The snap onto active limits (feasible sets of measure zero in the samplers)
+
+
+def _limit_rows(bounds: Sequence[Bounds]):
+    """The limits as linear inequalities ``A x <= b`` on ``x = (s_1..s_N, theta_1..theta_N)``.
+
+    Rows in px for the lengths (module and both tendons, doc/design.md §2) and in rad for the
+    bending, as :func:`~origami_arm_vs.model.limits.limit_violation`; infinite (relaxed) ends are
+    left out."""
+    n = len(bounds)
+    rows, rhs = [], []
+
+    def add(j, cs, ct, b):
+        if math.isfinite(b):
+            r = np.zeros(2 * n)
+            r[j], r[n + j] = cs, ct
+            rows.append(r)
+            rhs.append(b)
+
+    for j, b in enumerate(bounds):
+        # A relaxed minimum of 0 still keeps the module a (short) arc, as _project does.
+        add(j, -1.0, 0.0, -max(b.s_lo, 1e-6))
+        add(j, 1.0, 0.0, b.s_hi)
+        add(j, 0.0, 1.0, b.theta_max)
+        add(j, 0.0, -1.0, b.theta_max)
+        if b.offset is not None:
+            d = b.offset
+            add(j, -1.0, d, -b.s_lo)            # l1 = s - theta d >= s_lo
+            add(j, 1.0, -d, b.s_hi)             # l1 <= s_hi
+            add(j, -1.0, -0.5 * d, -b.s_lo)     # l23 = s + theta d / 2 >= s_lo
+            add(j, 1.0, 0.5 * d, b.s_hi)        # l23 <= s_hi
+    return np.array(rows), np.array(rhs)
+
+
+def _goal_residual(prob: _Chain, x: np.ndarray, length: float) -> np.ndarray:
+    """Tip minus goal of the chains ``x`` (T, 2N): (T, 3) in px, the heading scaled by ``length`` (px)."""
+    n = x.shape[1] // 2
+    u, v, psi = _prefix_tips(prob.base, x[:, :n], x[:, n:])
+    g = prob.goal
+    return np.stack([u - g.u, v - g.v, length * wrap_angle(psi - g.psi)], axis=1)
+
+
+def _newton(prob: _Chain, x: np.ndarray, null: np.ndarray, w: np.ndarray, length: float) -> np.ndarray | None:
+    """Gauss-Newton on the goal equations, moving ``x`` (2N,) only along the columns of ``null``
+    (scaled coordinates ``x / w``); None unless the tip reaches the goal to rounding.
+
+    The step is the least-norm one (a face of dimension > 3 keeps the point nearest ``x``) or the
+    least-squares one (a face of dimension < 3 is consistent only at the goal's exact solution)."""
+    k = null.shape[1]
+    r = _goal_residual(prob, x[None, :], length)[0]
+    # Until the residual stops falling (rounding), not just below SNAP_TOL: the result is exact.
+    for _ in range(SNAP_NEWTON if k else 0):
+        # Central differences along the face: 2k chains in one call (k <= 2N, cheap and exact enough
+        # for Newton, whose accuracy is that of the residual, not of the Jacobian).
+        h = 1e-6
+        xs = x[None, :] + h * np.concatenate([null.T, -null.T]) * w[None, :]
+        rr = _goal_residual(prob, xs, length)
+        jac = ((rr[:k] - rr[k:]) / (2.0 * h)).T                              # (3, k)
+        dz = np.linalg.lstsq(jac, -r, rcond=None)[0]
+        # Halve a step that does not reduce the residual (far from a solution, or none on this face).
+        for _half in range(4):
+            x_new = x + (null @ dz) * w
+            r_new = _goal_residual(prob, x_new[None, :], length)[0]
+            if np.max(np.abs(r_new)) < np.max(np.abs(r)):
+                break
+            dz = 0.5 * dz
+        else:
+            break
+        x, r = x_new, r_new
+    return x if np.max(np.abs(r)) <= SNAP_TOL else None
+
+
+def _snap(prob: _Chain, cand: _Cand) -> _Cand | None:
+    """A feasible exact solution near the infeasible exact solution ``cand``, or None.
+
+    The limits are linear in ``(s, theta)``, so the feasible shapes of the chain are a polytope; a
+    goal whose solutions lie only on its boundary (a module exactly at s_min, hence straight when
+    its tendons are modelled) is missed by every grid. The limits ``cand`` violates are made
+    active (equalities), ``cand`` is projected onto them and Gauss-Newton restores the goal along
+    them; limits the result violates join the active set, for up to ``SNAP_ROUNDS`` rounds.
+    Returns only a solution with the tip on the goal to rounding and every limit (and the
+    clearance) held."""
+    a_all, b_all = _limit_rows(prob.bounds)
+    n = len(prob.bounds)
+    x = np.concatenate([cand.s, cand.th])
+    length = float(np.mean(cand.s))
+    # Scaled coordinates (lengths by the mean length): the least-norm steps weigh px and rad alike.
+    w = np.concatenate([np.full(n, length), np.ones(n)])
+    active = a_all @ x - b_all > LIMIT_TOL
+    if not np.any(active):
+        return None     # only the clearance is violated: no limit to snap onto
+    for _ in range(SNAP_ROUNDS):
+        a = a_all[active] * w[None, :]
+        # Onto the active faces (least change in scaled coordinates), then the free directions.
+        y = x / w - np.linalg.lstsq(a, a @ (x / w) - b_all[active], rcond=None)[0]
+        _, sv, vt = np.linalg.svd(a)
+        rank = int(np.sum(sv > 1e-10 * sv[0])) if sv.size else 0
+        x = _newton(prob, y * w, vt[rank:].T, w, length)
+        if x is None:
+            return None
+        over = (a_all @ x - b_all > LIMIT_TOL) & ~active
+        if not np.any(over):
+            break
+        active |= over
+    else:
+        return None
+    s, th = x[None, :n], x[None, n:]
+    viol, cost, clear = _score(prob, s, th, np.ones(1, dtype=bool))
+    got = _Cand(x[:n].copy(), x[n:].copy(), float(viol[0]), float(cost[0]), float(clear[0]))
+    return got if got.feasible else None
+
+
+# --------------------------------------------------------------------------------------------
 # The solve
 
 
@@ -596,13 +729,21 @@ def _solve(prob: _Chain, ranges: Sequence[Bounds] | None = None) -> tuple[_Cand 
         starts += [tl.cand for tl in tails[:RESCUE_STARTS - len(starts)]]
         if not starts:
             return None, scan
-    found = []
+    found, missed = [], []
     for start in starts:
         best, tail = _search(prob, start, scale)
         if tail is not None:
             best = _zoom(prob, best, tail)
-        if best.feasible:
-            found.append(best)
+        (found if best.feasible else missed).append(best)
+    if not found:
+        # A feasible set of measure zero (modules exactly at a limit) is missed by every sampler:
+        # snap the least-violating results onto the limits they cross, then search from there.
+        for miss in sorted(missed, key=_Cand.key):
+            snapped = _snap(prob, miss)
+            if snapped is not None:
+                best, tail = _search(prob, snapped, scale)
+                found.append(_zoom(prob, best, tail) if tail is not None else best)
+                break
     return (min(found, key=_Cand.key) if found else None), scan
 
 
