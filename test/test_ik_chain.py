@@ -110,6 +110,31 @@ def test_a_chain_with_modules_at_their_minimum_length_round_trips():
     _assert_solution(solve_ik_chain(base, goal, [lim] * 3), base, goal, [lim] * 3)
 
 
+def test_mixed_limits_with_modules_on_tendon_and_length_limits_round_trip():
+    # Found by hypothesis (explore run of test_round_trip_with_different_limits_per_module, n=3):
+    # module 1 on l23 = s_max, module 2 on l1 = s_min just below theta_max, module 3 at s_min. The
+    # search ends past both of module 2's limits; snapping onto both (their corner) left no solution.
+    limits = [ModuleLimits(100.0, 250.0, 2.0, 50.0), ModuleLimits(100.0, 250.0, 2.0, 50.0),
+              ModuleLimits(80.0, 200.0, 2.0, 40.0)]
+    base, shapes = Pose(0.0, 0.0, 0.0), [(203.125, 0.009230769230769232), (199.90234375, 0.009995114802149487),
+                                         (80.0, 0.0)]
+    goal = forward(base, shapes)
+    _assert_solution(solve_ik_chain(base, goal, limits), base, goal, limits)
+
+
+@pytest.mark.xfail(strict=True, raises=UnreachableGoalError, reason=(
+    "known IK gap (explore run, n=4): a straight goal at exactly the fully shrunk reach with one module "
+    "1.35e-8 px above its s_min; the snap reaches the goal to 1e-7 px only on faces that violate a limit "
+    "by > LIMIT_TOL (1e-9), and refuses"))
+def test_a_straight_goal_at_the_shrunk_reach_with_mixed_limits_round_trips():
+    limits = [ModuleLimits(90.0, 225.0, 2.0, 45.0), ModuleLimits(80.0, 200.0, 2.0, 40.0),
+              ModuleLimits(80.0, 200.0, 2.0, 40.0), ModuleLimits(120.0, 300.0, 2.0, 60.0)]
+    base, shapes = Pose(0.0, 0.0, 0.0), [(90.0000000135, -6.666666340055885e-12), (80.0, 0.0), (80.0, 0.0),
+                                         (120.0, 0.0)]
+    goal = forward(base, shapes)
+    _assert_solution(solve_ik_chain(base, goal, limits), base, goal, limits)
+
+
 def _at_bound(n, bound):
     """Every other module of the rig exactly at ``bound`` (hence straight), the others on a tendon
     limit at a quarter (s_min) or three quarters (s_max) of their range: the goal is only reachable

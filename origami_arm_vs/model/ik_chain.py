@@ -129,8 +129,9 @@ POLISH_LEVELS = 6
 SWEEP_CANDIDATES = 48
 #: Feasible grouped-scan samples returned in ``IKResult.feasible`` (spread over the scan order).
 FEASIBLE_KEPT = 24
-#: Rounds of the snap onto active limits (each adds the limits its last solution violated).
-SNAP_ROUNDS = 4
+#: Rounds of the snap onto active limits per module (each round makes active at most one more
+#: limit per module, the one its last solution violated most).
+SNAP_ROUNDS = 3
 #: Gauss-Newton iterations per round of the snap, and the goal residual it must reach (px).
 SNAP_NEWTON = 12
 SNAP_TOL = 1e-9
@@ -589,13 +590,14 @@ def _zoom(prob: _Chain, best: _Cand, tail: _Tail) -> _Cand:
 
 
 def _limit_rows(bounds: Sequence[Bounds]):
-    """The limits as linear inequalities ``A x <= b`` on ``x = (s_1..s_N, theta_1..theta_N)``.
+    """The limits as linear inequalities ``A x <= b`` on ``x = (s_1..s_N, theta_1..theta_N)``, and
+    the module of each row.
 
     Rows in px for the lengths (module and both tendons, doc/design.md §2) and in rad for the
     bending, as :func:`~origami_arm_vs.model.limits.limit_violation`; infinite (relaxed) ends are
     left out."""
     n = len(bounds)
-    rows, rhs = [], []
+    rows, rhs, module = [], [], []
 
     def add(j, cs, ct, b):
         if math.isfinite(b):
@@ -603,6 +605,7 @@ def _limit_rows(bounds: Sequence[Bounds]):
             r[j], r[n + j] = cs, ct
             rows.append(r)
             rhs.append(b)
+            module.append(j)
 
     for j, b in enumerate(bounds):
         # A relaxed minimum of 0 still keeps the module a (short) arc, as _project does.
@@ -616,7 +619,7 @@ def _limit_rows(bounds: Sequence[Bounds]):
             add(j, 1.0, -d, b.s_hi)             # l1 <= s_hi
             add(j, -1.0, -0.5 * d, -b.s_lo)     # l23 = s + theta d / 2 >= s_lo
             add(j, 1.0, 0.5 * d, b.s_hi)        # l23 <= s_hi
-    return np.array(rows), np.array(rhs)
+    return np.array(rows), np.array(rhs), np.array(module)
 
 
 def _goal_residual(prob: _Chain, x: np.ndarray, length: float) -> np.ndarray:
@@ -657,6 +660,21 @@ def _newton(prob: _Chain, x: np.ndarray, null: np.ndarray, w: np.ndarray, length
     return x if np.max(np.abs(r)) <= SNAP_TOL else None
 
 
+def _most_violated(excess: np.ndarray, module: np.ndarray) -> np.ndarray:
+    """Mask of each module's most violated limit row (``excess`` > LIMIT_TOL, px or rad as
+    :func:`_limit_rows`; ``module``: each row's module).
+
+    One row per module and round, not all violated ones: a module slightly past both its tendon
+    and its bending limit usually belongs on one of them, and making both active would pin it to
+    their corner (then the goal is often not reachable on what is left free)."""
+    out = np.zeros(excess.shape, dtype=bool)
+    for j in np.unique(module):
+        idx = np.flatnonzero(module == j)
+        k = idx[int(np.argmax(excess[idx]))]
+        out[k] = excess[k] > LIMIT_TOL
+    return out
+
+
 def _snap(prob: _Chain, cand: _Cand) -> _Cand | None:
     """A feasible exact solution near the infeasible exact solution ``cand``, or None.
 
@@ -667,16 +685,16 @@ def _snap(prob: _Chain, cand: _Cand) -> _Cand | None:
     them; limits the result violates join the active set, for up to ``SNAP_ROUNDS`` rounds.
     Returns only a solution with the tip on the goal to rounding and every limit (and the
     clearance) held."""
-    a_all, b_all = _limit_rows(prob.bounds)
+    a_all, b_all, module = _limit_rows(prob.bounds)
     n = len(prob.bounds)
     x = np.concatenate([cand.s, cand.th])
     length = float(np.mean(cand.s))
     # Scaled coordinates (lengths by the mean length): the least-norm steps weigh px and rad alike.
     w = np.concatenate([np.full(n, length), np.ones(n)])
-    active = a_all @ x - b_all > LIMIT_TOL
+    active = _most_violated(a_all @ x - b_all, module)
     if not np.any(active):
         return None     # only the clearance is violated: no limit to snap onto
-    for _ in range(SNAP_ROUNDS):
+    for _ in range(SNAP_ROUNDS * n):
         a = a_all[active] * w[None, :]
         # Onto the active faces (least change in scaled coordinates), then the free directions.
         y = x / w - np.linalg.lstsq(a, a @ (x / w) - b_all[active], rcond=None)[0]
@@ -685,7 +703,7 @@ def _snap(prob: _Chain, cand: _Cand) -> _Cand | None:
         x = _newton(prob, y * w, vt[rank:].T, w, length)
         if x is None:
             return None
-        over = (a_all @ x - b_all > LIMIT_TOL) & ~active
+        over = _most_violated(np.where(active, -np.inf, a_all @ x - b_all), module)
         if not np.any(over):
             break
         active |= over
