@@ -91,9 +91,10 @@ lint: $(STAMP)
 
 # The headline (issue 12): ours, (a) frozen J and (b) the whole-body direct servo on 50 rigs of the
 # randomized family at x1, x1.5, x2, judged as the user sees them, with obstacle corridors, and on
-# 20 rigs of 3 modules at x1 (about 1.5 min more; --modules-goals 0 skips them) ->
-# doc/bench/headline.json, headline_results.json, headline.md, figures, and the README's headline
-# table (built from headline.json). One line per run. About 40-45 min on 2 idle cores (doc/metrics.md);
+# 20 rigs of 3 modules at x1 (--modules-goals 0 skips them), with the pipeline's speeds and the IK's
+# and the loop's cost against N = 2..5 -> doc/bench/headline.json, headline_results.json,
+# headline.md, figures, and the README's headline table (built from headline.json). One line per
+# run. 4.0 min on 2 idle cores (2026-12-21);
 # a quick run: make bench BENCH_ARGS="--goals 6 --corridors 6 --mirror-rigs 0 --modules-goals 2".
 BENCH_ARGS ?=
 bench: $(STAMP)
