@@ -58,10 +58,11 @@ class Graph:
 
     def __init__(self, tmp: pathlib.Path):
         from geometry_msgs.msg import Point, PointStamped, PoseStamped
-        from origami_arm_vs_msgs.msg import ControllerState, GoalStatus, ModuleArcs, Obstacles, TipOffsetStatus
+        from origami_arm_vs_msgs.msg import (ControllerState, GoalStatus, MarkerPoses, ModuleArcs, Obstacles,
+                                             TipOffsetStatus)
         from std_msgs.msg import Float64MultiArray
 
-        from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, decode
+        from origami_arm_vs.nodes.common import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS, decode
 
         self.tmp = tmp
         self.port = _free_port()
@@ -84,7 +85,7 @@ class Graph:
         self.obs = Observer(DOMAIN, "reference_tool_probe")
         node = self.obs.node
         self.seen = {k: [] for k in ("goal", "tip", "tip_status", "command", "status", "truth", "state",
-                                             "obstacles")}
+                                             "obstacles", "ee_seen")}
         lock = self.lock = threading.Lock()
 
         def keep(key, fn):
@@ -109,6 +110,10 @@ class Graph:
                                  keep("state", lambda m: decode("ControllerState", m)), RELIABLE_QOS)
         node.create_subscription(Obstacles, "obstacles", keep("obstacles", lambda m: decode("Obstacles", m)),
                                  LATCHED_QOS)
+        # marker_tracker's frames in which it found the end-effector marker (what arc_fitter needs
+        # before it can take a tip click).
+        node.create_subscription(MarkerPoses, "markers", lambda m: m.ee_detected and keep("ee_seen", bool)(m),
+                                 SENSOR_QOS)
         self.subs = list(node.subscriptions)
         self.goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
         self.rqt_pub = node.create_publisher(Point, "camera/image_annotated_mouse_left", RELIABLE_QOS)
@@ -235,6 +240,9 @@ def test_tip_offset_mode_writes_the_calibration_file(graph, browser):
     t_truth = graph.wait("the simulator's ground truth", lambda: graph.items("truth"), 30)
     truth = t_truth[-1][1]
     tip = (truth["base_u"][1], truth["base_v"][1])  # module 2's base = module 1's tip, shrunk
+    # As a user does: click once the tracker shows the end-effector marker (a click before it is
+    # refused, "no end-effector marker seen yet"; seen so on a cold clean-clone start).
+    graph.wait("the end-effector marker tracked", lambda: len(graph.items("ee_seen")) >= 10 or None, 60)
     assert not graph.calib.exists()
     page.check("input[value=tip]")
     t0 = time.monotonic()

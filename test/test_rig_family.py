@@ -160,6 +160,6 @@ def test_the_nominal_rig_is_the_demos_rig():
     rig = nominal_rig()
     assert isinstance(rig, Rig) and rig.name == "nominal"
     assert rig.sim == demo
-    goal = re.search(r"^GOAL \?= ([\d.]+),([\d.]+),([\d.]+)", (ROOT / "Makefile").read_text(), re.M)
+    goal = re.search(r"^GOAL_2 := ([\d.]+),([\d.]+),([\d.]+)", (ROOT / "Makefile").read_text(), re.M)  # 2 modules
     u, v, deg = (float(x) for x in goal.groups())
     assert (rig.goal.u, rig.goal.v) == (u, v) and rig.goal.psi == pytest.approx(math.radians(deg))
