@@ -22,8 +22,15 @@ imported only in them: importing this module, and every other launcher option, n
 
 from __future__ import annotations
 
-import signal
-import sys
+# From the first import until _note_signal is installed, a Ctrl-C is Python's KeyboardInterrupt
+# (seen once in CI: one at 0.05 s landed in `import signal` and printed a traceback). Everything up
+# to the installation is inside this try, so such a Ctrl-C ends the launch quietly with 130, as one
+# a moment later does; nothing has been started yet.
+try:
+    import signal
+    import sys
+except KeyboardInterrupt:
+    raise SystemExit(130) from None
 
 #: The stop signals the launcher handles (as Supervisor.run does: a closed terminal counts as Ctrl-C).
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -50,7 +57,10 @@ def _install_note_signal() -> dict:
 
 if __name__ == "__main__":
     # First thing, before the imports below (the launcher's first ~0.1 s): see _note_signal.
-    _install_note_signal()
+    try:
+        _install_note_signal()
+    except KeyboardInterrupt:
+        raise SystemExit(130) from None
 
 import argparse
 import math
