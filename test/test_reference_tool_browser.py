@@ -112,8 +112,8 @@ class Graph:
                                  LATCHED_QOS)
         # marker_tracker's frames in which it found the end-effector marker (what arc_fitter needs
         # before it can take a tip click).
-        node.create_subscription(MarkerPoses, "markers", lambda m: m.ee_detected and keep("ee_seen", bool)(m),
-                                 SENSOR_QOS)
+        ee_seen = keep("ee_seen", bool)
+        node.create_subscription(MarkerPoses, "markers", lambda m: m.ee_detected and ee_seen(m), SENSOR_QOS)
         self.subs = list(node.subscriptions)
         self.goal_pub = node.create_publisher(PoseStamped, "goal_pose", RELIABLE_QOS)
         self.rqt_pub = node.create_publisher(Point, "camera/image_annotated_mouse_left", RELIABLE_QOS)

@@ -657,6 +657,16 @@ class HeadlineConfig:
         return self.modules_section > 0 and self.modules_goals > 0
 
 
+def _run_jobs(jobs, workers, log, label: str = "") -> list[dict]:
+    """:func:`run_job` on every job, a numbered progress line per finished run."""
+    done = [0]
+
+    def progress(r):
+        done[0] += 1
+        log(f"[{label}{done[0]}/{len(jobs)}] {_line(r)}")
+    return _pool_map(run_job, jobs, workers, progress)
+
+
 def _pool_map(fn, jobs, workers, log):
     results = []
     if workers > 1 and len(jobs) > 1:
@@ -680,12 +690,7 @@ def run_modules_section(cfg: HeadlineConfig, ranges: FamilyRanges | None = None,
             for k in range(cfg.modules_goals) for c in cfg.controllers]
     log(f"{cfg.modules_section}-module section: {cfg.modules_goals} rigs x {len(cfg.controllers)} controllers "
         f"at x{MODULES_SPEED:g} = {len(jobs)} runs")
-    done = [0]
-
-    def progress(r):
-        done[0] += 1
-        log(f"[{cfg.modules_section} modules {done[0]}/{len(jobs)}] {_line(r)}")
-    runs = _pool_map(run_job, jobs, cfg.workers, progress)
+    runs = _run_jobs(jobs, cfg.workers, log, f"{cfg.modules_section} modules ")
     runs.sort(key=lambda r: (r["index"], cfg.controllers.index(r["controller"])))
     return runs
 
@@ -725,12 +730,7 @@ def run_headline(cfg: HeadlineConfig, out: pathlib.Path, log=print, ranges: Fami
             for c in cfg.controllers for f in cfg.speeds]
     log(f"headline: {cfg.goals} rigs x {len(cfg.controllers)} controllers x {len(cfg.speeds)} speeds "
         f"(+ corridors on {min(cfg.corridors, cfg.goals)} rigs) = {len(jobs)} runs on {cfg.workers} worker(s)")
-    done = [0]
-
-    def progress(r):
-        done[0] += 1
-        log(f"[{done[0]}/{len(jobs)}] {_line(r)}")
-    results = _pool_map(run_job, jobs, cfg.workers, progress)
+    results = _run_jobs(jobs, cfg.workers, log)
     results.sort(key=lambda r: (r["index"], r["corridor"], cfg.controllers.index(r["controller"]), r["speed"]))
 
     modules_runs = run_modules_section(cfg, ranges, log) if cfg.modules_on else []

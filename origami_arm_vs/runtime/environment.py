@@ -159,18 +159,22 @@ def n_modules(params) -> int:
             n = (sect.get("ros__parameters", {}) or {}).get("n_modules", n)
         except (OSError, yaml.YAMLError, AttributeError):
             continue
+    return _module_count(n, "n_modules in the params files")
+
+
+def _module_count(n, what: str) -> int:
+    """``n`` if it is a module count N_MODULES allows, else a LaunchError naming ``what``."""
+    from origami_arm_vs.parameters import N_MODULES
+
     if isinstance(n, bool) or not isinstance(n, int) or N_MODULES.problem(n):
-        raise LaunchError(f"n_modules in the params files must be an integer {N_MODULES.allowed_text()}, got {n!r}")
+        raise LaunchError(f"{what} must be an integer {N_MODULES.allowed_text()}, got {n!r}")
     return n
 
 
 def modules_overlay(n: int, directory: Path) -> Path:
     """A params file setting ``n_modules`` for every node (``/**``), written in ``directory``:
     laid over the others, it is what ``--modules`` changes and nothing else."""
-    from origami_arm_vs.parameters import N_MODULES
-
-    if isinstance(n, bool) or not isinstance(n, int) or N_MODULES.problem(n):
-        raise LaunchError(f"--modules must be an integer {N_MODULES.allowed_text()}, got {n!r}")
+    n = _module_count(n, "--modules")
     path = Path(directory) / "modules.yaml"
     path.write_text(f"# written by origami_arm_vs_launch --modules {n}\n/**:\n  ros__parameters:\n"
                     f"    n_modules: {n}\n")
